@@ -1,0 +1,427 @@
+"""One config tree, loaded into typed dataclasses and validated on load.
+
+The dataclass defaults below *are* the default config; ``configs/default.yaml`` is the
+same tree written out with comments (a test keeps the two equal).  A YAML file given to
+:func:`load_config` only needs the keys it changes, and ``overrides`` such as
+``"train.episodes=20"`` or ``"arms.left.f_range=[6, 10]"`` are applied on top.
+
+Every error names the dotted key: an unknown key names the nearest valid key, a value
+out of range names the range and its unit.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import difflib
+import math
+import re
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Union
+
+import yaml
+
+from .errors import ConfigError
+from .trajectory import SINGLE_STROKE_RANGES
+
+PI = math.pi
+
+
+def fld(default: Any, lo: float | None = None, hi: float | None = None, unit: str = "",
+        doc: str = "") -> Any:
+    """A dataclass field with an inclusive range and a unit, checked on load."""
+    meta = {"range": (lo, hi), "unit": unit, "doc": doc}
+    if isinstance(default, (list, dict)) or dataclasses.is_dataclass(default):
+        return field(default_factory=lambda: copy.deepcopy(default), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+# --------------------------------------------------------------------------- schema
+
+
+@dataclass
+class PatternConfig:
+    """How a MIDI file becomes a pattern for the arms (see ``docs/midi.md``)."""
+
+    window: float = fld(1.5, 0.1, 30.0, "s", "longest pattern accepted; also the take length")
+    channels: list[int] = fld([10], 1, 16, "", "MIDI channels played (1-16; GM drums are 10)")
+    note_map: dict[int, str] = fld({38: "right", 40: "left"}, doc="note number -> arm")
+    unmapped: str = fld("alternate", doc="notes not in note_map: alternate | ignore | error | an arm name")
+    merge: float = fld(0.001, 0.0, 0.02, "s", "notes of one arm closer than this are one stroke")
+
+
+@dataclass
+class ArmConfig:
+    """One arm: its name, its exploration range (paper Fig. 10) and its vertical shift."""
+
+    name: str = "right"
+    f_range: list[float] = fld([5.0, 11.0], 1.0, 12.0, "Hz", "stroke frequency explored")
+    A_range: list[float] = fld([PI / 8, PI / 4], PI / 8, PI / 4, "rad", "stroke amplitude explored")
+    B: float = fld(PI / 12, 0.0, PI / 6, "rad", "vertical shift of every stroke (Table 1)")
+
+    def _validate(self, path: str) -> None:
+        for key in ("f_range", "A_range"):
+            lo_hi = getattr(self, key)
+            if len(lo_hi) != 2 or lo_hi[0] > lo_hi[1]:
+                raise ConfigError(f"{path}.{key} must be [low, high] with low <= high, got {lo_hi}")
+
+
+def _default_arms() -> list[ArmConfig]:
+    return [ArmConfig(name="right"), ArmConfig(name="left")]
+
+
+@dataclass
+class SimConfig:
+    """The built-in simulated rig."""
+
+    dt: float = fld(2e-5, 1e-6, 1e-3, "s", "integrator time step")
+    settle: float = fld(0.3, 0.0, 5.0, "s", "rest before the first stroke")
+    tail: float = fld(0.25, 0.0, 5.0, "s", "recorded after the pattern ends")
+    jitter: float = fld(0.0, 0.0, 0.05, "s", "SD of random timing error per stroke (realism)")
+    param_noise: float = fld(0.0, 0.0, 0.2, "", "relative SD of per-take physical parameter noise")
+
+
+@dataclass
+class AudioConfig:
+    """Recording and onset detection."""
+
+    sr: int = fld(44100, 8000, 192000, "Hz", "sample rate")
+    channels: int = fld(1, 1, 32, "", "input channels")
+    device: str = fld("", doc="input device name or index; empty = default")
+    pre_roll: float = fld(0.3, 0.0, 5.0, "s", "recorded before the plan starts")
+    bin: float = fld(0.02, 0.001, 0.2, "s", "onset feature vector bin width")
+
+
+@dataclass
+class RewardConfig:
+    """Extrinsic reward (see ``docs/reward.md``)."""
+
+    kind: str = fld("matched", doc="matched | paper (Eq. 6)")
+    window: float = fld(0.05, 0.001, 0.5, "s", "largest onset-to-note distance that matches")
+    velocity_weight: float = fld(0.1, 0.0, 10.0, "", "weight of loudness departing from MIDI velocity")
+
+
+@dataclass
+class AgentConfig:
+    """DDPG (paper section 4.1 and Table 2)."""
+
+    actor_lr: float = fld(0.001, 0.0, 1.0, "", "Table 2")
+    critic_lr: float = fld(0.002, 0.0, 1.0, "", "Table 2")
+    tau: float = fld(0.005, 0.0, 1.0, "", "soft target update, Table 2")
+    gamma: float = fld(0.99, 0.0, 1.0, "", "discount, Table 2")
+    sigma: float = fld(0.05, 0.0, 10.0, "", "exploration noise scale, Table 2")
+    ou_theta: float = fld(0.15, 0.0, 10.0, "", "Ornstein-Uhlenbeck mean reversion")
+    noise: str = fld("ou", doc="ou | gaussian | none")
+    actor_hidden: list[int] = fld([150, 100], 1, 4096, "", "actor layers, section 4.1")
+    critic_state_hidden: list[int] = fld([20, 20], 1, 4096, "", "critic state path, section 4.1")
+    critic_action_hidden: list[int] = fld([20], 1, 4096, "", "critic action path, section 4.1")
+    batch_size: int = fld(64, 1, 65536)
+    buffer_size: int = fld(100000, 1, 10**8)
+    warmup_steps: int = fld(0, 0, 10**8, "steps", "random actions before the policy acts")
+    gradient_steps: int = fld(1, 0, 1000, "", "updates per environment step")
+
+
+@dataclass
+class CuriosityConfig:
+    """Internal model and intrinsic reward (Algorithm 2)."""
+
+    kind: str = fld("progress", doc="progress (Algorithm 2) | surprise | none")
+    lr: float = fld(0.0001, 0.0, 1.0, "", "internal model learning rate, Table 2")
+    beta: float = fld(1.0, 0.0, 1000.0, "", "weight of the intrinsic reward")
+    normalize: bool = False
+
+
+@dataclass
+class TrainConfig:
+    """Algorithm 1."""
+
+    episodes: int = fld(200, 1, 10**6, "", "N")
+    steps: int = fld(25, 1, 10**6, "", "T")
+    intrinsic: bool = False
+    runs_dir: str = "runs"
+
+
+@dataclass
+class Config:
+    """The whole tree.  ``rig`` picks the rig; ``sim`` is the built-in default."""
+
+    rig: str = fld("sim", doc="sim | can | serial")
+    seed: int = fld(0, 0, 2**32 - 1)
+    pattern: PatternConfig = field(default_factory=PatternConfig)
+    arms: list[ArmConfig] = field(default_factory=_default_arms)
+    sim: SimConfig = field(default_factory=SimConfig)
+    audio: AudioConfig = field(default_factory=AudioConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    agent: AgentConfig = field(default_factory=AgentConfig)
+    curiosity: CuriosityConfig = field(default_factory=CuriosityConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+
+    @property
+    def arm_names(self) -> list[str]:
+        return [a.name for a in self.arms]
+
+    def arm(self, name: str) -> ArmConfig:
+        for a in self.arms:
+            if a.name == name:
+                return a
+        raise ConfigError(f"no arm named {name!r}; arms are {self.arm_names}")
+
+    def _validate(self, path: str) -> None:
+        names = self.arm_names
+        if not names:
+            raise ConfigError("arms: at least one arm is needed")
+        if len(set(names)) != len(names):
+            raise ConfigError(f"arms: names must be unique, got {names}")
+        for note, arm in self.pattern.note_map.items():
+            if not 0 <= note <= 127:
+                raise ConfigError(f"pattern.note_map: note {note} is outside [0, 127]")
+            if arm not in names:
+                raise ConfigError(f"pattern.note_map.{note} = {arm!r} is not an arm; arms are {names}")
+        u = self.pattern.unmapped
+        if u not in ("alternate", "ignore", "error") and u not in names:
+            raise ConfigError(
+                f"pattern.unmapped = {u!r}; allowed: alternate, ignore, error or an arm name {names}")
+
+
+#: string fields with a fixed set of values
+CHOICES: dict[str, tuple[str, ...]] = {
+    "rig": ("sim", "can", "serial"),
+    "reward.kind": ("matched", "paper"),
+    "agent.noise": ("ou", "gaussian", "none"),
+    "curiosity.kind": ("progress", "surprise", "none"),
+}
+
+# ------------------------------------------------------------------------- building
+
+_EXPR = re.compile(r"^[0-9.eE\s*/+\-()]*$")
+
+
+def _number(text: str) -> float | None:
+    """Parse ``'0.5'``, ``'pi/8'`` or ``'2*pi'``: plain arithmetic with ``pi`` only."""
+    s = text.strip()
+    if _EXPR.match(s.replace("pi", "")) and s:
+        try:
+            return float(eval(s, {"__builtins__": {}}, {"pi": math.pi}))  # noqa: S307 - checked above
+        except Exception:
+            return None
+    return None
+
+
+def _type_name(tp: Any) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def _convert(tp: Any, value: Any, key: str, meta: typing.Mapping[str, Any]) -> Any:
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        return _build(tp, value, key)
+    if origin in (Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if value is None:
+            return None
+        return _convert(args[0], value, key, meta)
+    if origin is list:
+        (item,) = typing.get_args(tp)
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{key} must be a list, got {value!r}")
+        if dataclasses.is_dataclass(item):
+            return [_build(item, v, f"{key}.{i}") for i, v in enumerate(value)]
+        return [_convert(item, v, f"{key}[{i}]", meta) for i, v in enumerate(value)]
+    if origin is dict:
+        kt, vt = typing.get_args(tp)
+        if not isinstance(value, dict):
+            raise ConfigError(f"{key} must be a mapping, got {value!r}")
+        return {_convert(kt, k, f"{key} key", {}): _convert(vt, v, f"{key}.{k}", {})
+                for k, v in value.items()}
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key} must be true or false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, str) and value.strip().lstrip("-").isdigit():
+            value = int(value)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{key} must be an integer, got {value!r}")
+        return _check_range(value, key, meta)
+    if tp is float:
+        if isinstance(value, str):
+            parsed = _number(value)
+            if parsed is None:
+                raise ConfigError(f"{key} must be a number, got {value!r}")
+            value = parsed
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ConfigError(f"{key} must be a finite number, got {value!r}")
+        return _check_range(float(value), key, meta)
+    if tp is str:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            value = str(value)
+        if not isinstance(value, str):
+            raise ConfigError(f"{key} must be a string, got {value!r}")
+        choices = CHOICES.get(key)
+        if choices and value not in choices:
+            near = difflib.get_close_matches(value, choices, n=1)
+            hint = f"; did you mean {near[0]!r}?" if near else ""
+            raise ConfigError(f"{key} = {value!r} is not one of {', '.join(choices)}{hint}")
+        return value
+    raise ConfigError(f"{key}: unsupported type {_type_name(tp)}")  # a schema bug, not user input
+
+
+def _check_range(value: float, key: str, meta: typing.Mapping[str, Any]) -> float:
+    lo, hi = meta.get("range", (None, None))
+    # tolerate rounding of values such as pi/8 written with few digits
+    tol = 1e-6 * max(1.0, abs(value))
+    if (lo is not None and value < lo - tol) or (hi is not None and value > hi + tol):
+        unit = meta.get("unit", "")
+        rng = f"[{'-inf' if lo is None else f'{lo:.6g}'}, {'inf' if hi is None else f'{hi:.6g}'}]"
+        raise ConfigError(f"{key.split('[')[0]} = {value!r} is outside {rng} {unit}".rstrip())
+    return value
+
+
+def _build(cls: type, data: Any, path: str) -> Any:
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path or 'config'} must be a mapping, got {data!r}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if not f.name.startswith("_")}
+    for key in data:
+        if key not in fields:
+            dotted = f"{path}.{key}" if path else str(key)
+            near = difflib.get_close_matches(str(key), list(fields), n=1, cutoff=0.5)
+            if near:
+                where = f"{path}.{near[0]}" if path else near[0]
+                raise ConfigError(f"unknown config key {dotted!r}; did you mean {where!r}?")
+            raise ConfigError(f"unknown config key {dotted!r}; valid keys here: {', '.join(fields)}")
+    kwargs = {}
+    for name, f in fields.items():
+        if name in data:
+            kwargs[name] = _convert(hints[name], data[name], f"{path}.{name}" if path else name, f.metadata)
+    obj = cls(**kwargs)
+    if hasattr(obj, "_validate"):
+        obj._validate(path)
+    return obj
+
+
+# ------------------------------------------------------------------- dict plumbing
+
+
+def to_dict(cfg: Any) -> dict:
+    """The config as plain data (what ``save_config`` writes)."""
+    return dataclasses.asdict(cfg)
+
+
+def _merge(base: Any, extra: Any) -> Any:
+    """Deep-merge ``extra`` into ``base``.
+
+    A list of named mappings (the arms) that only names known entries changes those and
+    keeps the rest; a list that names a new entry replaces the list.
+    """
+    if isinstance(base, dict) and isinstance(extra, dict):
+        out = dict(base)
+        for k, v in extra.items():
+            out[k] = _merge(base[k], v) if k in base else v
+        return out
+    if (isinstance(base, list) and isinstance(extra, list) and extra
+            and all(isinstance(x, dict) and "name" in x for x in extra)
+            and all(isinstance(x, dict) and "name" in x for x in base)):
+        by_name = {x["name"]: x for x in extra}
+        if set(by_name) <= {b["name"] for b in base}:  # changes to known arms: keep the others
+            return [_merge(b, by_name[b["name"]]) if b["name"] in by_name else b for b in base]
+        return extra  # a new set of arms replaces the defaults
+    return extra
+
+
+def _set_dotted(tree: dict, dotted: str, value: Any) -> None:
+    parts = dotted.split(".")
+    node: Any = tree
+    for i, part in enumerate(parts):
+        last = i == len(parts) - 1
+        here = ".".join(parts[: i + 1])
+        if isinstance(node, list):
+            idx = _list_index(node, part, here)
+            if last:
+                node[idx] = value
+                return
+            node = node[idx]
+            continue
+        if not isinstance(node, dict):
+            raise ConfigError(f"--set {dotted}: {'.'.join(parts[:i])} is not a section")
+        if last:
+            node[part] = value
+            return
+        if part not in node:
+            node[part] = {}  # unknown section: _build names the nearest key
+        node = node[part]
+
+
+def _list_index(node: list, part: str, here: str) -> int:
+    if part.isdigit() and int(part) < len(node):
+        return int(part)
+    names = [x.get("name") for x in node if isinstance(x, dict)]
+    if part in names:
+        return names.index(part)
+    raise ConfigError(f"--set {here}: no entry {part!r}; entries are {names or list(range(len(node)))}")
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``'a.b=value'`` -> ``('a.b', value)`` with the value parsed as YAML."""
+    if "=" not in text:
+        raise ConfigError(f"override {text!r} must look like dotted.key=value")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    if not key:
+        raise ConfigError(f"override {text!r} has no key")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError:
+        value = raw
+    return key, value
+
+
+def _read_yaml(path: Path) -> dict:
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ConfigError(f"config file {str(path)!r} not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read config file {str(path)!r}: {exc}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" line {mark.line + 1}" if mark else ""
+        raise ConfigError(f"config file {str(path)!r}{where} is not valid YAML") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"config file {str(path)!r} must hold a mapping at the top")
+    return data
+
+
+def load_config(path: str | Path | None = None, overrides: Iterable[str] = ()) -> Config:
+    """Load the default config, a YAML file over it, then ``dotted.key=value`` overrides."""
+    tree = to_dict(Config())
+    if path is not None:
+        tree = _merge(tree, _read_yaml(Path(path)))
+    for text in overrides:
+        key, value = parse_override(text)
+        _set_dotted(tree, key, value)
+    return _build(Config, tree, "")
+
+
+def config_from_dict(data: dict) -> Config:
+    """Build and validate a config from plain data (for example a run's saved config)."""
+    return _build(Config, _merge(to_dict(Config()), data), "")
+
+
+def save_config(cfg: Config, path: str | Path) -> None:
+    """Write the resolved config as YAML."""
+    Path(path).write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
+
+
+__all__ = [
+    "Config", "PatternConfig", "ArmConfig", "SimConfig", "AudioConfig", "RewardConfig",
+    "AgentConfig", "CuriosityConfig", "TrainConfig", "load_config", "save_config",
+    "config_from_dict", "to_dict", "parse_override", "SINGLE_STROKE_RANGES",
+]

@@ -1,0 +1,40 @@
+"""The package's own exception types.
+
+Everything a user can cause (a bad file, a bad value, a missing device) raises a
+subclass of :class:`ZRobError`; the CLI prints its message on one line and exits with
+status 2.  Hardware faults raise :class:`DriverError` after the motors were commanded safe.
+"""
+
+from __future__ import annotations
+
+
+class ZRobError(Exception):
+    """Base class of every error the package raises on purpose."""
+
+
+class ConfigError(ZRobError, ValueError):
+    """A config file, key or value is invalid."""
+
+
+class MidiError(ZRobError, ValueError):
+    """A MIDI file cannot be read or cannot be played by the arms."""
+
+
+class TrajectoryError(ZRobError, ValueError):
+    """A trajectory parameter is outside Table 1, or a plan is not playable."""
+
+
+class SimError(ZRobError):
+    """The simulator was given inputs it cannot honour."""
+
+
+class AudioError(ZRobError):
+    """Audio could not be read, recorded or analysed."""
+
+
+class DriverError(ZRobError):
+    """A hardware fault; raised after the motors were commanded safe."""
+
+
+class NotAvailableError(ZRobError):
+    """A command or feature that this version does not provide yet."""

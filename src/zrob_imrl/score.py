@@ -1,0 +1,235 @@
+"""MIDI file -> :class:`Pattern`: the notes the arms play, in seconds, with an arm each.
+
+Real files come from DAWs and notation programs, so this reads what they write: format
+0 and 1, tempo maps in a separate track, tempo changes mid-pattern, running status,
+``note_on`` with velocity 0 as a note-off, several notes at one instant.  Only the
+configured channels are played (default: channel 10, General MIDI drums).
+
+Arm assignment (``docs/midi.md``): a note number in ``pattern.note_map`` goes to that
+arm (default 38 acoustic snare -> right, 40 electric snare -> left); other notes follow
+``pattern.unmapped``, by default alternating between the arms in time order, as a
+drummer alternates sticking, with simultaneous notes going to different arms.  Notes of
+one arm closer than ``pattern.merge`` become one stroke (the loudest velocity).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable
+
+import mido
+
+from .config import Config, load_config
+from .errors import MidiError
+
+
+@dataclass(frozen=True)
+class Note:
+    """One note to play: pattern time (s), MIDI velocity (1-127), arm name, note number."""
+
+    time: float
+    velocity: int
+    arm: str
+    pitch: int = 38
+
+
+@dataclass(frozen=True)
+class Pattern:
+    """What the arms must play: ``duration`` seconds, notes in time order."""
+
+    duration: float
+    notes: tuple[Note, ...]
+    source: str = ""
+
+    @property
+    def times(self) -> list[float]:
+        return [n.time for n in self.notes]
+
+    def for_arm(self, arm: str) -> tuple[Note, ...]:
+        return tuple(n for n in self.notes if n.arm == arm)
+
+    def to_dict(self) -> dict:
+        """The ``zrob midi --json`` document."""
+        return {"duration": self.duration,
+                "notes": [{"time": n.time, "velocity": n.velocity, "arm": n.arm} for n in self.notes]}
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict())
+
+
+@dataclass(frozen=True)
+class _RawNote:
+    time: float
+    pitch: int
+    velocity: int
+    channel: int  # 1-16
+
+
+def _read(path: Path) -> mido.MidiFile:
+    if not path.exists():
+        raise MidiError(f"MIDI file {str(path)!r} not found")
+    if path.is_dir():
+        raise MidiError(f"{str(path)!r} is a directory, not a MIDI file")
+    try:
+        mid = mido.MidiFile(str(path))
+    except EOFError:
+        raise MidiError(f"{str(path)!r} is truncated (the file ends inside a track)") from None
+    except (OSError, ValueError, KeyError, IndexError, TypeError) as exc:
+        text = str(exc)
+        if "MThd" in text:
+            raise MidiError(f"{str(path)!r} is not a MIDI file (no MThd header)") from None
+        raise MidiError(f"{str(path)!r} is not a readable MIDI file: {text}") from None
+    if mid.type == 2:
+        raise MidiError(f"{str(path)!r} is a format 2 MIDI file (independent sequences); "
+                        "save it as format 0 or 1")
+    if mid.ticks_per_beat <= 0:
+        raise MidiError(f"{str(path)!r} uses SMPTE time division, which is not supported")
+    return mid
+
+
+def _events(mid: mido.MidiFile) -> tuple[list[_RawNote], float]:
+    """Note onsets (s) of every channel, and the time of the last event (s).
+
+    Tempo changes apply to all tracks (format 1 keeps them in the first track).  Times
+    are computed from integer ticks segment by segment, so they do not drift.
+    """
+    tpb = mid.ticks_per_beat
+    timed: list[tuple[int, int, mido.Message]] = []  # (abs tick, track, msg)
+    for ti, track in enumerate(mid.tracks):
+        tick = 0
+        for msg in track:
+            tick += msg.time
+            timed.append((tick, ti, msg))
+    timed.sort(key=lambda x: (x[0], x[1]))  # stable within a track
+    tempo, seg_tick, seg_time = 500000, 0, 0.0
+    notes: list[_RawNote] = []
+    last = 0.0
+    for tick, _, msg in timed:
+        now = seg_time + mido.tick2second(tick - seg_tick, tpb, tempo)
+        last = max(last, now)
+        if msg.type == "set_tempo":
+            seg_tick, seg_time, tempo = tick, now, msg.tempo
+        elif msg.type == "note_on" and msg.velocity > 0:
+            notes.append(_RawNote(now, msg.note, msg.velocity, msg.channel + 1))
+    return notes, last
+
+
+def _assign(raw: list[_RawNote], cfg: Config, src: str) -> list[Note]:
+    """Give every note an arm (see the module docstring)."""
+    arms = cfg.arm_names
+    pc = cfg.pattern
+    out: list[Note] = []
+    turn = 0
+    group_time, group_used = None, set()
+    for n in sorted(raw, key=lambda r: (r.time, r.pitch)):
+        if n.pitch in pc.note_map:
+            out.append(Note(n.time, n.velocity, pc.note_map[n.pitch], n.pitch))
+            continue
+        if pc.unmapped == "ignore":
+            continue
+        if pc.unmapped == "error":
+            raise MidiError(f"{src}: note {n.pitch} at {n.time:.3f} s is not in pattern.note_map "
+                            f"({dict(pc.note_map)}) and pattern.unmapped is 'error'")
+        if pc.unmapped != "alternate":
+            out.append(Note(n.time, n.velocity, pc.unmapped, n.pitch))
+            continue
+        if group_time is None or n.time - group_time > pc.merge:
+            group_time, group_used = n.time, set()
+        arm = arms[turn % len(arms)]
+        if arm in group_used and len(group_used) < len(arms):
+            while arms[turn % len(arms)] in group_used:
+                turn += 1
+            arm = arms[turn % len(arms)]
+        group_used.add(arm)
+        turn += 1
+        out.append(Note(n.time, n.velocity, arm, n.pitch))
+    return _merge_close(out, pc.merge)
+
+
+def _merge_close(notes: list[Note], merge: float) -> list[Note]:
+    """One stick cannot hit twice at once: notes of one arm within ``merge`` s become one."""
+    kept: dict[str, Note] = {}
+    out: list[Note] = []
+    for n in sorted(notes, key=lambda x: (x.time, x.arm)):
+        prev = kept.get(n.arm)
+        if prev is not None and n.time - prev.time <= merge:
+            if n.velocity > prev.velocity:
+                merged = Note(prev.time, n.velocity, prev.arm, prev.pitch)
+                out[out.index(prev)] = merged
+                kept[n.arm] = merged
+            continue
+        out.append(n)
+        kept[n.arm] = n
+    return sorted(out, key=lambda x: (x.time, x.arm))
+
+
+def load_midi(path: str | Path, cfg: Config | None = None) -> Pattern:
+    """Read a MIDI file into a :class:`Pattern` for the configured arms.
+
+    Raises :class:`MidiError` for a missing, truncated or non-MIDI file, a file with no
+    playable notes on the configured channels, and a pattern longer than
+    ``pattern.window``.
+    """
+    cfg = cfg or load_config()
+    path = Path(path)
+    src = str(path)
+    mid = _read(path)
+    try:
+        raw, last = _events(mid)
+    except (ValueError, TypeError) as exc:
+        raise MidiError(f"{src!r} has an invalid event: {exc}") from None
+    channels = set(cfg.pattern.channels)
+    played = [n for n in raw if n.channel in channels]
+    if not played:
+        others = sorted({n.channel for n in raw})
+        hint = (f"; notes are on channel(s) {', '.join(map(str, others))}: add them to pattern.channels"
+                if others else "")
+        raise MidiError(f"{src!r} has no playable notes on channel(s) "
+                        f"{', '.join(map(str, sorted(channels)))}{hint}")
+    notes = _assign(played, cfg, src)
+    if not notes:
+        raise MidiError(f"{src!r} has no playable notes: every note is unmapped and "
+                        "pattern.unmapped is 'ignore'")
+    duration = max(last, notes[-1].time)
+    if duration > cfg.pattern.window + 1e-9:
+        raise MidiError(f"{src!r} is {duration:.3f} s long, longer than the window of "
+                        f"{cfg.pattern.window:g} s (pattern.window)")
+    return Pattern(duration=duration, notes=tuple(notes), source=src)
+
+
+def write_midi(path: str | Path, notes: Iterable[tuple[float, int, int]], duration: float,
+               bpm: float = 120.0, time_signature: tuple[int, int] = (4, 4),
+               ticks_per_beat: int = 480, channel: int = 10, note_length: float = 0.05) -> None:
+    """Write ``(time s, pitch, velocity)`` notes as a format 1 MIDI file on ``channel``.
+
+    Track 0 holds tempo and time signature, track 1 the notes; the end of track falls at
+    ``duration`` seconds, so :func:`load_midi` reads the same duration back.
+    """
+    tempo = mido.bpm2tempo(bpm)
+
+    def ticks(t: float) -> int:
+        return int(round(mido.second2tick(t, ticks_per_beat, tempo)))
+
+    mid = mido.MidiFile(type=1, ticks_per_beat=ticks_per_beat)
+    meta = mido.MidiTrack()
+    meta.append(mido.MetaMessage("set_tempo", tempo=tempo, time=0))
+    meta.append(mido.MetaMessage("time_signature", numerator=time_signature[0],
+                                 denominator=time_signature[1], time=0))
+    meta.append(mido.MetaMessage("end_of_track", time=ticks(duration)))
+    events: list[tuple[int, int, mido.Message]] = []
+    for t, pitch, vel in notes:
+        on = ticks(t)
+        off = min(ticks(t + note_length), ticks(duration))
+        events.append((on, 1, mido.Message("note_on", note=pitch, velocity=vel, channel=channel - 1)))
+        events.append((off, 0, mido.Message("note_off", note=pitch, velocity=0, channel=channel - 1)))
+    events.sort(key=lambda e: (e[0], e[1]))
+    track = mido.MidiTrack()
+    now = 0
+    for tick, _, msg in events:
+        track.append(msg.copy(time=tick - now))
+        now = tick
+    track.append(mido.MetaMessage("end_of_track", time=max(0, ticks(duration) - now)))
+    mid.tracks.extend([meta, track])
+    mid.save(str(path))

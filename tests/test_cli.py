@@ -1,0 +1,86 @@
+"""The zrob command as a user runs it: real processes, exit codes, one-line errors."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+
+import pytest
+from midibytes import END, midi
+
+ZROB = [shutil.which("zrob")] if shutil.which("zrob") else [sys.executable, "-m", "zrob_imrl"]
+
+
+def run(*args: str, cwd=None) -> subprocess.CompletedProcess:
+    return subprocess.run([*ZROB, *args], capture_output=True, text=True, cwd=cwd, timeout=120)
+
+
+def test_help_lists_the_commands():
+    out = run("--help")
+    assert out.returncode == 0
+    for cmd in ("train", "play", "midi", "sim", "onsets", "devices"):
+        assert cmd in out.stdout
+
+
+def test_midi_json(root):
+    out = run("midi", str(root / "midi" / "straight_eighths.mid"), "--json")
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    assert doc["duration"] == pytest.approx(1.0)
+    assert [n["time"] for n in doc["notes"]] == pytest.approx([i * 0.125 for i in range(8)])
+    assert [n["arm"] for n in doc["notes"]] == ["right", "left"] * 4
+    assert all(n["velocity"] == 90 for n in doc["notes"])
+    assert set(doc["notes"][0]) == {"time", "velocity", "arm"}
+
+
+def test_midi_table_and_set_override(root):
+    out = run("midi", str(root / "midi" / "triplets.mid"), "--set", "pattern.note_map={38: left, 40: left}")
+    assert out.returncode == 0, out.stderr
+    assert "right" not in out.stdout and out.stdout.count("left") == 6
+
+
+@pytest.mark.parametrize("content, words", [
+    (b"not midi at all" * 10, "not a MIDI file"),
+    (midi(0, 96, [(0, b"\x99\x26\x64"), (96, END)])[:-5], "truncated"),
+    (midi(0, 96, [(0, b"\xff\x01\x01a"), (96, END)]), "no playable notes"),
+    (midi(0, 96, [(0, b"\x99\x26\x64"), (96 * 10, END)]), "longer than the window"),
+])
+def test_bad_midi_one_line_exit_2(tmp_path, content, words):
+    f = tmp_path / "bad.mid"
+    f.write_bytes(content)
+    out = run("midi", str(f))
+    assert out.returncode == 2
+    assert words in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1 and "Traceback" not in out.stderr
+    assert out.stdout == ""
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--set", "pattern.windw=2"], "did you mean 'pattern.window'"),
+    (["--set", "pattern.window=99"], "outside [0.1, 30] s"),
+    (["--config", "/nonexistent/c.yaml"], "not found"),
+])
+def test_bad_config_one_line_exit_2(root, args, words):
+    out = run("midi", str(root / "midi" / "triplets.mid"), *args)
+    assert out.returncode == 2 and words in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+
+
+def test_config_command_shows_overrides():
+    out = run("config", "--set", "train.episodes=12")
+    assert out.returncode == 0 and "episodes: 12" in out.stdout
+
+
+def test_unknown_command_and_missing_argument_exit_2():
+    assert run("fly").returncode == 2
+    out = run("midi")
+    assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1
+
+
+def test_import_needs_no_hardware_libraries():
+    code = ("import sys, zrob_imrl; bad = [m for m in ('sounddevice', 'serial', 'can', 'torch') "
+            "if m in sys.modules]; print(bad)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.stdout.strip() == "[]", out.stderr

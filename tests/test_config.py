@@ -1,0 +1,77 @@
+"""Config: defaults, YAML files, --set overrides and the errors that name the key."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import yaml
+
+from zrob_imrl import ConfigError, load_config
+from zrob_imrl.config import Config, config_from_dict, save_config, to_dict
+
+
+def test_defaults_follow_the_paper(cfg):
+    assert (cfg.train.episodes, cfg.train.steps) == (200, 25)
+    a = cfg.agent
+    assert (a.actor_lr, a.critic_lr, a.tau, a.gamma, a.sigma) == (0.001, 0.002, 0.005, 0.99, 0.05)
+    assert cfg.curiosity.lr == 0.0001
+    assert a.actor_hidden == [150, 100] and a.critic_state_hidden == [20, 20]
+    assert a.critic_action_hidden == [20]
+    assert cfg.rig == "sim" and cfg.arm_names == ["right", "left"]
+
+
+def test_shipped_default_yaml_equals_the_dataclass_defaults(root):
+    shipped = yaml.safe_load((root / "configs" / "default.yaml").read_text())
+    assert config_from_dict(shipped) == Config()
+    # and it spells out every key (no silent defaults hidden in code only)
+    assert set(shipped) == set(to_dict(Config()))
+
+
+def test_yaml_file_and_overrides(tmp_path):
+    f = tmp_path / "c.yaml"
+    f.write_text("train:\n  episodes: 7\narms:\n  - name: left\n    B: pi/12\n")
+    cfg = load_config(f, ["train.steps=3", "arms.right.f_range=[6, 9]", "agent.actor_hidden=[64, 64]"])
+    assert (cfg.train.episodes, cfg.train.steps) == (7, 3)
+    assert cfg.arm("right").f_range == [6.0, 9.0]
+    assert cfg.arm("left").B == pytest.approx(math.pi / 12)
+    assert cfg.agent.actor_hidden == [64, 64]
+
+
+def test_round_trip_through_saved_yaml(tmp_path):
+    cfg = load_config(overrides=["seed=5", "reward.kind=paper"])
+    save_config(cfg, tmp_path / "r.yaml")
+    assert load_config(tmp_path / "r.yaml") == cfg
+
+
+@pytest.mark.parametrize("override, message", [
+    ("train.episode=3", "unknown config key 'train.episode'; did you mean 'train.episodes'?"),
+    ("trian.episodes=3", "did you mean 'train'?"),
+    ("pattern.window=50", "pattern.window = 50.0 is outside [0.1, 30] s"),
+    ("arms.0.A_range=[0.1, 0.5]", "arms.0.A_range = 0.1 is outside [0.392699, 0.785398] rad"),
+    ("train.episodes=0", "train.episodes = 0 is outside [1, 1e+06]"),
+    ("agent.batch_size=many", "agent.batch_size must be an integer"),
+    ("rig=simm", "rig = 'simm' is not one of sim, can, serial; did you mean 'sim'?"),
+    ("train.intrinsic=maybe", "train.intrinsic must be true or false"),
+    ("arms.middle.B=0.1", "no entry 'middle'"),
+    ("pattern.note_map={38: center}", "pattern.note_map.38 = 'center' is not an arm"),
+    ("arms.0.f_range=[9, 6]", "low <= high"),
+    ("noequals", "must look like dotted.key=value"),
+])
+def test_errors_name_the_key(override, message):
+    with pytest.raises(ConfigError) as err:
+        load_config(overrides=[override])
+    assert message in str(err.value)
+    assert "\n" not in str(err.value)
+
+
+def test_bad_files(tmp_path):
+    with pytest.raises(ConfigError, match="not found"):
+        load_config(tmp_path / "missing.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("train: [1, 2\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_config(bad)
+    bad.write_text("- 1\n- 2\n")
+    with pytest.raises(ConfigError, match="mapping"):
+        load_config(bad)
