@@ -20,24 +20,100 @@ arms:  # One arm: its name, its exploration range (paper Fig. 10) and its vertic
     f_range: [5.0, 11.0]  # stroke frequency explored [Hz]
     A_range: [0.39269908169872414, 0.7853981633974483]  # stroke amplitude explored [rad]
     B: 0.2617993877991494  # vertical shift of every stroke (Table 1) [rad]
+    physics:  # Mechanics of one ZRob arm holding a 40 cm hickory stick (``docs/contact.md``).
+      L1: 0.15  # motor axis to gripper pivot [m]
+      L2: 0.3  # gripper pivot to stick tip [m]
+      r2: 0.08  # gripper pivot to the stick's centre of mass [m]
+      m: 0.05  # stick mass [kg]
+      I: 0.0007  # stick (and moving jaw) inertia about its centre of mass [kg*m^2]
+      k: 10.0  # gripper spring stiffness [N*m/rad]
+      phi_rest: -0.2  # spring rest angle of the stick to the link (+ = tip up) [rad]
+      c: 0.04  # gripper joint damping [N*m*s/rad]
+      phi_min: -0.9  # lower hard stop of the gripper [rad]
+      phi_max: 0.9  # upper hard stop of the gripper [rad]
+      stop_k: 60.0  # stiffness of the rubber hard stops [N*m/rad^1.5]
+      stop_c: 0.5  # Hunt-Crossley damping of the hard stops [s/rad]
+      tracking_tau: 0.003  # motor tracking time constant (0 = exact) [s]
+      max_speed: 40.0  # motor speed limit [rad/s]
+      max_accel: 1500.0  # motor acceleration limit (peak torque / arm inertia) [rad/s^2]
   - name: left
     f_range: [5.0, 11.0]  # stroke frequency explored [Hz]
     A_range: [0.39269908169872414, 0.7853981633974483]  # stroke amplitude explored [rad]
     B: 0.2617993877991494  # vertical shift of every stroke (Table 1) [rad]
+    physics:  # Mechanics of one ZRob arm holding a 40 cm hickory stick (``docs/contact.md``).
+      L1: 0.15  # motor axis to gripper pivot [m]
+      L2: 0.3  # gripper pivot to stick tip [m]
+      r2: 0.08  # gripper pivot to the stick's centre of mass [m]
+      m: 0.05  # stick mass [kg]
+      I: 0.0007  # stick (and moving jaw) inertia about its centre of mass [kg*m^2]
+      k: 3.0  # gripper spring stiffness [N*m/rad]
+      phi_rest: -0.2  # spring rest angle of the stick to the link (+ = tip up) [rad]
+      c: 0.0033  # gripper joint damping [N*m*s/rad]
+      phi_min: -0.9  # lower hard stop of the gripper [rad]
+      phi_max: 0.9  # upper hard stop of the gripper [rad]
+      stop_k: 60.0  # stiffness of the rubber hard stops [N*m/rad^1.5]
+      stop_c: 0.5  # Hunt-Crossley damping of the hard stops [s/rad]
+      tracking_tau: 0.003  # motor tracking time constant (0 = exact) [s]
+      max_speed: 40.0  # motor speed limit [rad/s]
+      max_accel: 1500.0  # motor acceleration limit (peak torque / arm inertia) [rad/s^2]
 
-sim:  # The built-in simulated rig.
-  dt: 2.0e-05  # integrator time step [s]
-  settle: 0.3  # rest before the first stroke [s]
-  tail: 0.25  # recorded after the pattern ends [s]
+sim:  # The built-in simulated rig: integrator settings and realism switches.
+  dt: 0.001  # RK4 step in free flight [s]
+  dt_contact: 0.0001  # RK4 step near and in contact [s]
+  contact_margin: 0.001  # tip gap below which the fine step is used [m]
+  settle: 0.1  # rest before the first stroke [s]
+  tail: 0.1  # simulated after the last stroke ends [s]
+  min_hit_velocity: 0.05  # slower contacts are not hits [m/s]
   jitter: 0.0  # SD of random timing error per stroke (realism) [s]
-  param_noise: 0.0  # relative SD of per-take physical parameter noise
+  param_noise: 0.0  # relative SD of per-take physical parameter noise (realism)
+
+drum:  # The snare's batter head: a horizontal plane below the motor axis (``docs/contact.md``).
+  height: -0.118  # membrane height relative to the motor axis [m]
+  x_min: 0.25  # near edge of the head under the stick tip [m]
+  x_max: 0.6  # far edge of the head [m]
+  k_c: 300000.0  # Hunt-Crossley contact stiffness [N/m^n]
+  n: 1.5  # contact force exponent
+  c_h: 0.05  # Hunt-Crossley damping [s/m]
+
+acoustics:  # What the simulated microphone hears (``zrob_imrl.sim.acoustics``; amplitudes in full scale).
+  latency: 0.004  # stick contact to onset in the recording [s]
+  gain: 0.25  # peak amplitude of a hit at v_ref
+  v_ref: 10.0  # reference impact speed [m/s]
+  exponent: 0.8  # loudness law: amplitude ~ v ** exponent
+  head_freq: 210.0  # batter head fundamental [Hz]
+  head_decay: 0.05  # head tone decay time constant [s]
+  snare_decay: 0.03  # snare-wire noise decay time constant [s]
+  snare_band: [1500.0, 9000.0]  # snare noise pass band [Hz]
+  click_decay: 0.0004  # stick click decay time constant [s]
+  length: 0.3  # length of one hit template [s]
+  variants: 4  # distinct noise bursts the hits cycle through
+  noise_level: 0.002  # RMS of the background white noise
+  hum_level: 0.004  # peak amplitude of the motor hum's fundamental
+  hum_freq: 150.0  # hum fundamental [Hz]
+  hum_harmonics: 5  # hum harmonics (amplitude 1/k for the k-th)
 
 audio:  # Recording and onset detection.
   sr: 44100  # sample rate [Hz]
   channels: 1  # input channels
   device: ''  # input device name or index; empty = default
-  pre_roll: 0.3  # recorded before the plan starts [s]
+  pre_roll: 0.3  # recorded before pattern time 0 [s]
+  latency: 0.004  # calibrated delay from a hit to its onset in the audio, removed when aligning takes [s]
   bin: 0.02  # onset feature vector bin width [s]
+
+onsets:  # Onset detection tuned for robot drumming (see ``docs/onsets.md``).
+  frame: 0.0116  # analysis window (rounded to a power of two in samples) [s]
+  hop: 0.0029  # hop between frames [s]
+  n_mels: 64  # mel bands
+  fmin: 40.0  # lowest band edge [Hz]
+  fmax: 16000.0  # highest band edge (capped at sr/2) [Hz]
+  background: 0.15  # window of the stationary background removed from each band [s]
+  lag: 2  # spectral flux lag [frames]
+  memory: 1  # rise is measured over the highest of this many earlier frames [frames]
+  top: 0.5  # fraction of bands, those rising most, averaged into the envelope
+  threshold: 2.5  # mean rise across bands an onset needs [dB]
+  relative: 0.04  # peak also needs this fraction of the loudest peak's strength
+  min_gap: 0.025  # closest two onsets may be [s]
+  refine: true
 
 reward:  # Extrinsic reward (see ``docs/reward.md``).
   kind: matched  # matched | paper (Eq. 6)

@@ -84,3 +84,33 @@ def test_import_needs_no_hardware_libraries():
             "if m in sys.modules]; print(bad)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.stdout.strip() == "[]", out.stderr
+
+
+def test_sim_json_audio_and_plot(root, tmp_path):
+    import soundfile as sf
+
+    wav, png = tmp_path / "take.wav", tmp_path / "take.png"
+    out = run("sim", "--midi", str(root / "midi" / "waltz_3_4.mid"), "--action", "0.2,0.1,-0.3,0.9",
+              "--json", "--audio", str(wav), "--plot", str(png))
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    times = [h["time"] for h in doc["hits"]]
+    assert times == sorted(times) and len(times) >= len(doc["notes"]) == 4
+    assert {h["arm"] for h in doc["hits"]} == {"right", "left"}
+    assert all(h["velocity"] > 0 for h in doc["hits"])
+    info = sf.info(str(wav))
+    assert info.samplerate == 44100 and info.duration == pytest.approx(1.8, abs=1e-3)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_sim_params_and_errors(root):
+    midi_file = str(root / "midi" / "triplets.mid")
+    out = run("sim", "--midi", midi_file, "--params", "8,0.6,6,0.7", "--json")
+    assert out.returncode == 0, out.stderr
+    strokes = json.loads(out.stdout)["strokes"]
+    assert {(s["arm"], s["f"], s["A"]) for s in strokes} == {("right", 8.0, 0.6), ("left", 6.0, 0.7)}
+    for args, words in ((["--action", "0,0,2,0"], "[-1, 1]"), (["--params", "13,0.6,6,0.7"], "f = 13.0"),
+                        (["--params", "8,0.6"], "--params needs f,A for each arm")):
+        bad = run("sim", "--midi", midi_file, *args)
+        assert bad.returncode == 2 and words in bad.stderr
+        assert len(bad.stderr.strip().splitlines()) == 1

@@ -6,6 +6,9 @@ The notebook surface (names kept stable, see ``DESIGN.md``)::
     cfg = z.load_config()
     pattern = z.load_midi("midi/straight_eighths.mid", cfg)
     plan = z.plan_from_action(pattern, [0, 0, 0, 0], cfg)
+    take = z.make_rig(cfg).perform(plan)          # the simulated pair unless the config names hardware
+    onsets = z.detect_onsets(take.audio, take.sr).shifted(take.t0)   # pattern time
+    r = z.extrinsic_reward(onsets, pattern, cfg)
 
 Importing the package needs no sound card, serial port or PortAudio: hardware
 libraries are imported where they are used.
@@ -19,13 +22,18 @@ from .config import Config, load_config, save_config  # noqa: E402
 from .errors import (  # noqa: E402
     AudioError, ConfigError, DriverError, MidiError, SimError, TrajectoryError, ZRobError,
 )
+from .audio.features import onset_vector  # noqa: E402
+from .audio.onsets import Onsets, detect_onsets  # noqa: E402
 from .latent import action_to_params, params_to_action, plan_from_action, plan_from_params  # noqa: E402
+from .reward import extrinsic_reward, match_onsets  # noqa: E402
+from .rig import SimRig, Take, make_rig  # noqa: E402
 from .score import Note, Pattern, load_midi  # noqa: E402
 from .trajectory import Plan, Stroke, roll, single_stroke  # noqa: E402
 
 __all__ = [
     "__version__", "Config", "load_config", "save_config", "load_midi", "Pattern", "Note",
     "Plan", "Stroke", "single_stroke", "roll", "plan_from_action", "plan_from_params",
-    "action_to_params", "params_to_action", "ZRobError", "ConfigError", "MidiError",
+    "action_to_params", "params_to_action", "make_rig", "SimRig", "Take", "detect_onsets",
+    "Onsets", "onset_vector", "extrinsic_reward", "match_onsets", "ZRobError", "ConfigError", "MidiError",
     "TrajectoryError", "SimError", "AudioError", "DriverError",
 ]

@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+
+import numpy as np
 from typing import Callable, Sequence
 
 from . import __version__
@@ -68,6 +70,137 @@ def cmd_config(args: argparse.Namespace) -> int:
     return 0
 
 
+def _floats(text: str, what: str) -> list[float]:
+    from .errors import ConfigError
+
+    try:
+        return [float(x) for x in text.replace(" ", "").split(",") if x != ""]
+    except ValueError:
+        raise ConfigError(f"{what} must be comma-separated numbers, got {text!r}") from None
+
+
+def cmd_sim(args: argparse.Namespace) -> int:
+    """Play a pattern on the simulated arms with one action (or physical parameters)."""
+    from .errors import ConfigError
+    from .latent import StrokeParams, action_dim, plan_from_action, plan_from_params
+    from .rig import SimRig
+    from .score import load_midi
+
+    cfg = _cfg(args)
+    pattern = load_midi(args.midi, cfg)
+    if args.params is not None:
+        values = _floats(args.params, "--params")
+        if len(values) != action_dim(cfg):
+            raise ConfigError(f"--params needs f,A for each arm ({action_dim(cfg)} values: "
+                              f"{', '.join(f'f_{a},A_{a}' for a in cfg.arm_names)}), got {len(values)}")
+        params = {a: StrokeParams(values[2 * i], values[2 * i + 1]) for i, a in enumerate(cfg.arm_names)}
+        plan = plan_from_params(pattern, params, cfg)
+    else:
+        plan = plan_from_action(pattern, _floats(args.action, "--action"), cfg)
+    take = SimRig(cfg).perform(plan)
+    doc = {"hits": [{"time": h.time, "arm": h.arm, "velocity": h.velocity} for h in take.hits],
+           "notes": pattern.to_dict()["notes"],
+           "strokes": [{"arm": s.arm, "time": s.time, "f": s.f, "A": s.A, "B": s.B} for s in plan.strokes]}
+    if args.audio:
+        from .audio.capture import save_audio
+
+        save_audio(args.audio, take.audio, take.sr)
+    if args.plot:
+        from .plots import plot_sim
+
+        plot_sim(args.plot, take.telemetry["traces"], take.hits, pattern.times, title=args.midi)
+    if args.json:
+        _print_json(doc)
+        return 0
+    f_a = {s.arm: (s.f, s.A) for s in plan.strokes}
+    for arm, (f, A) in f_a.items():
+        print(f"{arm}: f = {f:.2f} Hz, A = {A:.3f} rad")
+    print(f"{len(pattern.notes)} notes, {len(take.hits)} hits")
+    print(f"{'time (s)':>9}  {'arm':5}  {'v (m/s)':>7}")
+    for h in take.hits:
+        print(f"{h.time:9.4f}  {h.arm:5}  {h.velocity:7.2f}")
+    for what, path in (("audio", args.audio), ("plot", args.plot)):
+        if path:
+            print(f"{what}: {path}")
+    return 0
+
+
+def _read_audio(path: str):
+    import soundfile as sf
+
+    from .errors import AudioError
+
+    from pathlib import Path
+
+    if not Path(path).is_file():
+        raise AudioError(f"audio file {path!r} not found")
+    try:
+        audio, sr = sf.read(path, dtype="float32", always_2d=True)
+    except (RuntimeError, sf.LibsndfileError, OSError) as exc:
+        reason = str(exc).splitlines()[0].split(": ")[-1].rstrip(".")
+        raise AudioError(f"cannot read audio file {path!r}: {reason}") from None
+    if len(audio) == 0:
+        raise AudioError(f"audio file {path!r} holds no samples")
+    return audio, int(sr)
+
+
+def cmd_onsets(args: argparse.Namespace) -> int:
+    """Detect onsets in a recording; with --midi, compare them with the pattern."""
+    from .audio.onsets import detect_onsets, onset_envelope, to_mono
+    from .reward import match_onsets, matched_reward, paper_reward
+    from .score import load_midi
+
+    cfg = _cfg(args)
+    audio, sr = _read_audio(args.audio)
+    pattern = load_midi(args.midi, cfg) if args.midi else None
+    onsets = detect_onsets(audio, sr, cfg).shifted(args.offset)
+    doc: dict = {"sr": sr, "duration": len(audio) / sr, "onsets": onsets.to_list()}
+    if pattern is not None:
+        m = match_onsets(onsets, pattern, cfg.reward.window)
+        doc["notes"] = [{"time": n.time, "velocity": n.velocity, "arm": n.arm,
+                         "error_ms": None if np.isnan(e) else float(e * 1e3)}
+                        for n, e in zip(pattern.notes, m.errors)]
+        doc["timing_error_ms"] = None if np.isnan(m.timing_error_ms) else m.timing_error_ms
+        doc["extra"], doc["missed"] = len(m.extra), m.missed
+        doc["r_ext"] = {"matched": matched_reward(onsets, pattern, cfg.reward, m),
+                        "paper": paper_reward(onsets, pattern, cfg)}
+    if args.plot:
+        from .plots import plot_onsets
+
+        mono = to_mono(audio)
+        env, _, _, hop = onset_envelope(mono, sr, cfg.onsets)
+        plot_onsets(args.plot, mono, sr, onsets.times, env, hop,
+                    pattern.times if pattern else None, offset=args.offset, title=args.audio)
+    if args.json:
+        _print_json(doc)
+        return 0
+    print(f"{args.audio}: {doc['duration']:.3f} s at {sr} Hz, {len(onsets)} onsets")
+    for o in doc["onsets"]:
+        print(f"  {o['time']:8.4f} s  strength {o['strength']:.3f}")
+    if pattern is not None:
+        print(f"notes {len(pattern.notes)}, missed {doc['missed']}, extra {doc['extra']}, "
+              f"mean timing error {m.timing_error_ms:.1f} ms")
+        print(f"r_ext matched {doc['r_ext']['matched']:.4f}, paper (Eq. 6) {doc['r_ext']['paper']:.6f}")
+    if args.plot:
+        print(f"plot: {args.plot}")
+    return 0
+
+
+def cmd_devices(args: argparse.Namespace) -> int:
+    """List audio input devices."""
+    from .audio.capture import input_devices
+
+    _cfg(args)
+    doc = {"audio_inputs": input_devices()}
+    if args.json:
+        _print_json(doc)
+        return 0
+    print("audio inputs:" if doc["audio_inputs"] else "audio inputs: none found")
+    for d in doc["audio_inputs"]:
+        print(f"  {d['index']:3d}  {d['name']}  ({d['channels']} ch, {d['default_samplerate']:.0f} Hz, {d['hostapi']})")
+    return 0
+
+
 def _not_yet(issue: str) -> Callable[[argparse.Namespace], int]:
     def run(args: argparse.Namespace) -> int:
         _cfg(args)  # still validate what the user gave
@@ -104,14 +237,27 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("sim", parents=[common], help="play a pattern on the simulated arms")
     p.add_argument("--midi", metavar="FILE", required=True)
-    p.set_defaults(func=_not_yet("the simulator is issue #3"))
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--action", metavar="A1,A2,A3,A4", default="0,0,0,0",
+                   help="action in [-1, 1]^4: f and A of each arm through the exploration range")
+    g.add_argument("--params", metavar="F1,A1,F2,A2", help="physical f (Hz) and A (rad) of each arm")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.add_argument("--audio", metavar="WAV", help="write what the microphone heard")
+    p.add_argument("--plot", metavar="PNG", help="plot stick angle, gripper angle and hits")
+    p.set_defaults(func=cmd_sim)
 
     p = sub.add_parser("onsets", parents=[common], help="detect onsets in a recording")
-    p.add_argument("audio", metavar="AUDIO")
-    p.set_defaults(func=_not_yet("onset detection is issue #4"))
+    p.add_argument("audio", metavar="AUDIO", help="WAV, FLAC or any file libsndfile reads")
+    p.add_argument("--midi", metavar="FILE", help="compare with this pattern: timing errors, rewards")
+    p.add_argument("--offset", type=float, default=0.0, metavar="S",
+                   help="pattern time of the first sample (default 0)")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.add_argument("--plot", metavar="PNG", help="write the paper's Fig. 9 for this recording")
+    p.set_defaults(func=cmd_onsets)
 
     p = sub.add_parser("devices", parents=[common], help="list audio inputs, serial ports, CAN interfaces")
-    p.set_defaults(func=_not_yet("device listing is issue #4"))
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.set_defaults(func=cmd_devices)
 
     p = sub.add_parser("config", parents=[common], help="print the resolved config")
     p.set_defaults(func=cmd_config)

@@ -24,7 +24,7 @@ from typing import Any, Iterable, Union
 
 import yaml
 
-from .errors import ConfigError
+from .errors import ConfigError, SimError
 from .trajectory import SINGLE_STROKE_RANGES
 
 PI = math.pi
@@ -53,6 +53,171 @@ class PatternConfig:
     merge: float = fld(0.001, 0.0, 0.02, "s", "notes of one arm closer than this are one stroke")
 
 
+@dataclass(frozen=True)
+class ArmParams:
+    """Mechanics of one ZRob arm holding a 40 cm hickory stick (``docs/contact.md``)."""
+
+    L1: float = fld(0.15, 0.01, 1.0, "m", "motor axis to gripper pivot")
+    L2: float = fld(0.30, 0.01, 1.0, "m", "gripper pivot to stick tip")
+    r2: float = fld(0.08, 0.0, 1.0, "m", "gripper pivot to the stick's centre of mass")
+    m: float = fld(0.05, 0.001, 1.0, "kg", "stick mass")
+    I: float = fld(7.0e-4, 1e-7, 0.1, "kg*m^2", "stick (and moving jaw) inertia about its centre of mass")
+    k: float = fld(10.0, 0.01, 1000.0, "N*m/rad", "gripper spring stiffness")
+    phi_rest: float = fld(-0.2, -1.5, 1.5, "rad", "spring rest angle of the stick to the link (+ = tip up)")
+    c: float = fld(0.04, 0.0, 10.0, "N*m*s/rad", "gripper joint damping")
+    phi_min: float = fld(-0.9, -3.0, 0.0, "rad", "lower hard stop of the gripper")
+    phi_max: float = fld(0.9, 0.0, 3.0, "rad", "upper hard stop of the gripper")
+    stop_k: float = fld(60.0, 0.0, 1e6, "N*m/rad^1.5", "stiffness of the rubber hard stops")
+    stop_c: float = fld(0.5, 0.0, 100.0, "s/rad", "Hunt-Crossley damping of the hard stops")
+    tracking_tau: float = fld(0.003, 0.0, 0.1, "s", "motor tracking time constant (0 = exact)")
+    max_speed: float = fld(40.0, 0.1, 1000.0, "rad/s", "motor speed limit")
+    max_accel: float = fld(1500.0, 1.0, 1e6, "rad/s^2", "motor acceleration limit (peak torque / arm inertia)")
+
+    @property
+    def delta(self) -> float:
+        """Eq. 3: inertia of the stick about the gripper pivot, kg*m^2."""
+        return self.I + self.m * self.r2 ** 2
+
+    @property
+    def beta(self) -> float:
+        """Eq. 4: coupling inertia m L1 r2, kg*m^2."""
+        return self.m * self.L1 * self.r2
+
+    def validate(self) -> None:
+        """Raise :class:`SimError` for a value the model cannot use."""
+        for name in ("L1", "L2", "r2", "m", "I", "k", "max_speed", "max_accel"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise SimError(f"ArmParams.{name} must be > 0, got {v!r}")
+        for name in ("c", "stop_k", "stop_c", "tracking_tau"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise SimError(f"ArmParams.{name} must be >= 0, got {v!r}")
+        if not (self.phi_min < self.phi_rest < self.phi_max):
+            raise SimError(f"need phi_min < phi_rest < phi_max, got {self.phi_min}, "
+                           f"{self.phi_rest}, {self.phi_max}")
+        if self.r2 > self.L2:
+            raise SimError(f"ArmParams.r2 = {self.r2} m lies beyond the tip (L2 = {self.L2} m)")
+        if self.k <= self.m * 9.81 * self.r2:
+            raise SimError(f"spring k = {self.k} N*m/rad is too weak to hold the stick "
+                           f"(needs > m g r2 = {self.m * 9.81 * self.r2:.4f} N*m/rad)")
+
+    def _validate(self, path: str) -> None:
+        _as_config_error(self.validate, path)
+
+
+@dataclass(frozen=True)
+class DrumParams:
+    """The snare's batter head: a horizontal plane below the motor axis (``docs/contact.md``)."""
+
+    height: float = fld(-0.118, -2.0, 2.0, "m", "membrane height relative to the motor axis")
+    x_min: float = fld(0.25, -2.0, 2.0, "m", "near edge of the head under the stick tip")
+    x_max: float = fld(0.60, -2.0, 2.0, "m", "far edge of the head")
+    k_c: float = fld(3.0e5, 1.0, 1e10, "N/m^n", "Hunt-Crossley contact stiffness")
+    n: float = fld(1.5, 1.0, 3.0, "", "contact force exponent")
+    c_h: float = fld(0.05, 0.0, 10.0, "s/m", "Hunt-Crossley damping")
+
+    def validate(self) -> None:
+        if not self.x_min < self.x_max:
+            raise SimError(f"DrumParams needs x_min < x_max, got {self.x_min}, {self.x_max}")
+        for name in ("k_c", "n"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise SimError(f"DrumParams.{name} must be > 0, got {v!r}")
+        if not (math.isfinite(self.c_h) and self.c_h >= 0):
+            raise SimError(f"DrumParams.c_h must be >= 0, got {self.c_h!r}")
+
+    def _validate(self, path: str) -> None:
+        _as_config_error(self.validate, path)
+
+
+@dataclass(frozen=True)
+class SimParams:
+    """The built-in simulated rig: integrator settings and realism switches."""
+
+    dt: float = fld(1.0e-3, 1e-6, 0.01, "s", "RK4 step in free flight")
+    dt_contact: float = fld(1.0e-4, 1e-7, 0.01, "s", "RK4 step near and in contact")
+    contact_margin: float = fld(1.0e-3, 0.0, 0.1, "m", "tip gap below which the fine step is used")
+    settle: float = fld(0.1, 0.0, 5.0, "s", "rest before the first stroke")
+    tail: float = fld(0.1, 0.0, 5.0, "s", "simulated after the last stroke ends")
+    min_hit_velocity: float = fld(0.05, 0.0, 10.0, "m/s", "slower contacts are not hits")
+    jitter: float = fld(0.0, 0.0, 0.05, "s", "SD of random timing error per stroke (realism)")
+    param_noise: float = fld(0.0, 0.0, 0.2, "", "relative SD of per-take physical parameter noise (realism)")
+
+    def validate(self) -> None:
+        for name in ("dt", "dt_contact"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0 < v <= 0.01):
+                raise SimError(f"SimParams.{name} must be in (0, 0.01] s, got {v!r}")
+        if self.dt_contact > self.dt:
+            raise SimError(f"SimParams.dt_contact = {self.dt_contact} s must not exceed dt = {self.dt} s")
+        for name in ("contact_margin", "settle", "tail", "min_hit_velocity", "jitter", "param_noise"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise SimError(f"SimParams.{name} must be >= 0, got {v!r}")
+
+    def _validate(self, path: str) -> None:
+        _as_config_error(self.validate, path)
+
+    def halved(self) -> "SimParams":
+        """The same settings with both time steps halved (convergence checks)."""
+        return dataclasses.replace(self, dt=self.dt / 2, dt_contact=self.dt_contact / 2)
+
+
+@dataclass(frozen=True)
+class AcousticParams:
+    """What the simulated microphone hears (``zrob_imrl.sim.acoustics``; amplitudes in full scale)."""
+
+    latency: float = fld(0.004, 0.0, 1.0, "s", "stick contact to onset in the recording")
+    gain: float = fld(0.25, 0.0, 10.0, "", "peak amplitude of a hit at v_ref")
+    v_ref: float = fld(10.0, 0.01, 100.0, "m/s", "reference impact speed")
+    exponent: float = fld(0.8, 0.01, 4.0, "", "loudness law: amplitude ~ v ** exponent")
+    head_freq: float = fld(210.0, 20.0, 2000.0, "Hz", "batter head fundamental")
+    head_decay: float = fld(0.05, 0.001, 2.0, "s", "head tone decay time constant")
+    snare_decay: float = fld(0.03, 0.001, 2.0, "s", "snare-wire noise decay time constant")
+    snare_band: tuple[float, float] = fld((1500.0, 9000.0), 1.0, 96000.0, "Hz", "snare noise pass band")
+    click_decay: float = fld(0.0004, 1e-5, 0.01, "s", "stick click decay time constant")
+    length: float = fld(0.3, 0.01, 5.0, "s", "length of one hit template")
+    variants: int = fld(4, 1, 64, "", "distinct noise bursts the hits cycle through")
+    noise_level: float = fld(0.002, 0.0, 1.0, "", "RMS of the background white noise")
+    hum_level: float = fld(0.004, 0.0, 1.0, "", "peak amplitude of the motor hum's fundamental")
+    hum_freq: float = fld(150.0, 1.0, 10000.0, "Hz", "hum fundamental")
+    hum_harmonics: int = fld(5, 0, 50, "", "hum harmonics (amplitude 1/k for the k-th)")
+
+    def validate(self, sr: int) -> None:
+        """Raise :class:`SimError` for values the renderer cannot use at rate ``sr``."""
+        positive = ("gain", "v_ref", "exponent", "head_freq", "head_decay", "snare_decay",
+                    "click_decay", "length", "hum_freq")
+        for name in positive:
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise SimError(f"AcousticParams.{name} must be > 0, got {v!r}")
+        for name in ("latency", "noise_level", "hum_level"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise SimError(f"AcousticParams.{name} must be >= 0, got {v!r}")
+        lo, hi = self.snare_band
+        if not 0 < lo < hi < sr / 2:
+            raise SimError(f"AcousticParams.snare_band must satisfy 0 < low < high < sr/2 = "
+                           f"{sr / 2:g} Hz, got {self.snare_band}")
+        if self.variants < 1 or self.hum_harmonics < 0:
+            raise SimError("AcousticParams.variants must be >= 1 and hum_harmonics >= 0")
+
+    def amplitude(self, velocity):
+        """Peak amplitude of a hit with downward tip speed ``velocity`` (m/s)."""
+        import numpy as np
+
+        v = np.maximum(np.asarray(velocity, dtype=float), 0.0)
+        return self.gain * (v / self.v_ref) ** self.exponent
+
+
+def _as_config_error(check, path: str) -> None:
+    try:
+        check()
+    except SimError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+
+
 @dataclass
 class ArmConfig:
     """One arm: its name, its exploration range (paper Fig. 10) and its vertical shift."""
@@ -61,6 +226,7 @@ class ArmConfig:
     f_range: list[float] = fld([5.0, 11.0], 1.0, 12.0, "Hz", "stroke frequency explored")
     A_range: list[float] = fld([PI / 8, PI / 4], PI / 8, PI / 4, "rad", "stroke amplitude explored")
     B: float = fld(PI / 12, 0.0, PI / 6, "rad", "vertical shift of every stroke (Table 1)")
+    physics: ArmParams = field(default_factory=ArmParams)
 
     def _validate(self, path: str) -> None:
         for key in ("f_range", "A_range"):
@@ -70,18 +236,10 @@ class ArmConfig:
 
 
 def _default_arms() -> list[ArmConfig]:
-    return [ArmConfig(name="right"), ArmConfig(name="left")]
-
-
-@dataclass
-class SimConfig:
-    """The built-in simulated rig."""
-
-    dt: float = fld(2e-5, 1e-6, 1e-3, "s", "integrator time step")
-    settle: float = fld(0.3, 0.0, 5.0, "s", "rest before the first stroke")
-    tail: float = fld(0.25, 0.0, 5.0, "s", "recorded after the pattern ends")
-    jitter: float = fld(0.0, 0.0, 0.05, "s", "SD of random timing error per stroke (realism)")
-    param_noise: float = fld(0.0, 0.0, 0.2, "", "relative SD of per-take physical parameter noise")
+    """The paper's pair: springs of different stiffness.  The right gripper is stiff and
+    well damped (15.8 Hz, damping ratio 0.2), the left soft and lightly damped (8.6 Hz, 0.03)."""
+    return [ArmConfig(name="right", physics=ArmParams(k=10.0, c=0.04)),
+            ArmConfig(name="left", physics=ArmParams(k=3.0, c=0.0033))]
 
 
 @dataclass
@@ -91,8 +249,28 @@ class AudioConfig:
     sr: int = fld(44100, 8000, 192000, "Hz", "sample rate")
     channels: int = fld(1, 1, 32, "", "input channels")
     device: str = fld("", doc="input device name or index; empty = default")
-    pre_roll: float = fld(0.3, 0.0, 5.0, "s", "recorded before the plan starts")
+    pre_roll: float = fld(0.3, 0.0, 5.0, "s", "recorded before pattern time 0")
+    latency: float = fld(0.004, 0.0, 1.0, "s", "calibrated delay from a hit to its onset in the audio, removed when aligning takes")
     bin: float = fld(0.02, 0.001, 0.2, "s", "onset feature vector bin width")
+
+
+@dataclass
+class OnsetConfig:
+    """Onset detection tuned for robot drumming (see ``docs/onsets.md``)."""
+
+    frame: float = fld(0.0116, 0.002, 0.1, "s", "analysis window (rounded to a power of two in samples)")
+    hop: float = fld(0.0029, 0.0005, 0.05, "s", "hop between frames")
+    n_mels: int = fld(64, 8, 256, "", "mel bands")
+    fmin: float = fld(40.0, 0.0, 10000.0, "Hz", "lowest band edge")
+    fmax: float = fld(16000.0, 1000.0, 96000.0, "Hz", "highest band edge (capped at sr/2)")
+    background: float = fld(0.15, 0.02, 2.0, "s", "window of the stationary background removed from each band")
+    lag: int = fld(2, 1, 10, "frames", "spectral flux lag")
+    memory: int = fld(1, 1, 50, "frames", "rise is measured over the highest of this many earlier frames")
+    top: float = fld(0.5, 0.01, 1.0, "", "fraction of bands, those rising most, averaged into the envelope")
+    threshold: float = fld(2.5, 0.0, 60.0, "dB", "mean rise across bands an onset needs")
+    relative: float = fld(0.04, 0.0, 1.0, "", "peak also needs this fraction of the loudest peak's strength")
+    min_gap: float = fld(0.025, 0.0, 1.0, "s", "closest two onsets may be")
+    refine: bool = True
 
 
 @dataclass
@@ -152,8 +330,11 @@ class Config:
     seed: int = fld(0, 0, 2**32 - 1)
     pattern: PatternConfig = field(default_factory=PatternConfig)
     arms: list[ArmConfig] = field(default_factory=_default_arms)
-    sim: SimConfig = field(default_factory=SimConfig)
+    sim: SimParams = field(default_factory=SimParams)
+    drum: DrumParams = field(default_factory=DrumParams)
+    acoustics: AcousticParams = field(default_factory=AcousticParams)
     audio: AudioConfig = field(default_factory=AudioConfig)
+    onsets: OnsetConfig = field(default_factory=OnsetConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
     agent: AgentConfig = field(default_factory=AgentConfig)
     curiosity: CuriosityConfig = field(default_factory=CuriosityConfig)
@@ -230,6 +411,11 @@ def _convert(tp: Any, value: Any, key: str, meta: typing.Mapping[str, Any]) -> A
         if dataclasses.is_dataclass(item):
             return [_build(item, v, f"{key}.{i}") for i, v in enumerate(value)]
         return [_convert(item, v, f"{key}[{i}]", meta) for i, v in enumerate(value)]
+    if origin is tuple:
+        items = typing.get_args(tp)
+        if not isinstance(value, (list, tuple)) or len(value) != len(items):
+            raise ConfigError(f"{key} must be a list of {len(items)} values, got {value!r}")
+        return tuple(_convert(t, v, f"{key}[{i}]", meta) for i, (t, v) in enumerate(zip(items, value)))
     if origin is dict:
         kt, vt = typing.get_args(tp)
         if not isinstance(value, dict):
@@ -306,9 +492,17 @@ def _build(cls: type, data: Any, path: str) -> Any:
 # ------------------------------------------------------------------- dict plumbing
 
 
+def _plain(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    return x
+
+
 def to_dict(cfg: Any) -> dict:
     """The config as plain data (what ``save_config`` writes)."""
-    return dataclasses.asdict(cfg)
+    return _plain(dataclasses.asdict(cfg))
 
 
 def _merge(base: Any, extra: Any) -> Any:
@@ -421,7 +615,7 @@ def save_config(cfg: Config, path: str | Path) -> None:
 
 
 __all__ = [
-    "Config", "PatternConfig", "ArmConfig", "SimConfig", "AudioConfig", "RewardConfig",
+    "Config", "PatternConfig", "ArmConfig", "ArmParams", "DrumParams", "SimParams", "AcousticParams", "AudioConfig", "OnsetConfig", "RewardConfig",
     "AgentConfig", "CuriosityConfig", "TrainConfig", "load_config", "save_config",
     "config_from_dict", "to_dict", "parse_override", "SINGLE_STROKE_RANGES",
 ]

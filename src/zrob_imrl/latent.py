@@ -19,7 +19,7 @@ from .trajectory import Plan, Stroke, make_plan
 
 
 @dataclass(frozen=True)
-class ArmParams:
+class StrokeParams:
     """Physical stroke parameters of one arm: frequency (Hz) and amplitude (rad)."""
 
     f: float
@@ -47,14 +47,14 @@ def _check_action(action, cfg: Config) -> np.ndarray:
     return a
 
 
-def action_to_params(action, cfg: Config) -> dict[str, ArmParams]:
-    """Map an action in [-1, 1]^D to ``{arm: ArmParams(f, A)}``."""
+def action_to_params(action, cfg: Config) -> dict[str, StrokeParams]:
+    """Map an action in [-1, 1]^D to ``{arm: StrokeParams(f, A)}``."""
     a = _check_action(action, cfg)
-    return {arm.name: ArmParams(_lerp(a[2 * i], arm.f_range), _lerp(a[2 * i + 1], arm.A_range))
+    return {arm.name: StrokeParams(_lerp(a[2 * i], arm.f_range), _lerp(a[2 * i + 1], arm.A_range))
             for i, arm in enumerate(cfg.arms)}
 
 
-def params_to_action(params: dict[str, ArmParams], cfg: Config) -> np.ndarray:
+def params_to_action(params: dict[str, StrokeParams], cfg: Config) -> np.ndarray:
     """Inverse of :func:`action_to_params`; raises if a value is outside its range."""
     out = []
     for arm in cfg.arms:
@@ -69,7 +69,7 @@ def params_to_action(params: dict[str, ArmParams], cfg: Config) -> np.ndarray:
     return np.array(out)
 
 
-def plan_from_params(pattern: Pattern, params: dict[str, ArmParams], cfg: Config) -> Plan:
+def plan_from_params(pattern: Pattern, params: dict[str, StrokeParams], cfg: Config) -> Plan:
     """Each note becomes one single stroke of its arm whose lowest point is on the note."""
     strokes = []
     for n in pattern.notes:

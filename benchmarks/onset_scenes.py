@@ -1,0 +1,125 @@
+"""Test scenes for onset detection built from real recorded snare samples.
+
+Debian's ``hydrogen-drumkits`` package ships recorded snare hits from several acoustic
+kits.  A scene places them at known times as single, double and triple strokes (35-80
+ms apart, rebounds at 35-65 % of the primary's loudness), the way a ZRob arm's gripper
+rebounds, and then adds one of the conditions a real rig brings: nothing (clean), white
+noise at 20 dB SNR, a servo-like harmonic whine, or a room reverb.
+
+The true onset of a placed sample is where its waveform first reaches 10 % of its peak.
+Used by ``benchmarks/bench_onsets.py`` and by the tests (which skip when the package is
+not installed).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+KITS = Path("/usr/share/hydrogen/data/drumkits")
+# acoustic snare hits (rim shots and electronic snares left out)
+SNARE_GLOBS = ["ColomboAcousticDrumkit/snare-opaque*", "ForzeeStereo/Snare-*.wav",
+               "Millo-Drums_v.1/snare*.flac", "Millo_MultiLayered2/?snare_0[2-5].flac",
+               "The Black Pearl 1.0/PearlSnare-[HMS]*.wav"]
+CONDITIONS = ("clean", "noise20dB", "whine", "reverb")
+
+
+@dataclass(frozen=True)
+class Sample:
+    name: str
+    audio: np.ndarray  # mono float32 at the scene rate, starting at its true onset - pre
+    pre: int           # samples before the true onset (kept so the attack is intact)
+
+
+def available() -> bool:
+    return KITS.is_dir() and bool(sample_paths())
+
+
+def sample_paths() -> list[Path]:
+    out: list[Path] = []
+    for g in SNARE_GLOBS:
+        out.extend(sorted(KITS.glob(g)))
+    return out
+
+
+@lru_cache(maxsize=8)
+def load_samples(sr: int = 44100, max_len: float = 0.6) -> tuple[Sample, ...]:
+    """Every snare sample, mono, resampled to ``sr``, trimmed to start 2 ms before its onset."""
+    import librosa
+    import soundfile as sf
+
+    out = []
+    for path in sample_paths():
+        y, file_sr = sf.read(str(path), dtype="float32", always_2d=True)
+        y = y.mean(axis=1)
+        if file_sr != sr:
+            y = librosa.resample(y, orig_sr=file_sr, target_sr=sr)
+        onset = int(np.argmax(np.abs(y) >= 0.1 * np.abs(y).max()))
+        pre = min(onset, int(0.002 * sr))
+        y = y[onset - pre: onset - pre + int(max_len * sr)]
+        fade = min(len(y), int(0.05 * sr))
+        y[-fade:] *= np.linspace(1.0, 0.0, fade, dtype=np.float32)
+        out.append(Sample(path.name, (y / np.abs(y).max()).astype(np.float32), pre))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class Scene:
+    audio: np.ndarray
+    sr: int
+    onsets: np.ndarray     # true onset times (s)
+    loudness: np.ndarray   # relative amplitude of each onset (primary of a group = its level)
+    strokes: np.ndarray    # 1, 2 or 3: the size of the group each onset belongs to
+    condition: str
+
+
+def _room_ir(sr: int, rng: np.random.Generator, rt60: float = 0.5) -> np.ndarray:
+    n = int(rt60 * sr)
+    t = np.arange(n) / sr
+    ir = rng.standard_normal(n) * np.exp(-6.9 * t / rt60)
+    ir[: int(0.003 * sr)] = 0.0          # first reflections after 3 ms
+    ir *= 0.5 / np.sqrt(np.sum(ir ** 2))  # reverberant energy 6 dB under the direct sound
+    ir[0] = 1.0
+    return ir.astype(np.float32)
+
+
+def make_scene(seed: int, condition: str = "clean", sr: int = 44100, duration: float = 3.0) -> Scene:
+    """One scene of ``duration`` seconds with stroke groups every 250-450 ms."""
+    if condition not in CONDITIONS:
+        raise ValueError(f"condition must be one of {CONDITIONS}")
+    rng = np.random.default_rng(seed)
+    samples = load_samples(sr)
+    y = np.zeros(int(duration * sr) + sr, dtype=np.float32)
+    times, levels, groups = [], [], []
+    t = 0.15 + rng.uniform(0, 0.05)
+    while t < duration - 0.35:
+        s = samples[rng.integers(len(samples))]
+        size = int(rng.choice([1, 2, 3]))
+        level = rng.uniform(0.3, 1.0)
+        tt, lv = t, level
+        for k in range(size):
+            if k:
+                tt += rng.uniform(0.035, 0.080)
+                lv = level * rng.uniform(0.35, 0.65)
+            start = int(round(tt * sr)) - s.pre
+            y[start: start + len(s.audio)] += lv * s.audio
+            times.append(tt)
+            levels.append(lv)
+            groups.append(size)
+        t = tt + rng.uniform(0.25, 0.45)
+    y = y[: int(duration * sr)]
+    signal_rms = float(np.sqrt(np.mean(y ** 2)))
+    n = np.arange(len(y)) / sr
+    if condition == "noise20dB":
+        y = y + rng.standard_normal(len(y)).astype(np.float32) * signal_rms / 10.0
+    elif condition == "whine":
+        f0 = rng.uniform(180.0, 420.0)
+        whine = sum(np.sin(2 * np.pi * f0 * h * n + rng.uniform(0, 2 * np.pi)) / h for h in range(1, 9))
+        whine *= 1.0 + 0.1 * np.sin(2 * np.pi * 3.0 * n)  # slow load variation
+        y = y + (signal_rms * whine / np.sqrt(np.mean(whine ** 2))).astype(np.float32)
+    elif condition == "reverb":
+        y = np.convolve(y, _room_ir(sr, rng))[: len(y)].astype(np.float32)
+    return Scene(y.astype(np.float32), sr, np.array(times), np.array(levels), np.array(groups), condition)
