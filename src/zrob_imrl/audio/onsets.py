@@ -85,7 +85,9 @@ def _frame_setup(sr: int, frame: float, hop: float, n_mels: int, fmin: float, fm
     fb = librosa.filters.mel(sr=sr, n_fft=n_fft, n_mels=n_mels, fmin=fmin,
                              fmax=min(fmax, sr / 2.0), norm=None).astype(np.float32)
     window = np.hanning(n_fft + 1)[:-1].astype(np.float32)
-    return n_fft, hop_length, fb, window
+    import scipy.sparse
+
+    return n_fft, hop_length, scipy.sparse.csr_matrix(fb), window
 
 
 def _mel_power(y: np.ndarray, n_fft: int, hop: int, fb: np.ndarray, window: np.ndarray) -> np.ndarray:
@@ -95,9 +97,12 @@ def _mel_power(y: np.ndarray, n_fft: int, hop: int, fb: np.ndarray, window: np.n
     n_frames = 1 + (len(yp) - n_fft) // hop
     frames = np.lib.stride_tricks.as_strided(
         yp, shape=(n_frames, n_fft), strides=(yp.strides[0] * hop, yp.strides[0]))
-    spec = np.fft.rfft(frames * window, axis=1)
+    import scipy.fft
+
+    spec = scipy.fft.rfft(frames * window, axis=1, workers=1)  # float32 stays complex64
     power = spec.real ** 2 + spec.imag ** 2
-    return fb @ power.T.astype(np.float32)
+    # the mel filter bank is sparse: no BLAS call (whose threads only cost time here)
+    return np.asarray(fb @ power.T)
 
 
 def onset_envelope(y: np.ndarray, sr: int, p: OnsetConfig) -> tuple[np.ndarray, np.ndarray, int, int]:
