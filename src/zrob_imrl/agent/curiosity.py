@@ -1,0 +1,254 @@
+"""The internal model and the intrinsic reward (paper section 3.4, Algorithm 2).
+
+The internal model ``p`` has the critic's architecture (a state path, 20-20 in the paper,
+and an action path, 20, joined and mapped linearly) but outputs the predicted next
+onset vector ``s'`` (``obs_dim`` values) instead of Q. Its error over a memory ``M`` is
+Eq. 7, ``E(p) = sum_{(s, a, s') in M} sum_k (p(s, a)_k - s'_k)^2``.
+
+One call of :meth:`Curiosity.reward` with the newest transition ``(s, a, s')``:
+
+1. append ``(s, a, s')`` to the episode memory (so the memory includes the newest one);
+2. ``E(p)`` over the memory with the current model;
+3. one Adam step (lr 0.0001, Table 2) on the newest transition only, loss
+   ``sum_k (p(s, a)_k - s'_k)^2``;
+4. ``E(p')`` over the same memory with the updated model;
+5. ``r_int = E(p) - E(p')`` for ``kind='progress'``: positive when the update made the
+   model better on what it saw this episode (``docs/intrinsic.md`` explains this reading
+   of the listing's ``E(p') - E(p)``). ``kind='surprise'``: the newest transition's error
+   before the update (ICM-style prediction error). ``kind='none'``: 0.
+
+The model learns in every ``kind`` (so :meth:`predict` and the logged errors exist in
+all modes); ``kind`` only picks the reward. With ``normalize=True`` the reward is divided
+by the running standard deviation (Welford, sample std) of the raw values seen so far,
+including the current one; until two values were seen it is returned unscaled. The mean
+is not subtracted, so the sign keeps its meaning. The caller combines
+``r = r_ext + beta * r_int`` (:attr:`Curiosity.beta`, or :meth:`Curiosity.combine`).
+Errors are summed in float64 so that small improvements are not lost to rounding.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import os
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+
+from ..config import CuriosityConfig
+from .errors import AgentError, CheckpointError
+from .nets import TwoPathNet
+from .state import load_state, save_state
+
+KINDS = ("progress", "surprise", "none")
+_KIND = "curiosity"
+
+
+class InternalModel(TwoPathNet):
+    """p(s, a) -> predicted s': the critic's two-path architecture with ``obs_dim`` outputs."""
+
+    def __init__(self, obs_dim: int, act_dim: int, state_hidden: Sequence[int] = (20, 20),
+                 action_hidden: Sequence[int] = (20,), merged_hidden: Sequence[int] = ()):
+        super().__init__(obs_dim, act_dim, obs_dim, state_hidden, action_hidden, merged_hidden)
+
+
+@dataclass(frozen=True)
+class IntrinsicStep:
+    """What one :meth:`Curiosity.reward` call computed."""
+
+    reward: float        #: the intrinsic reward returned (normalised if configured), before beta
+    raw: float           #: the reward before normalisation
+    error_before: float  #: E(p) over the episode memory (newest transition included)
+    error_after: float   #: E(p') over the same memory after the update
+    surprise: float      #: the newest transition's error before the update
+    memory: int          #: transitions in the memory
+
+
+class RunningStd:
+    """Welford's running mean and variance."""
+
+    def __init__(self) -> None:
+        self.count, self.mean, self.m2 = 0, 0.0, 0.0
+
+    def update(self, x: float) -> None:
+        self.count += 1
+        d = x - self.mean
+        self.mean += d / self.count
+        self.m2 += d * (x - self.mean)
+
+    @property
+    def std(self) -> float:
+        """Sample standard deviation (``ddof=1``); ``nan`` before two values."""
+        return math.sqrt(self.m2 / (self.count - 1)) if self.count > 1 else math.nan
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"count": self.count, "mean": self.mean, "m2": self.m2}
+
+    def load_state_dict(self, s: dict[str, Any]) -> None:
+        self.count, self.mean, self.m2 = int(s["count"]), float(s["mean"]), float(s["m2"])
+
+
+class Curiosity:
+    """Internal model, episode memory and intrinsic reward (Algorithm 2).
+
+    ``state_hidden``/``action_hidden``/``merged_hidden`` default to the paper's critic
+    (pass ``AgentConfig.critic_state_hidden`` etc. to follow a changed critic).
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, config: CuriosityConfig | None = None, seed: int = 0, *,
+                 state_hidden: Sequence[int] = (20, 20), action_hidden: Sequence[int] = (20,),
+                 merged_hidden: Sequence[int] = ()):
+        cfg = dataclasses.replace(config) if config is not None else CuriosityConfig()
+        if cfg.kind not in KINDS:
+            raise AgentError(f"curiosity.kind = {cfg.kind!r} is not one of {', '.join(KINDS)}")
+        if not (isinstance(obs_dim, (int, np.integer)) and obs_dim > 0
+                and isinstance(act_dim, (int, np.integer)) and act_dim > 0):
+            raise AgentError(f"obs_dim and act_dim must be positive integers, got {obs_dim}, {act_dim}")
+        self.obs_dim, self.act_dim, self.cfg, self.seed = int(obs_dim), int(act_dim), cfg, int(seed)
+        self.hidden = {"state_hidden": [int(h) for h in state_hidden],
+                       "action_hidden": [int(h) for h in action_hidden],
+                       "merged_hidden": [int(h) for h in merged_hidden]}
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(self.seed)
+            self.model = InternalModel(self.obs_dim, self.act_dim, **self.hidden)
+        self.opt = torch.optim.Adam(self.model.parameters(), lr=cfg.lr)
+        self.stats = RunningStd()
+        self._s: list[np.ndarray] = []
+        self._a: list[np.ndarray] = []
+        self._s2: list[np.ndarray] = []
+        self.last: IntrinsicStep | None = None
+
+    # ------------------------------------------------------------------ basics
+
+    @property
+    def beta(self) -> float:
+        return self.cfg.beta
+
+    @property
+    def kind(self) -> str:
+        return self.cfg.kind
+
+    def combine(self, r_ext: float, r_int: float) -> float:
+        """``r_ext + beta * r_int``."""
+        return float(r_ext) + self.cfg.beta * float(r_int)
+
+    def __len__(self) -> int:
+        return len(self._s)
+
+    def reset(self) -> None:
+        """Clear the episode memory (Algorithm 1: once per episode)."""
+        self._s.clear()
+        self._a.clear()
+        self._s2.clear()
+
+    def _check(self, x: Any, dim: int, what: str) -> np.ndarray:
+        v = np.asarray(x, np.float32)
+        if v.shape[-1:] != (dim,) or v.ndim > 2:
+            raise AgentError(f"{what} must have shape ({dim},) or (n, {dim}), got {v.shape}")
+        return v
+
+    def predict(self, s: Any, a: Any) -> np.ndarray:
+        """The model's predicted next onset vector for ``(s, a)`` (one pair or a batch)."""
+        s_, a_ = self._check(s, self.obs_dim, "s"), self._check(a, self.act_dim, "a")
+        with torch.no_grad():
+            return self.model(torch.from_numpy(s_), torch.from_numpy(a_)).numpy()
+
+    def error(self, s: Any, a: Any, s_next: Any) -> float:
+        """Eq. 7 over the given transitions (batches), with the current model."""
+        s_, a_, s2 = (self._check(s, self.obs_dim, "s"), self._check(a, self.act_dim, "a"),
+                      self._check(s_next, self.obs_dim, "s_next"))
+        with torch.no_grad():
+            return float(self._row_errors(torch.from_numpy(s_), torch.from_numpy(a_), torch.from_numpy(s2)).sum())
+
+    def _row_errors(self, S: torch.Tensor, A: torch.Tensor, S2: torch.Tensor) -> torch.Tensor:
+        return (self.model(S, A).double() - S2.double()).pow(2).sum(-1)
+
+    def memory(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The episode memory as arrays ``(S, A, S')``."""
+        if not self._s:
+            return (np.zeros((0, self.obs_dim), np.float32), np.zeros((0, self.act_dim), np.float32),
+                    np.zeros((0, self.obs_dim), np.float32))
+        return np.stack(self._s), np.stack(self._a), np.stack(self._s2)
+
+    def remember(self, s: Any, a: Any, s_next: Any) -> None:
+        """Append a transition to the episode memory without training or rewarding."""
+        s_, a_, s2 = (self._check(s, self.obs_dim, "s"), self._check(a, self.act_dim, "a"),
+                      self._check(s_next, self.obs_dim, "s_next"))
+        if s_.ndim != 1 or a_.ndim != 1 or s2.ndim != 1:
+            raise AgentError("remember/reward take one transition, not a batch")
+        self._s.append(s_.copy())
+        self._a.append(a_.copy())
+        self._s2.append(s2.copy())
+
+    # ------------------------------------------------------------------ reward
+
+    def reward(self, s: Any, a: Any, s_next: Any) -> float:
+        """Algorithm 2 for the newest transition; returns r_int (``self.last`` has details)."""
+        self.remember(s, a, s_next)
+        S, A, S2 = (torch.from_numpy(x) for x in self.memory())
+        with torch.no_grad():
+            rows = self._row_errors(S, A, S2)
+        error_before, surprise = float(rows.sum()), float(rows[-1])
+
+        loss = (self.model(S[-1:], A[-1:]) - S2[-1:]).pow(2).sum()  # the newest transition only
+        self.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.opt.step()
+
+        with torch.no_grad():
+            error_after = float(self._row_errors(S, A, S2).sum())
+        raw = {"progress": error_before - error_after, "surprise": surprise, "none": 0.0}[self.cfg.kind]
+        r = raw
+        if self.cfg.normalize and self.cfg.kind != "none":
+            self.stats.update(raw)
+            std = self.stats.std
+            if self.stats.count > 1 and std > 0.0:
+                r = raw / std
+        self.last = IntrinsicStep(r, raw, error_before, error_after, surprise, len(self))
+        return r
+
+    # ------------------------------------------------------------- checkpoints
+
+    def state_dict(self) -> dict[str, Any]:
+        S, A, S2 = self.memory()
+        return {
+            "obs_dim": self.obs_dim, "act_dim": self.act_dim, "seed": self.seed,
+            "config": dataclasses.asdict(self.cfg), "hidden": dict(self.hidden),
+            "model": self.model.state_dict(), "opt": self.opt.state_dict(), "stats": self.stats.state_dict(),
+            "memory": {"s": torch.from_numpy(S), "a": torch.from_numpy(A), "s_next": torch.from_numpy(S2)},
+        }
+
+    @classmethod
+    def from_state_dict(cls, state: dict[str, Any]) -> "Curiosity":
+        try:
+            known = {f.name for f in dataclasses.fields(CuriosityConfig)}
+            cfg = CuriosityConfig(**{k: v for k, v in state["config"].items() if k in known})
+            cur = cls(state["obs_dim"], state["act_dim"], cfg, state["seed"], **state["hidden"])
+            cur.model.load_state_dict(state["model"])
+            cur.opt.load_state_dict(copy.deepcopy(state["opt"]))  # never share moments
+            cur.stats.load_state_dict(state["stats"])
+            m = state["memory"]
+            S, A, S2 = m["s"].numpy(), m["a"].numpy(), m["s_next"].numpy()
+            if not (S.shape == S2.shape and S.shape[1:] == (cur.obs_dim,)
+                    and A.shape == (len(S), cur.act_dim)):
+                raise CheckpointError("curiosity memory in the checkpoint has the wrong shape")
+            for row in zip(S, A, S2):
+                cur.remember(*row)
+        except CheckpointError:
+            raise
+        except (KeyError, TypeError, ValueError, RuntimeError, AttributeError, IndexError, AgentError) as exc:
+            raise CheckpointError(f"curiosity checkpoint does not fit: {type(exc).__name__}: {exc}") from None
+        return cur
+
+    def save(self, path: str | os.PathLike) -> None:
+        save_state(path, _KIND, self.state_dict())
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "Curiosity":
+        return cls.from_state_dict(load_state(path, _KIND))
+
+
+__all__ = ["Curiosity", "InternalModel", "IntrinsicStep", "RunningStd", "KINDS"]
