@@ -127,10 +127,12 @@ agent:  # DDPG (paper section 4.1 and Table 2).
   gamma: 0.99  # discount, Table 2
   sigma: 0.05  # exploration noise scale, Table 2
   ou_theta: 0.15  # Ornstein-Uhlenbeck mean reversion
+  ou_dt: 1.0  # Ornstein-Uhlenbeck time step (needs 0 < ou_theta * ou_dt < 2)
   noise: ou  # ou | gaussian | none
   actor_hidden: [150, 100]  # actor layers, section 4.1
   critic_state_hidden: [20, 20]  # critic state path, section 4.1
   critic_action_hidden: [20]  # critic action path, section 4.1
+  critic_merged_hidden: []  # layers after the two critic paths join (none: one linear layer to Q)
   batch_size: 64
   buffer_size: 100000
   warmup_steps: 0  # random actions before the policy acts [steps]
@@ -147,3 +149,4 @@ train:  # Algorithm 1.
   steps: 25  # T
   intrinsic: false
   runs_dir: runs
+  threads: 1  # torch CPU threads (the paper's small networks run fastest on one)

@@ -9,13 +9,14 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
+from typing import Callable, Sequence
 
 import numpy as np
-from typing import Callable, Sequence
 
 from . import __version__
 from .config import Config, load_config
-from .errors import NotAvailableError, ZRobError
+from .errors import ZRobError
 
 
 class _Parser(argparse.ArgumentParser):
@@ -67,6 +68,89 @@ def cmd_config(args: argparse.Namespace) -> int:
     from .config import to_dict
 
     sys.stdout.write(yaml.safe_dump(to_dict(_cfg(args)), sort_keys=False))
+    return 0
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    """Algorithm 1 on the configured rig; a run directory that survives crashes."""
+    from .errors import ConfigError
+    from .train import train
+
+    if args.resume:
+        if args.midi or args.config or args.overrides:
+            raise ConfigError("--resume continues a run with its own config and MIDI file; "
+                              "drop --midi, --config and --set")
+        run = train(resume=args.resume, quiet=args.quiet, save_audio=args.save_audio,
+                    save_onsets=args.save_onsets)
+    else:
+        if not args.midi:
+            raise ConfigError("zrob train needs --midi FILE (or --resume RUN)")
+        sets = list(args.overrides)
+        if args.runs_dir:
+            sets.append(f"train.runs_dir={args.runs_dir}")
+        run = train(midi=args.midi, intrinsic=True if args.intrinsic else None, episodes=args.episodes,
+                    steps=args.steps, seed=args.seed, config=args.config, overrides=sets,
+                    quiet=args.quiet, save_audio=args.save_audio, save_onsets=args.save_onsets)
+    best = run.best or {}
+    print(f"run: {run.path}")
+    if best:
+        params = ", ".join(f"{a}: f {p['f']:.2f} Hz, A {p['A']:.3f} rad" for a, p in best["params"].items())
+        print(f"best r_ext {best['r_ext']:.4f} at episode {best['episode'] + 1} step {best['step'] + 1} ({params})")
+    print(f"play it: zrob play --run {run.path}")
+    return 0
+
+
+def _run_cfg(args: argparse.Namespace, run) -> Config:
+    """The run's own config, with --config and --set on top (for example another rig)."""
+    return load_config(args.config, args.overrides, base=run.cfg)
+
+
+def cmd_play(args: argparse.Namespace) -> int:
+    """Perform a run's learned action again; report, export, plot."""
+    from .play import export_midi, play
+    from .train import Run
+
+    run = Run.open(args.run)
+    cfg = _run_cfg(args, run)
+    pattern, takes = play(run, cfg, midi=args.midi, repeat=args.repeat, action=args.action)
+    if args.save_audio:
+        from .audio.capture import save_audio
+
+        for i, t in enumerate(takes, 1):
+            save_audio(Path(args.save_audio) / f"take_{i:02d}.wav", t.audio, t.sr)
+    if args.export_midi:
+        export_midi(args.export_midi, takes[0], pattern.duration)
+    if args.plot:
+        from .plots import plot_performance
+
+        plot_performance(args.plot, takes, pattern.times, pattern.duration, title=str(run.path.name))
+    if args.json:
+        _print_json({"takes": [t.to_dict(pattern, cfg) for t in takes]})
+        return 0
+    for i, t in enumerate(takes, 1):
+        d = t.to_dict(pattern, cfg)
+        params = ", ".join(f"{a} f {p['f']:.2f} Hz A {p['A']:.3f} rad" for a, p in d["params"].items())
+        te = "n/a" if d["timing_error_ms"] is None else f"{d['timing_error_ms']:.1f} ms"
+        print(f"take {i}: {params}")
+        print(f"  {len(t.onsets)} onsets for {len(pattern.notes)} notes: timing error {te}, "
+              f"extra {t.extra}, missed {t.missed}, r_ext {t.r_ext:.4f} (Eq. 6: {t.r_paper:.6f})")
+    for what, path in (("audio", args.save_audio), ("MIDI", args.export_midi), ("plot", args.plot)):
+        if path:
+            print(f"{what}: {path}")
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    """The paper's Figs. 12 and 13 for any set of runs."""
+    from .plots import plot_training
+    from .train import Run, episodic_groups
+
+    groups = episodic_groups(Run.open(p) for p in args.runs)
+    if not groups:
+        raise ZRobError("none of the runs has a complete episode yet")
+    paths = plot_training(args.out, groups)
+    for p in paths:
+        print(f"plot: {p}")
     return 0
 
 
@@ -201,13 +285,6 @@ def cmd_devices(args: argparse.Namespace) -> int:
     return 0
 
 
-def _not_yet(issue: str) -> Callable[[argparse.Namespace], int]:
-    def run(args: argparse.Namespace) -> int:
-        _cfg(args)  # still validate what the user gave
-        raise NotAvailableError(f"'zrob {args.command}' is not available in this version yet ({issue})")
-    return run
-
-
 # ------------------------------------------------------------------------------ parser
 
 
@@ -221,14 +298,33 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
 
     p = sub.add_parser("train", parents=[common], help="train the arms on a MIDI pattern (Algorithm 1)")
-    p.add_argument("--midi", metavar="FILE")
-    p.add_argument("--intrinsic", action="store_true", help="add the intrinsic reward")
-    p.add_argument("--resume", metavar="RUN")
-    p.set_defaults(func=_not_yet("the trainer is issue #6"))
+    p.add_argument("--midi", metavar="FILE", help="the pattern to learn")
+    p.add_argument("--intrinsic", action="store_true", help="add the intrinsic reward (r = r_ext + beta r_int)")
+    p.add_argument("--episodes", type=int, metavar="N", help="episodes (default train.episodes, 200)")
+    p.add_argument("--steps", type=int, metavar="T", help="steps per episode (default train.steps, 25)")
+    p.add_argument("--seed", type=int, help="seed of every random source (default: config seed)")
+    p.add_argument("--runs-dir", metavar="DIR", help="where run directories go (default train.runs_dir)")
+    p.add_argument("--resume", metavar="RUN", help="continue a run directory from its last checkpoint")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--save-audio", action="store_true", help="keep every take as WAV in RUN/audio/")
+    p.add_argument("--save-onsets", action="store_true", help="log every take's onsets in metrics.jsonl")
+    p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("play", parents=[common], help="perform a learned action again and report")
-    p.add_argument("--run", metavar="RUN")
-    p.set_defaults(func=_not_yet("the trainer is issue #6"))
+    p.add_argument("--run", metavar="RUN", required=True, help="a run directory")
+    p.add_argument("--midi", metavar="FILE", help="play another pattern (default: the run's)")
+    p.add_argument("--repeat", type=int, default=1, metavar="N", help="takes to perform (default 1)")
+    p.add_argument("--action", metavar="A1,A2,A3,A4|best", help="a fixed action instead of the policy")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.add_argument("--save-audio", metavar="DIR", help="write each take as DIR/take_NN.wav")
+    p.add_argument("--export-midi", metavar="MID", help="write the first take's onsets as a MIDI file")
+    p.add_argument("--plot", metavar="PNG", help="the paper's Fig. 14 for these takes")
+    p.set_defaults(func=cmd_play)
+
+    p = sub.add_parser("plot", parents=[common], help="the paper's Figs. 12 and 13 for runs")
+    p.add_argument("runs", metavar="RUN", nargs="+", help="run directories")
+    p.add_argument("--out", metavar="DIR", default=".", help="where the PNGs go (default .)")
+    p.set_defaults(func=cmd_plot)
 
     p = sub.add_parser("midi", parents=[common], help="show how a MIDI file will be played")
     p.add_argument("file", metavar="FILE")
@@ -274,7 +370,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stderr.write(f"zrob {args.command}: error: {msg}\n")
         return 2
     except KeyboardInterrupt:
-        sys.stderr.write(f"zrob {args.command}: interrupted\n")
+        if args.command != "train":  # the trainer has said where its checkpoint is
+            sys.stderr.write(f"zrob {args.command}: interrupted\n")
         return 130
     except BrokenPipeError:
         return 0

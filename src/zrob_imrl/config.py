@@ -292,10 +292,12 @@ class AgentConfig:
     gamma: float = fld(0.99, 0.0, 1.0, "", "discount, Table 2")
     sigma: float = fld(0.05, 0.0, 10.0, "", "exploration noise scale, Table 2")
     ou_theta: float = fld(0.15, 0.0, 10.0, "", "Ornstein-Uhlenbeck mean reversion")
+    ou_dt: float = fld(1.0, 1e-6, 100.0, "", "Ornstein-Uhlenbeck time step (needs 0 < ou_theta * ou_dt < 2)")
     noise: str = fld("ou", doc="ou | gaussian | none")
     actor_hidden: list[int] = fld([150, 100], 1, 4096, "", "actor layers, section 4.1")
     critic_state_hidden: list[int] = fld([20, 20], 1, 4096, "", "critic state path, section 4.1")
     critic_action_hidden: list[int] = fld([20], 1, 4096, "", "critic action path, section 4.1")
+    critic_merged_hidden: list[int] = fld([], 1, 4096, "", "layers after the two critic paths join (none: one linear layer to Q)")
     batch_size: int = fld(64, 1, 65536)
     buffer_size: int = fld(100000, 1, 10**8)
     warmup_steps: int = fld(0, 0, 10**8, "steps", "random actions before the policy acts")
@@ -320,6 +322,7 @@ class TrainConfig:
     steps: int = fld(25, 1, 10**6, "", "T")
     intrinsic: bool = False
     runs_dir: str = "runs"
+    threads: int = fld(1, 1, 256, "", "torch CPU threads (the paper's small networks run fastest on one)")
 
 
 @dataclass
@@ -593,15 +596,21 @@ def _read_yaml(path: Path) -> dict:
     return data
 
 
-def load_config(path: str | Path | None = None, overrides: Iterable[str] = ()) -> Config:
-    """Load the default config, a YAML file over it, then ``dotted.key=value`` overrides."""
-    tree = to_dict(Config())
+def load_config(path: str | Path | None = None, overrides: Iterable[str] = (),
+                base: Config | None = None) -> Config:
+    """Load the default config (or ``base``), a YAML file over it, then ``dotted.key=value`` overrides."""
+    tree = to_dict(base if base is not None else Config())
     if path is not None:
         tree = _merge(tree, _read_yaml(Path(path)))
     for text in overrides:
         key, value = parse_override(text)
         _set_dotted(tree, key, value)
     return _build(Config, tree, "")
+
+
+def with_overrides(cfg: Config, overrides: Iterable[str]) -> Config:
+    """A copy of ``cfg`` with ``dotted.key=value`` overrides applied and validated."""
+    return load_config(None, overrides, base=cfg)
 
 
 def config_from_dict(data: dict) -> Config:
@@ -617,5 +626,5 @@ def save_config(cfg: Config, path: str | Path) -> None:
 __all__ = [
     "Config", "PatternConfig", "ArmConfig", "ArmParams", "DrumParams", "SimParams", "AcousticParams", "AudioConfig", "OnsetConfig", "RewardConfig",
     "AgentConfig", "CuriosityConfig", "TrainConfig", "load_config", "save_config",
-    "config_from_dict", "to_dict", "parse_override", "SINGLE_STROKE_RANGES",
+    "config_from_dict", "with_overrides", "to_dict", "parse_override", "SINGLE_STROKE_RANGES",
 ]

@@ -93,3 +93,79 @@ def plot_sim(path: str | Path, traces: dict, hits: Sequence, note_times: Sequenc
     axes[0].legend(loc="upper right", fontsize=8, ncol=3)
     axes[1].legend(loc="upper right", fontsize=8, ncol=2)
     return _save(fig, path)
+
+
+def plot_performance(path: str | Path, takes: Sequence, note_times: Sequence[float], duration: float,
+                     title: str = "") -> Path:
+    """Paper Fig. 14: per take, MIDI onsets (green), detected (red), predicted (purple)."""
+    plt = _pyplot()
+    n = len(takes)
+    fig, axes = plt.subplots(n, 1, figsize=(10, 1.5 + 1.1 * n), sharex=True, squeeze=False)
+    for i, take in enumerate(takes):
+        ax = axes[i, 0]
+        if take.audio is not None:
+            t = take.t0 + np.arange(len(take.audio)) / take.sr
+            peak = max(float(np.abs(take.audio).max()), 1e-9)
+            ax.plot(t, 0.5 + 0.45 * take.audio / peak, color="0.8", lw=0.4, zorder=0)
+        ax.vlines(note_times, 0.68, 1.0, color=MIDI_GREEN, lw=2.2, label="MIDI")
+        ax.vlines(take.onsets.times, 0.34, 0.66, color=ONSET_RED, lw=1.6, label="detected")
+        ax.vlines(take.predicted.times, 0.0, 0.32, color=PREDICTED_PURPLE, lw=1.6, label="predicted")
+        ax.set_yticks([])
+        ax.set_ylim(0, 1)
+        ax.set_xlim(-0.1, duration + 0.15)
+        ax.set_ylabel(f"take {i + 1}", rotation=0, ha="right", va="center")
+        if i == 0:
+            ax.legend(loc="upper right", fontsize=8, ncol=3, bbox_to_anchor=(1.0, 1.35))
+    axes[0, 0].set_title(title or "performance", loc="left")
+    axes[-1, 0].set_xlabel("pattern time (s)")
+    return _save(fig, path)
+
+
+def _band(ax, x, rows: np.ndarray, colour, label: str) -> None:
+    mean = rows.mean(axis=0)
+    ax.plot(x, mean, color=colour, lw=1.4, label=f"{label} (n={len(rows)})",
+            marker="o" if len(x) < 20 else None, ms=3)
+    if len(rows) > 1:
+        sd = rows.std(axis=0)
+        ax.fill_between(x, mean - sd, mean + sd, color=colour, alpha=0.2, lw=0)
+
+
+def plot_training(out_dir: str | Path, groups: dict[str, dict[str, np.ndarray]]) -> list[Path]:
+    """Paper Figs. 12 and 13 from per-run episodic sums.
+
+    ``groups``: label -> {"r": (runs, episodes), "r_ext": ..., "r_int": ...}; the band is
+    the mean +- one SD over the runs of a group.  Writes ``episodic_reward.png``
+    (Fig. 12 and Fig. 13A) and, for groups with an intrinsic reward, ``intrinsic_reward.png``
+    (Fig. 13B-F: the total and the intrinsic reward per group).
+    """
+    plt = _pyplot()
+    out_dir = Path(out_dir)
+    paths = []
+    cmap = plt.get_cmap("tab10")
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    for i, (label, g) in enumerate(sorted(groups.items())):
+        _band(ax, np.arange(1, g["r"].shape[1] + 1), g["r"], cmap(i % 10), label)
+    ax.set_xlabel("episode")
+    ax.set_ylabel("episodic reward (sum over steps)")
+    ax.set_title("episodic reward, mean and SD over runs")
+    ax.legend(fontsize=8)
+    paths.append(_save(fig, out_dir / "episodic_reward.png"))
+    intrinsic = {k: g for k, g in sorted(groups.items()) if g.get("intrinsic")}
+    if intrinsic:
+        n = len(intrinsic)
+        fig, axes = plt.subplots(n, 1, figsize=(9, 2.4 * n), sharex=True, squeeze=False)
+        for i, (label, g) in enumerate(intrinsic.items()):
+            ax = axes[i, 0]
+            x = np.arange(1, g["r"].shape[1] + 1)
+            _band(ax, x, g["r"], "tab:blue", "total r")
+            ax2 = ax.twinx()
+            _band(ax2, x, g["r_int"], PREDICTED_PURPLE, "intrinsic r_int")
+            ax.set_ylabel("total")
+            ax2.set_ylabel("intrinsic", color=PREDICTED_PURPLE)
+            ax.set_title(label, loc="left", fontsize=9)
+            lines = ax.get_legend_handles_labels()
+            lines2 = ax2.get_legend_handles_labels()
+            ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], fontsize=7, loc="lower right")
+        axes[-1, 0].set_xlabel("episode")
+        paths.append(_save(fig, out_dir / "intrinsic_reward.png"))
+    return paths

@@ -106,8 +106,12 @@ def save_audio(path: str | Path, audio: np.ndarray, sr: int) -> Path:
     if fmt is None:
         raise AudioError(f"cannot save {str(path)!r}: use a .wav or .flac file name")
     data = np.asarray(audio, dtype=np.float32)
-    sf.write(str(path), np.clip(data, -1.0, 1.0), int(sr), format=fmt,
-             subtype="PCM_24" if fmt == "FLAC" else "FLOAT")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        sf.write(str(path), np.clip(data, -1.0, 1.0), int(sr), format=fmt,
+                 subtype="PCM_24" if fmt == "FLAC" else "FLOAT")
+    except (OSError, RuntimeError) as exc:  # LibsndfileError is a RuntimeError
+        raise AudioError(f"cannot write {str(path)!r}: {exc}") from None
     return path
 
 

@@ -1,0 +1,165 @@
+"""The paper's experiment in simulation: five patterns, extrinsic vs extrinsic + intrinsic.
+
+For every shipped MIDI file and both reward settings it trains ``--repeats`` runs
+(paper scale by default: N = 200 episodes of T = 25 steps), then plays each run's final
+policy ``--takes`` times and measures how the played onsets relate to the MIDI:
+
+- episodic reward (sum of r over an episode) over the first and the last 10 episodes;
+- precision, recall and F1 of the onsets against the notes at +-20 ms (one-to-one);
+- extra strokes per take, and the share of notes followed by a double or triple stroke
+  (another onset 25-120 ms after the note's onset, before the next note).
+
+It writes a Markdown table (into the README between the ``results`` markers, and to
+``OUT/results.md``), the training figures (paper Figs. 12-13) and one Fig. 14 per
+pattern and setting.  Nothing is tuned here: the table is what the runs give.
+
+    python benchmarks/reproduce_paper.py [--repeats 3] [--jobs 2] [--episodes 200] [--steps 25]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+PATTERNS = ["straight_eighths", "waltz_3_4", "triplets", "syncopated", "accented"]
+
+
+def _train(job: tuple[str, bool, int, int, int, str]) -> str:
+    name, intrinsic, seed, episodes, steps, runs_dir = job
+    from zrob_imrl.train import train
+
+    run = train(midi=ROOT / "midi" / f"{name}.mid", intrinsic=intrinsic, episodes=episodes, steps=steps,
+                seed=seed, quiet=True, overrides=[f"train.runs_dir={runs_dir}"])
+    return str(run.path)
+
+
+def multi_strokes(onsets: np.ndarray, note_onsets: list[float], next_notes: list[float]) -> int:
+    """How many note onsets are followed by another onset 25-120 ms later (before the next note)."""
+    count = 0
+    for t, nxt in zip(note_onsets, next_notes):
+        after = onsets[(onsets > t + 0.025) & (onsets < min(t + 0.120, nxt - 0.010))]
+        count += int(len(after) > 0)
+    return count
+
+
+def evaluate(path: str, takes: int) -> dict:
+    from zrob_imrl.play import play
+    from zrob_imrl.reward import match_onsets
+    from zrob_imrl.train import Run
+
+    run = Run.open(path)
+    cfg = run.cfg
+    pattern, played = play(run, cfg, repeat=takes)
+    m = run.metrics()
+    T = run.info["steps"]
+    r = np.array([x["r"] for x in m]).reshape(-1, T).sum(axis=1)
+    notes = np.array(pattern.times)
+    prec, rec, extra, multi = [], [], [], []
+    for t in played:
+        match = match_onsets(t.onsets, pattern, 0.020)
+        hits = len(match.pairs)
+        prec.append(hits / max(len(t.onsets), 1))
+        rec.append(hits / len(notes))
+        extra.append(len(t.onsets) - hits)
+        on = t.onsets.times
+        note_on = [on[o] for _, o in match.pairs]
+        nexts = [notes[n + 1] if n + 1 < len(notes) else np.inf for n, _ in match.pairs]
+        multi.append(multi_strokes(on, note_on, nexts) / len(notes))
+    p, q = float(np.mean(prec)), float(np.mean(rec))
+    return {"path": path, "midi": run.info["midi"], "intrinsic": run.info["intrinsic"],
+            "r_first": float(r[:10].mean()), "r_last": float(r[-10:].mean()),
+            "precision": p, "recall": q, "f1": 0.0 if p + q == 0 else 2 * p * q / (p + q),
+            "extra": float(np.mean(extra)), "multi": float(np.mean(multi)),
+            "params": played[0].to_dict(pattern, cfg)["params"]}
+
+
+def _fmt(values: list[float], digits: int = 2) -> str:
+    a = np.array(values)
+    return f"{a.mean():.{digits}f} ± {a.std():.{digits}f}" if len(a) > 1 else f"{a.mean():.{digits}f}"
+
+
+def table(results: list[dict], episodes: int, steps: int, repeats: int, takes: int) -> str:
+    lines = [f"Simulated pair, N = {episodes} episodes of T = {steps} steps, {repeats} runs per row "
+             f"(mean ± SD over runs), {takes} takes of each final policy; onsets matched to notes at ±20 ms.",
+             "",
+             "| pattern | reward | episodic r, first 10 | episodic r, last 10 | F1 | recall | extra strokes / take | notes with a double/triple stroke |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name in PATTERNS:
+        for intrinsic in (False, True):
+            rows = [x for x in results if x["midi"] == f"{name}.mid" and x["intrinsic"] == intrinsic]
+            if not rows:
+                continue
+            lines.append(
+                f"| {name} | {'ext + int' if intrinsic else 'ext'} | {_fmt([x['r_first'] for x in rows])} | "
+                f"{_fmt([x['r_last'] for x in rows])} | {_fmt([x['f1'] for x in rows])} | "
+                f"{_fmt([x['recall'] for x in rows])} | {_fmt([x['extra'] for x in rows], 1)} | "
+                f"{_fmt([100 * x['multi'] for x in rows], 0)} % |")
+    return "\n".join(lines) + "\n"
+
+
+def figures(results: list[dict], out: Path) -> None:
+    from zrob_imrl.play import play
+    from zrob_imrl.plots import plot_performance, plot_training
+    from zrob_imrl.train import Run, episodic_groups
+
+    groups = episodic_groups([Run.open(x["path"]) for x in results])
+    plot_training(out, groups)
+    for name in PATTERNS:
+        for intrinsic in (False, True):
+            rows = [x for x in results if x["midi"] == f"{name}.mid" and x["intrinsic"] == intrinsic]
+            if rows:
+                run = Run.open(rows[0]["path"])
+                pattern, takes = play(run, repeat=3)
+                plot_performance(out / f"fig14_{name}_{'int' if intrinsic else 'ext'}.png", takes,
+                                 pattern.times, pattern.duration, title=f"{name}, {'ext + int' if intrinsic else 'ext'}")
+
+
+def write_readme(text: str, readme: Path) -> None:
+    start, end = "<!-- results:start -->", "<!-- results:end -->"
+    body = readme.read_text()
+    if start in body and end in body:
+        a, b = body.index(start) + len(start), body.index(end)
+        readme.write_text(body[:a] + "\n" + text + body[b:])
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--episodes", type=int, default=200)
+    ap.add_argument("--steps", type=int, default=25)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--takes", type=int, default=10)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--patterns", default=",".join(PATTERNS))
+    ap.add_argument("--out", default=str(ROOT / "docs" / "results"))
+    ap.add_argument("--readme", default=str(ROOT / "README.md"))
+    ap.add_argument("--no-readme", action="store_true")
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    runs_dir = out / "runs"
+    names = [p for p in args.patterns.split(",") if p]
+    jobs = [(n, intrinsic, seed, args.episodes, args.steps, str(runs_dir))
+            for n in names for intrinsic in (False, True) for seed in range(args.repeats)]
+    t = time.time()
+    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+        paths = list(pool.map(_train, jobs))
+    print(f"trained {len(paths)} runs in {time.time() - t:.0f} s", flush=True)
+    results = [evaluate(p, args.takes) for p in paths]
+    (out / "results.json").write_text(json.dumps(results, indent=1) + "\n")
+    text = table(results, args.episodes, args.steps, args.repeats, args.takes)
+    (out / "results.md").write_text(text)
+    print(text)
+    figures(results, out)
+    if not args.no_readme:
+        write_readme(text, Path(args.readme))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,135 @@
+"""Algorithm 1 end to end on the simulated rig: run directories, resume after SIGKILL, Ctrl-C."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from zrob_imrl import load_config
+from zrob_imrl.errors import DriverError
+from zrob_imrl.train import Run, RunError, train
+
+ROOT = Path(__file__).resolve().parent.parent
+MIDI = ROOT / "midi" / "straight_eighths.mid"
+ARGS = dict(episodes=3, steps=4, seed=7)
+ZROB = [shutil.which("zrob")] if shutil.which("zrob") else [sys.executable, "-m", "zrob_imrl"]
+
+
+def run_train(runs: Path, **kw) -> Run:
+    return train(midi=MIDI, intrinsic=True, quiet=True, overrides=[f"train.runs_dir={runs}"], **{**ARGS, **kw})
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> list[dict]:
+    """The uninterrupted run every interrupted one must reproduce."""
+    return run_train(tmp_path_factory.mktemp("ref")).metrics()
+
+
+def test_run_directory_holds_everything(tmp_path, reference):
+    run = run_train(tmp_path)
+    for name in ("config.yaml", "pattern.mid", "metrics.jsonl", "checkpoint.pt", "policy.pt", "best.json", "run.json"):
+        assert (run.path / name).exists(), name
+    assert run.path.name.endswith("-straight_eighths-int")
+    assert run.cfg.train.episodes == 3 and run.cfg.seed == 7 and run.cfg.train.intrinsic
+    assert (run.path / "pattern.mid").read_bytes() == MIDI.read_bytes()
+    m = run.metrics()
+    assert [(x["episode"], x["step"]) for x in m] == [(e, s) for e in range(3) for s in range(4)]
+    for key in ("action", "params", "r_ext", "r_int", "r", "onsets", "timing_error_ms", "extra", "missed"):
+        assert key in m[0]
+    assert all(x["r"] == pytest.approx(x["r_ext"] + x["r_int"]) for x in m)  # beta = 1
+    best = run.best
+    assert best["r_ext"] == max(x["r_ext"] for x in m)
+    assert run.info["status"] == "done" and run.info["steps_done"] == 12
+    assert m == reference  # a fixed seed reproduces a run exactly
+
+
+def test_extrinsic_only_ignores_the_intrinsic_reward(tmp_path):
+    run = train(midi=MIDI, quiet=True, overrides=[f"train.runs_dir={tmp_path}"], episodes=1, steps=3, seed=7)
+    assert run.path.name.endswith("-ext")
+    assert all(x["r"] == x["r_ext"] for x in run.metrics())
+
+
+def _spawn(runs: Path) -> subprocess.Popen:
+    code = (f"from zrob_imrl.train import train; train(midi={str(MIDI)!r}, intrinsic=True, quiet=True, "
+            f"overrides=['train.runs_dir={runs}'], episodes={ARGS['episodes']}, steps={ARGS['steps']}, seed={ARGS['seed']})")
+    return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def _wait_lines(runs: Path, n: int, proc: subprocess.Popen, timeout: float = 120.0) -> Path:
+    t = time.time()
+    while time.time() - t < timeout:
+        dirs = list(runs.glob("*"))
+        if dirs and (dirs[0] / "metrics.jsonl").exists():
+            if (dirs[0] / "metrics.jsonl").read_bytes().count(b"\n") >= n:
+                return dirs[0]
+        if proc.poll() is not None:
+            pytest.fail(f"training ended early: {proc.stderr.read().decode()}")
+        time.sleep(0.005)
+    pytest.fail("training did not progress")
+
+
+@pytest.mark.parametrize("kill_after", [1, 5, 10])
+def test_sigkill_then_resume_gives_the_same_metrics(tmp_path, reference, kill_after):
+    proc = _spawn(tmp_path)
+    path = _wait_lines(tmp_path, kill_after, proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert Run(path).info["status"] != "done"
+    resumed = train(resume=path, quiet=True)
+    assert resumed.metrics() == reference
+    assert resumed.info["status"] == "done"
+
+
+def test_ctrl_c_checkpoints_and_says_how_to_resume(tmp_path, reference):
+    proc = subprocess.Popen([*ZROB, "train", "--midi", str(MIDI), "--intrinsic", "--episodes", "3", "--steps", "4",
+                             "--seed", "7", "--runs-dir", str(tmp_path), "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    path = _wait_lines(tmp_path, 6, proc)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert f"resume with: zrob train --resume {path}" in err and "Traceback" not in err
+    assert Run(path).info["status"] == "interrupted"
+    out = subprocess.run([*ZROB, "train", "--resume", str(path), "--quiet"], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert f"play it: zrob play --run {path}" in out.stdout
+    assert Run(path).metrics() == reference
+
+
+def test_a_rig_fault_keeps_the_checkpoint_and_the_run_resumable(tmp_path, reference, monkeypatch):
+    from zrob_imrl.rig import SimRig
+
+    real = SimRig.perform
+
+    def failing(self, plan):
+        if self.takes == 6:
+            raise DriverError("right motor: no reply within 20 ms (test fault)")
+        return real(self, plan)
+
+    monkeypatch.setattr(SimRig, "perform", failing)
+    with pytest.raises(DriverError, match="no reply"):
+        run_train(tmp_path)
+    (path,) = tmp_path.glob("*")
+    assert Run(path).info["status"] == "failed"
+    monkeypatch.setattr(SimRig, "perform", real)
+    assert train(resume=path, quiet=True).metrics() == reference
+
+
+def test_bad_requests(tmp_path):
+    with pytest.raises(RunError, match="not found"):
+        train(resume=tmp_path / "nope", quiet=True)
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(RunError, match="not a zrob run directory"):
+        train(resume=tmp_path / "empty", quiet=True)
+    done = train(midi=MIDI, quiet=True, overrides=[f"train.runs_dir={tmp_path}"], episodes=1, steps=1)
+    with pytest.raises(RunError, match="already complete"):
+        train(resume=done.path, quiet=True)
+    assert not list((tmp_path / "runs").glob("*")) if (tmp_path / "runs").exists() else True
