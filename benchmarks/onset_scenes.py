@@ -21,7 +21,7 @@ import numpy as np
 
 KITS = Path("/usr/share/hydrogen/data/drumkits")
 # acoustic snare hits (rim shots and electronic snares left out)
-SNARE_GLOBS = ["ColomboAcousticDrumkit/snare-opaque*", "ForzeeStereo/Snare-*.wav",
+SNARE_GLOBS = ["ColomboAcousticDrumkit/snare-opaque*normal?shot*", "ForzeeStereo/Snare-*.wav",
                "Millo-Drums_v.1/snare*.flac", "Millo_MultiLayered2/?snare_0[2-5].flac",
                "The Black Pearl 1.0/PearlSnare-[HMS]*.wav"]
 CONDITIONS = ("clean", "noise20dB", "whine", "reverb")

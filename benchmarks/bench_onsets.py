@@ -1,0 +1,100 @@
+"""Benchmark: onset detection on real recorded snares, ours against librosa's plain pipeline.
+
+Scenes come from ``onset_scenes.py`` (Debian's ``hydrogen-drumkits`` samples placed as
+single, double and triple strokes).  For each condition it reports F1 at +-20 ms and
++-50 ms (mir_eval), the median and 90th percentile absolute timing error of the
+matched onsets, and the compute time per second of 44.1 kHz audio, for
+
+- ``zrob``:  ``zrob_imrl.detect_onsets`` with the default config;
+- ``plain``: ``librosa.effects.percussive`` then ``librosa.onset.onset_detect``
+  with default settings, times from ``frames_to_time``.
+
+    apt-get install hydrogen-drumkits; pip install mir_eval
+    python benchmarks/bench_onsets.py [--scenes 20] [--duration 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from onset_scenes import CONDITIONS, available, make_scene  # noqa: E402
+
+
+def plain(y: np.ndarray, sr: int) -> np.ndarray:
+    import librosa
+
+    p = librosa.effects.percussive(y)
+    return librosa.frames_to_time(librosa.onset.onset_detect(y=p, sr=sr), sr=sr)
+
+
+def ours(y: np.ndarray, sr: int) -> np.ndarray:
+    from zrob_imrl.audio.onsets import detect_onsets
+
+    return detect_onsets(y, sr).times
+
+
+def score(ref: np.ndarray, est: np.ndarray) -> tuple[float, float, list[float]]:
+    import mir_eval
+
+    f20 = mir_eval.onset.f_measure(ref, est, window=0.02)[0]
+    f50 = mir_eval.onset.f_measure(ref, est, window=0.05)[0]
+    pairs = mir_eval.util.match_events(ref, est, 0.02)
+    return f20, f50, [abs(ref[i] - est[j]) for i, j in pairs]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenes", type=int, default=20)
+    ap.add_argument("--duration", type=float, default=3.0)
+    args = ap.parse_args(argv)
+    if not available():
+        print("bench_onsets: the hydrogen-drumkits samples are not installed "
+              "(apt-get install hydrogen-drumkits)")
+        return 2
+    methods = {"zrob": ours, "plain": plain}
+    for f in methods.values():  # warm-up: imports, caches, numba
+        f(make_scene(0, "clean", duration=1.0).audio, 44100)
+    print(f"bench_onsets: {args.scenes} scenes x {args.duration:.0f} s per condition, 44.1 kHz; "
+          "F1 by mir_eval; timing error of onsets matched at +-20 ms")
+    print(f"  {'condition':10s} {'method':6s} {'F1@20ms':>8} {'F1@50ms':>8} {'med err':>8} {'p90 err':>8} {'ms per s':>9}")
+    speed: dict[str, list[float]] = {m: [] for m in methods}
+    allf: dict[str, list[float]] = {m: [] for m in methods}
+    allerr: dict[str, list[float]] = {m: [] for m in methods}
+    for cond in CONDITIONS:
+        scenes = [make_scene(1000 + i, cond, duration=args.duration) for i in range(args.scenes)]
+        for name, fn in methods.items():
+            f20s, f50s, errs, per_s = [], [], [], []
+            for sc in scenes:
+                t = time.perf_counter()
+                est = fn(sc.audio, sc.sr)
+                per_s.append((time.perf_counter() - t) / args.duration * 1e3)
+                f20, f50, e = score(sc.onsets, np.asarray(est))
+                f20s.append(f20)
+                f50s.append(f50)
+                errs += e
+            e = np.array(errs) * 1e3 if errs else np.array([np.nan])
+            speed[name] += per_s
+            allf[name] += f20s
+            allerr[name] += list(e)
+            print(f"  {cond:10s} {name:6s} {np.mean(f20s):8.3f} {np.mean(f50s):8.3f} {np.median(e):6.2f}ms "
+                  f"{np.percentile(e, 90):6.2f}ms {np.median(per_s):7.2f}ms")
+    med = {m: float(np.median(v)) for m, v in speed.items()}
+    print(f"  all        zrob   F1@20ms {np.mean(allf['zrob']):.3f}, median error {np.nanmedian(allerr['zrob']):.2f} ms, "
+          f"{med['zrob']:.2f} ms per s of audio")
+    print(f"  all        plain  F1@20ms {np.mean(allf['plain']):.3f}, median error {np.nanmedian(allerr['plain']):.2f} ms, "
+          f"{med['plain']:.2f} ms per s of audio")
+    print(f"  speed-up zrob vs plain: {med['plain'] / med['zrob']:.1f}x (median time per second of audio)")
+    ok = np.mean(allf["zrob"]) >= 0.95 and np.nanmedian(allerr["zrob"]) <= 3.0 and med["zrob"] <= 10.0 \
+        and med["plain"] / med["zrob"] >= 5.0
+    print(f"  targets (F1 >= 0.95, median error <= 3 ms, <= 10 ms per s, >= 5x): {'PASS' if ok else 'FAIL'}")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
