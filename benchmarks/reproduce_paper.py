@@ -60,6 +60,7 @@ def evaluate(path: str, takes: int) -> dict:
     m = run.metrics()
     T = run.info["steps"]
     r = np.array([x["r"] for x in m]).reshape(-1, T).sum(axis=1)
+    r_ext = np.array([x["r_ext"] for x in m]).reshape(-1, T).sum(axis=1)
     notes = np.array(pattern.times)
     prec, rec, extra, multi = [], [], [], []
     for t in played:
@@ -75,6 +76,7 @@ def evaluate(path: str, takes: int) -> dict:
     p, q = float(np.mean(prec)), float(np.mean(rec))
     return {"path": path, "midi": run.info["midi"], "intrinsic": run.info["intrinsic"],
             "r_first": float(r[:10].mean()), "r_last": float(r[-10:].mean()),
+            "r_ext_first": float(r_ext[:10].mean()), "r_ext_last": float(r_ext[-10:].mean()),
             "precision": p, "recall": q, "f1": 0.0 if p + q == 0 else 2 * p * q / (p + q),
             "extra": float(np.mean(extra)), "multi": float(np.mean(multi)),
             "params": played[0].to_dict(pattern, cfg)["params"]}
@@ -89,7 +91,7 @@ def table(results: list[dict], episodes: int, steps: int, repeats: int, takes: i
     lines = [f"Simulated pair, N = {episodes} episodes of T = {steps} steps, {repeats} runs per row "
              f"(mean ± SD over runs), {takes} takes of each final policy; onsets matched to notes at ±20 ms.",
              "",
-             "| pattern | reward | episodic r, first 10 | episodic r, last 10 | F1 | recall | extra strokes / take | notes with a double/triple stroke |",
+             "| pattern | reward | episodic r, first 10 -> last 10 episodes | of which r_ext | F1 | recall | extra strokes / take | notes with a double/triple stroke |",
              "|---|---|---|---|---|---|---|---|"]
     for name in PATTERNS:
         for intrinsic in (False, True):
@@ -97,8 +99,9 @@ def table(results: list[dict], episodes: int, steps: int, repeats: int, takes: i
             if not rows:
                 continue
             lines.append(
-                f"| {name} | {'ext + int' if intrinsic else 'ext'} | {_fmt([x['r_first'] for x in rows])} | "
-                f"{_fmt([x['r_last'] for x in rows])} | {_fmt([x['f1'] for x in rows])} | "
+                f"| {name} | {'ext + int' if intrinsic else 'ext'} | {_fmt([x['r_first'] for x in rows])} -> "
+                f"{_fmt([x['r_last'] for x in rows])} | {_fmt([x['r_ext_first'] for x in rows])} -> "
+                f"{_fmt([x['r_ext_last'] for x in rows])} | {_fmt([x['f1'] for x in rows])} | "
                 f"{_fmt([x['recall'] for x in rows])} | {_fmt([x['extra'] for x in rows], 1)} | "
                 f"{_fmt([100 * x['multi'] for x in rows], 0)} % |")
     return "\n".join(lines) + "\n"
@@ -137,19 +140,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--takes", type=int, default=10)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--patterns", default=",".join(PATTERNS))
-    ap.add_argument("--out", default=str(ROOT / "docs" / "results"))
+    ap.add_argument("--out", default=str(ROOT / "docs" / "results"), help="table and figures")
+    ap.add_argument("--runs", default=None, help="where the run directories go (default OUT/runs)")
     ap.add_argument("--readme", default=str(ROOT / "README.md"))
     ap.add_argument("--no-readme", action="store_true")
+    ap.add_argument("--evaluate-only", action="store_true", help="skip training, evaluate the runs in --runs")
     args = ap.parse_args(argv)
     out = Path(args.out)
-    runs_dir = out / "runs"
+    runs_dir = Path(args.runs) if args.runs else out / "runs"
+    out.mkdir(parents=True, exist_ok=True)
     names = [p for p in args.patterns.split(",") if p]
     jobs = [(n, intrinsic, seed, args.episodes, args.steps, str(runs_dir))
             for n in names for intrinsic in (False, True) for seed in range(args.repeats)]
-    t = time.time()
-    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        paths = list(pool.map(_train, jobs))
-    print(f"trained {len(paths)} runs in {time.time() - t:.0f} s", flush=True)
+    if args.evaluate_only:  # the runs exist: evaluate them again (e.g. after changing this script)
+        paths = sorted(str(p) for p in runs_dir.iterdir() if (p / "policy.pt").exists())
+    else:
+        t = time.time()
+        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+            paths = list(pool.map(_train, jobs))
+        print(f"trained {len(paths)} runs in {time.time() - t:.0f} s", flush=True)
     results = [evaluate(p, args.takes) for p in paths]
     (out / "results.json").write_text(json.dumps(results, indent=1) + "\n")
     text = table(results, args.episodes, args.steps, args.repeats, args.takes)

@@ -275,8 +275,10 @@ class Trainer:
         N, T = self.cfg.train.episodes, self.cfg.train.steps
         total = N * T
         done = self.episode * T + self.step
+        tty = sys.stderr.isatty()  # in a log file, a line every half minute is enough
         bar = tqdm(total=total, initial=done, disable=self.quiet, file=sys.stderr, unit="take",
-                   dynamic_ncols=True, desc=f"episode {self.episode + 1}/{N}")
+                   dynamic_ncols=True, desc=f"episode {self.episode + 1}/{N}",
+                   mininterval=0.2 if tty else 30.0)
         recent: list[float] = []
         interrupted = False
         try:
@@ -293,7 +295,8 @@ class Trainer:
                         self.elapsed += time.perf_counter() - t0
                         recent = (recent + [row["r"]])[-T:]
                         bar.update(1)
-                        bar.set_description(f"episode {self.episode + 1}/{N} step {self.step}/{T}")
+                        bar.set_description(f"episode {self.episode + 1}/{N} step {self.step}/{T}",
+                                            refresh=False)
                         bar.set_postfix(r=f"{np.mean(recent):.3f}", r_ext=f"{row['r_ext']:.3f}",
                                         r_int=f"{row['r_int']:.2g}", refresh=False)
                         if stop.is_set():
@@ -304,7 +307,7 @@ class Trainer:
         except KeyboardInterrupt:
             interrupted = True
         except BaseException:
-            self._checkpoint_after_failure()
+            self._mark_failed()
             raise
         finally:
             bar.close()
@@ -317,8 +320,8 @@ class Trainer:
             raise KeyboardInterrupt
         return self.run
 
-    def _checkpoint_after_failure(self) -> None:
-        """A fault mid-step: keep the last consistent checkpoint, mark the run as failed."""
+    def _mark_failed(self) -> None:
+        """A fault mid-step: the last checkpoint stays as it is (consistent); say the run failed."""
         try:
             self._write_info("failed")
         except Exception:  # noqa: BLE001 - never mask the original error
