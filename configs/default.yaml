@@ -150,3 +150,50 @@ train:  # Algorithm 1.
   intrinsic: false
   runs_dir: runs
   threads: 1  # torch CPU threads (the paper's small networks run fastest on one)
+
+robot:  # Hardware rigs (``rig: can`` or ``rig: serial``): drivers and safety limits.
+  min_angle: -0.5  # lowest arm angle any setpoint may command [rad]
+  max_angle: 1.5  # highest arm angle any setpoint may command [rad]
+  max_velocity: 60.0  # fastest arm velocity any setpoint may command (Table 1 peaks at 59.2) [rad/s]
+  max_temperature: 70.0  # motor temperature that triggers a safe stop [degC]
+  lead: 0.2  # hold the start angle this long before the plan's first move [s]
+  can:  # Host-streamed MIT mode over python-can (``docs/hardware.md``).
+    interface: ''  # python-can interface: socketcan | pcan | slcan | gs_usb | kvaser | virtual; empty = not configured
+    channel: can0  # python-can channel (can0, PCAN_USBBUS1, /dev/ttyACM0, ...)
+    bitrate: 1000000  # CAN bit rate (AK motors: 1 Mbit/s) [bit/s]
+    rate: 500.0  # setpoint streaming rate per motor [Hz]
+    reply_timeout: 0.05  # longest silence of a motor before a safe stop [s]
+    realtime: true  # run the streaming thread with SCHED_FIFO priority when the OS allows it
+    sim_motors: false  # with interface virtual: simulated AK motors answer in this process (demos)
+    motors:  # One AK motor driving one arm (CAN rig); the ``*_max`` fields override the model's MIT ranges (0 = model's).
+      - arm: right  # the arm this motor moves
+        id: 1  # CAN id of the motor (standard 11-bit frame)
+        model: AK80-6  # AK80-6 | AK60-6 | AK80-9 | AK70-10 (MIT ranges)
+        direction: 1  # +1 or -1: sign of motor angle per arm angle
+        zero: 0.0  # motor angle at arm angle 0 (after set-zero) [rad]
+        kp: 40.0  # position gain streamed with every setpoint [N*m/rad]
+        kd: 1.0  # velocity gain streamed with every setpoint [N*m*s/rad]
+        p_max: 0.0  # override the model's position range (0 = model's) [rad]
+        v_max: 0.0  # override the model's velocity range (0 = model's) [rad/s]
+        t_max: 0.0  # override the model's torque range (0 = model's) [N*m]
+        kp_max: 0.0  # override the model's kp range (0 = model's) [N*m/rad]
+        kd_max: 0.0  # override the model's kd range (0 = model's) [N*m*s/rad]
+      - arm: left  # the arm this motor moves
+        id: 2  # CAN id of the motor (standard 11-bit frame)
+        model: AK80-6  # AK80-6 | AK60-6 | AK80-9 | AK70-10 (MIT ranges)
+        direction: 1  # +1 or -1: sign of motor angle per arm angle
+        zero: 0.0  # motor angle at arm angle 0 (after set-zero) [rad]
+        kp: 40.0  # position gain streamed with every setpoint [N*m/rad]
+        kd: 1.0  # velocity gain streamed with every setpoint [N*m*s/rad]
+        p_max: 0.0  # override the model's position range (0 = model's) [rad]
+        v_max: 0.0  # override the model's velocity range (0 = model's) [rad/s]
+        t_max: 0.0  # override the model's torque range (0 = model's) [N*m]
+        kp_max: 0.0  # override the model's kp range (0 = model's) [N*m/rad]
+        kd_max: 0.0  # override the model's kd range (0 = model's) [N*m*s/rad]
+  serial:  # An Arduino that hosts the trajectory functions (``docs/protocol.md``).
+    port: ''  # serial port (/dev/ttyACM0, COM3); empty = not configured
+    baudrate: 115200  # serial speed [baud]
+    ready_timeout: 4.0  # wait for the ready banner after opening (the board resets) [s]
+    reply_timeout: 0.5  # wait for an ack or a status reply [s]
+    heartbeat: 0.2  # host heartbeat period; the board stops the motors after 3 missed [s]
+    retries: 3  # resends of a frame that got no ack or a nack

@@ -270,18 +270,99 @@ def cmd_onsets(args: argparse.Namespace) -> int:
     return 0
 
 
+def _serial_ports() -> list[dict]:
+    """Serial ports pyserial sees (an Arduino shows up as /dev/ttyACM* or COMn)."""
+    try:
+        from serial.tools import list_ports
+    except ImportError:
+        return []
+    return [{"device": p.device, "description": p.description or "", "hwid": p.hwid or "",
+             "manufacturer": p.manufacturer or ""} for p in sorted(list_ports.comports(), key=lambda p: p.device)]
+
+
+#: python-can interfaces whose detection only looks at local devices and drivers
+CAN_DETECT = ("socketcan", "pcan", "kvaser", "gs_usb", "ixxat", "vector", "canalystii")
+
+
+def _can_interfaces() -> list[dict]:
+    """CAN channels python-can detects on this machine (no bus traffic is sent)."""
+    import logging
+    import warnings
+
+    try:
+        import can
+    except ImportError:
+        return []
+    log = logging.getLogger("can")
+    level = log.level
+    log.setLevel(logging.CRITICAL)   # interfaces without their vendor library complain
+    out = []
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for name in CAN_DETECT:
+                try:
+                    found = can.detect_available_configs(interfaces=[name])
+                except Exception:  # noqa: BLE001 - a broken vendor driver must not stop the listing
+                    continue
+                out += [{"interface": c.get("interface", name), "channel": str(c.get("channel", ""))}
+                        for c in found]
+    finally:
+        log.setLevel(level)
+    return out
+
+
 def cmd_devices(args: argparse.Namespace) -> int:
-    """List audio input devices."""
+    """List audio input devices, serial ports and CAN interfaces."""
     from .audio.capture import input_devices
 
     _cfg(args)
-    doc = {"audio_inputs": input_devices()}
+    doc = {"audio_inputs": input_devices(), "serial_ports": _serial_ports(),
+           "can_interfaces": _can_interfaces()}
     if args.json:
         _print_json(doc)
         return 0
     print("audio inputs:" if doc["audio_inputs"] else "audio inputs: none found")
     for d in doc["audio_inputs"]:
         print(f"  {d['index']:3d}  {d['name']}  ({d['channels']} ch, {d['default_samplerate']:.0f} Hz, {d['hostapi']})")
+    print("serial ports:" if doc["serial_ports"] else "serial ports: none found")
+    for p in doc["serial_ports"]:
+        print(f"  {p['device']}  {p['description']}  {p['hwid']}".rstrip())
+    print("CAN interfaces:" if doc["can_interfaces"] else
+          f"CAN interfaces: none detected (looked for {', '.join(CAN_DETECT)})")
+    for c in doc["can_interfaces"]:
+        print(f"  --set robot.can.interface={c['interface']} --set robot.can.channel={c['channel']}")
+    return 0
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """Perform N identical strokes; report the command -> onset offset and jitter; store it."""
+    from .calibrate import calibrate, save_latency
+    from .errors import ConfigError
+    from .rig import make_rig
+
+    cfg = _cfg(args)
+    if args.save and not args.config:
+        raise ConfigError("--save writes audio.latency into the --config FILE of the rig; give --config")
+    rig = make_rig(cfg)
+    try:
+        cal = calibrate(rig, cfg, strokes=args.strokes, arm=args.arm, f=args.f, A=args.A)
+    finally:
+        rig.close()
+    doc = cal.to_dict()
+    doc["set"] = f"--set audio.latency={cal.latency:.6f}"
+    if args.save:
+        doc["saved"] = str(save_latency(args.config, cal.latency))
+    if args.json:
+        _print_json(doc)
+        return 0
+    sd = "n/a" if np.isnan(cal.sd) else f"{1e3 * cal.sd:.2f} ms"
+    print(f"rig {cfg.rig}, arm {cal.arm}: {len(cal.offsets)} of {cal.strokes} strokes heard "
+          f"({cal.missed} without onset, {cal.bad_takes} bad takes)")
+    print(f"offset command -> onset: mean {1e3 * cal.mean:.2f} ms, jitter (SD) {sd}")
+    if cal.latency != cal.mean:
+        print(f"note: audio.latency must lie in [0, 1] s; stored {cal.latency:.6f} s")
+    print(f"use it: {doc['set']}" + (f"  (written to {doc['saved']})" if args.save else ""))
     return 0
 
 
@@ -354,6 +435,16 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("devices", parents=[common], help="list audio inputs, serial ports, CAN interfaces")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.set_defaults(func=cmd_devices)
+
+    p = sub.add_parser("calibrate", parents=[common],
+                       help="measure the command -> onset latency and jitter of the rig")
+    p.add_argument("--strokes", type=int, default=10, metavar="N", help="identical strokes (default 10)")
+    p.add_argument("--arm", metavar="ARM", help="the arm that plays (default: the first)")
+    p.add_argument("--f", type=float, metavar="HZ", help="stroke frequency (default: middle of f_range)")
+    p.add_argument("--A", type=float, metavar="RAD", help="stroke amplitude (default: middle of A_range)")
+    p.add_argument("--save", action="store_true", help="write audio.latency into the --config file")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.set_defaults(func=cmd_calibrate)
 
     p = sub.add_parser("config", parents=[common], help="print the resolved config")
     p.set_defaults(func=cmd_config)

@@ -326,6 +326,85 @@ class TrainConfig:
 
 
 @dataclass
+class MotorConfig:
+    """One AK motor driving one arm (CAN rig); the ``*_max`` fields override the model's MIT ranges (0 = model's)."""
+
+    arm: str = fld("right", doc="the arm this motor moves")
+    id: int = fld(1, 1, 127, "", "CAN id of the motor (standard 11-bit frame)")
+    model: str = fld("AK80-6", doc="AK80-6 | AK60-6 | AK80-9 | AK70-10 (MIT ranges)")
+    direction: int = fld(1, -1, 1, "", "+1 or -1: sign of motor angle per arm angle")
+    zero: float = fld(0.0, -12.5, 12.5, "rad", "motor angle at arm angle 0 (after set-zero)")
+    kp: float = fld(40.0, 0.0, 500.0, "N*m/rad", "position gain streamed with every setpoint")
+    kd: float = fld(1.0, 0.0, 5.0, "N*m*s/rad", "velocity gain streamed with every setpoint")
+    p_max: float = fld(0.0, 0.0, 100.0, "rad", "override the model's position range (0 = model's)")
+    v_max: float = fld(0.0, 0.0, 1000.0, "rad/s", "override the model's velocity range (0 = model's)")
+    t_max: float = fld(0.0, 0.0, 1000.0, "N*m", "override the model's torque range (0 = model's)")
+    kp_max: float = fld(0.0, 0.0, 5000.0, "N*m/rad", "override the model's kp range (0 = model's)")
+    kd_max: float = fld(0.0, 0.0, 100.0, "N*m*s/rad", "override the model's kd range (0 = model's)")
+
+    def _validate(self, path: str) -> None:
+        from .robot.mit import MODELS
+
+        if self.model not in MODELS:
+            near = difflib.get_close_matches(self.model, list(MODELS), n=1)
+            hint = f"; did you mean {near[0]!r}?" if near else ""
+            raise ConfigError(f"{path}.model = {self.model!r} is not one of {', '.join(MODELS)}{hint}")
+        if self.direction not in (-1, 1):
+            raise ConfigError(f"{path}.direction must be 1 or -1, got {self.direction}")
+
+
+def _default_motors() -> list[MotorConfig]:
+    return [MotorConfig(arm="right", id=1), MotorConfig(arm="left", id=2)]
+
+
+@dataclass
+class CanConfig:
+    """Host-streamed MIT mode over python-can (``docs/hardware.md``)."""
+
+    interface: str = fld("", doc="python-can interface: socketcan | pcan | slcan | gs_usb | kvaser | virtual; empty = not configured")
+    channel: str = fld("can0", doc="python-can channel (can0, PCAN_USBBUS1, /dev/ttyACM0, ...)")
+    bitrate: int = fld(1000000, 10000, 8000000, "bit/s", "CAN bit rate (AK motors: 1 Mbit/s)")
+    rate: float = fld(500.0, 10.0, 2000.0, "Hz", "setpoint streaming rate per motor")
+    reply_timeout: float = fld(0.05, 0.002, 5.0, "s", "longest silence of a motor before a safe stop")
+    realtime: bool = fld(True, doc="run the streaming thread with SCHED_FIFO priority when the OS allows it")
+    sim_motors: bool = fld(False, doc="with interface virtual: simulated AK motors answer in this process (demos)")
+    motors: list[MotorConfig] = field(default_factory=_default_motors)
+
+
+@dataclass
+class SerialConfig:
+    """An Arduino that hosts the trajectory functions (``docs/protocol.md``)."""
+
+    port: str = fld("", doc="serial port (/dev/ttyACM0, COM3); empty = not configured")
+    baudrate: int = fld(115200, 1200, 4000000, "baud", "serial speed")
+    ready_timeout: float = fld(4.0, 0.1, 30.0, "s", "wait for the ready banner after opening (the board resets)")
+    reply_timeout: float = fld(0.5, 0.01, 10.0, "s", "wait for an ack or a status reply")
+    heartbeat: float = fld(0.2, 0.01, 5.0, "s", "host heartbeat period; the board stops the motors after 3 missed")
+    retries: int = fld(3, 0, 20, "", "resends of a frame that got no ack or a nack")
+
+
+@dataclass
+class RobotConfig:
+    """Hardware rigs (``rig: can`` or ``rig: serial``): drivers and safety limits."""
+
+    min_angle: float = fld(-0.5, -PI, PI, "rad", "lowest arm angle any setpoint may command")
+    max_angle: float = fld(1.5, -PI, PI, "rad", "highest arm angle any setpoint may command")
+    max_velocity: float = fld(60.0, 0.1, 1000.0, "rad/s", "fastest arm velocity any setpoint may command (Table 1 peaks at 59.2)")
+    max_temperature: float = fld(70.0, 0.0, 150.0, "degC", "motor temperature that triggers a safe stop")
+    lead: float = fld(0.2, 0.0, 5.0, "s", "hold the start angle this long before the plan's first move")
+    can: CanConfig = field(default_factory=CanConfig)
+    serial: SerialConfig = field(default_factory=SerialConfig)
+
+    def _validate(self, path: str) -> None:
+        if self.min_angle >= self.max_angle:
+            raise ConfigError(f"{path}.min_angle = {self.min_angle} must be below max_angle = {self.max_angle}")
+        arms = [m.arm for m in self.can.motors]
+        ids = [m.id for m in self.can.motors]
+        if len(set(arms)) != len(arms) or len(set(ids)) != len(ids):
+            raise ConfigError(f"{path}.can.motors: arms {arms} and ids {ids} must be unique")
+
+
+@dataclass
 class Config:
     """The whole tree.  ``rig`` picks the rig; ``sim`` is the built-in default."""
 
@@ -342,6 +421,7 @@ class Config:
     agent: AgentConfig = field(default_factory=AgentConfig)
     curiosity: CuriosityConfig = field(default_factory=CuriosityConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
+    robot: RobotConfig = field(default_factory=RobotConfig)
 
     @property
     def arm_names(self) -> list[str]:
@@ -376,6 +456,8 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "reward.kind": ("matched", "paper"),
     "agent.noise": ("ou", "gaussian", "none"),
     "curiosity.kind": ("progress", "surprise", "none"),
+    "robot.can.interface": ("", "socketcan", "pcan", "slcan", "gs_usb", "kvaser", "virtual",
+                            "ixxat", "vector", "canalystii", "usb2can", "seeedstudio", "serial"),
 }
 
 # ------------------------------------------------------------------------- building
@@ -625,6 +707,7 @@ def save_config(cfg: Config, path: str | Path) -> None:
 
 __all__ = [
     "Config", "PatternConfig", "ArmConfig", "ArmParams", "DrumParams", "SimParams", "AcousticParams", "AudioConfig", "OnsetConfig", "RewardConfig",
-    "AgentConfig", "CuriosityConfig", "TrainConfig", "load_config", "save_config",
+    "AgentConfig", "CuriosityConfig", "TrainConfig", "RobotConfig", "CanConfig",
+    "SerialConfig", "MotorConfig", "load_config", "save_config",
     "config_from_dict", "with_overrides", "to_dict", "parse_override", "SINGLE_STROKE_RANGES",
 ]

@@ -113,13 +113,132 @@ class SimRig:
         self.close()
 
 
+def _clock_offset(recorder, pairs: int = 7) -> float:
+    """``recorder.now() - time.perf_counter()``, from the tightest of a few paired readings."""
+    import time
+
+    best = None
+    for _ in range(pairs):
+        a = time.perf_counter()
+        r = recorder.now()
+        b = time.perf_counter()
+        if best is None or b - a < best[0]:
+            best = (b - a, r - 0.5 * (a + b))
+    return best[1]
+
+
+class HardwareRig:
+    """A hardware driver (``rig: can`` or ``rig: serial``) plus a microphone recorder.
+
+    ``perform(plan)`` starts a take, then the driver; the take is aligned to pattern time
+    from the stream's ADC timestamp of its first sample, the driver's start timestamp
+    (``time.perf_counter``, mapped onto the stream clock with paired readings of
+    ``recorder.now()``) and the calibrated ``audio.latency``.  The returned take covers
+    pattern time ``[-audio.pre_roll, pattern.window)`` like :class:`SimRig`'s, and is
+    ``bad`` when samples were lost or the recording did not cover that window.
+
+    ``driver`` and ``recorder`` may be given (tests, demos); by default the config's
+    driver (:class:`~zrob_imrl.robot.can.CanDriver` or
+    :class:`~zrob_imrl.robot.serial.SerialDriver`) and a sounddevice
+    :class:`~zrob_imrl.audio.capture.Recorder` on ``audio.device`` are opened.
+    """
+
+    def __init__(self, cfg: Config | None = None, driver=None, recorder=None,
+                 seed: int | None = None) -> None:
+        self.cfg = cfg or load_config()
+        self.takes = 0
+        self.seed = self.cfg.seed if seed is None else int(seed)
+        if driver is None:
+            if self.cfg.rig == "can":
+                from .robot.can import CanDriver
+
+                driver = CanDriver(self.cfg)
+            elif self.cfg.rig == "serial":
+                from .robot.serial import SerialDriver
+
+                driver = SerialDriver(self.cfg)
+            else:
+                raise ConfigError(f"HardwareRig needs rig: can or rig: serial, not {self.cfg.rig!r}")
+            driver.open()
+        self.driver = driver
+        if recorder is None:
+            from .audio.capture import Recorder
+
+            a = self.cfg.audio
+            recorder = Recorder(a.device or None, sr=a.sr, channels=a.channels)
+            try:
+                recorder.open()
+            except BaseException:
+                self.driver.close()
+                raise
+        self.recorder = recorder
+
+    def perform(self, plan: Plan) -> Take:
+        """Perform ``plan`` on the robots while recording; returns the aligned take."""
+        import time
+
+        a = self.cfg.audio
+        pre, window = a.pre_roll, self.cfg.pattern.window
+        sr = int(self.recorder.sr)
+        t_begin = min(plan.start, -pre)
+        t_end = max(plan.end, window)
+        prepare = getattr(self.driver, "prepare", None)
+        if prepare is not None:
+            prepare(plan, t_begin, t_end)
+        lead = float(getattr(self.driver, "lead_time", lambda p, t: 0.5)(plan, t_begin))
+        offset = _clock_offset(self.recorder)
+        self.recorder.start_take(lead + (t_end - t_begin) + 0.3)
+        called = time.perf_counter()
+        tel = self.driver.perform(plan, t_begin, t_end)
+        rec = self.recorder.finish_take()
+        offset = 0.5 * (offset + _clock_offset(self.recorder))  # the two clocks drift apart slowly
+        start_stream = tel["start"] + offset          # stream time of pattern time t_begin
+        pt0 = t_begin + (rec.t0 - start_stream)       # pattern time of the recording's sample 0
+        n = int(round((pre + window) * sr))
+        i0 = int(round((-pre - pt0) * sr))
+        audio = np.asarray(rec.audio, dtype=np.float32)
+        mono = audio[:, 0] if audio.ndim == 2 and audio.shape[1] == 1 else (
+            audio.mean(axis=1) if audio.ndim == 2 else audio)
+        out = np.zeros(n, dtype=np.float32)
+        lo, hi = max(i0, 0), min(i0 + n, len(mono))
+        covered = hi > lo and lo == i0 and hi == i0 + n
+        if hi > lo:
+            out[lo - i0:hi - i0] = mono[lo:hi]
+        take_no = self.takes
+        self.takes += 1
+        tel = dict(tel, take=take_no, clock_offset=offset, start_delay=start_stream - offset - called,
+                   audio_covered=covered, overflows=rec.overflows, plan=plan)
+        return Take(out, sr, pt0 + i0 / sr - a.latency, bad=rec.bad or not covered, telemetry=tel)
+
+    def close(self) -> None:
+        """Stop the motors safely and release the driver and the recorder."""
+        try:
+            self.driver.close()
+        finally:
+            self.recorder.close()
+
+    def __enter__(self) -> "HardwareRig":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
 def make_rig(cfg: Config | None = None, seed: int | None = None):
-    """The rig the config names: :class:`SimRig` for ``rig: sim`` (the default)."""
+    """The rig the config names: :class:`SimRig` for ``rig: sim`` (the default),
+    :class:`HardwareRig` for ``rig: can`` / ``rig: serial`` once its driver is configured."""
     cfg = cfg or load_config()
     if cfg.rig == "sim":
         return SimRig(cfg, seed)
-    raise NotAvailableError(f"rig {cfg.rig!r} needs the hardware drivers, which this version "
-                            "does not have yet; use rig: sim")
+    what = {"can": ("robot.can.interface", cfg.robot.can.interface, "configs/zrob_can.yaml"),
+            "serial": ("robot.serial.port", cfg.robot.serial.port, "configs/zrob_serial.yaml")}.get(cfg.rig)
+    if what is None:  # pragma: no cover - CHOICES restricts rig
+        raise ConfigError(f"unknown rig {cfg.rig!r}")
+    key, value, example = what
+    if not value:
+        raise NotAvailableError(f"rig {cfg.rig!r} needs the hardware drivers configured: {key} is empty "
+                                f"(see {example} and docs/hardware.md); or use rig: sim")
+    return HardwareRig(cfg, seed=seed)
 
 
-__all__ = ["Take", "SimRig", "make_rig"]
+__all__ = ["Take", "SimRig", "HardwareRig", "make_rig"]

@@ -1,0 +1,132 @@
+"""``zrob calibrate``: the constant delay between a commanded stroke and its onset.
+
+The rig performs ``n`` identical single strokes of one arm, one per take, each at rest
+before it.  For each take the strongest onset near the stroke is located in pattern
+time *without* the latency correction, and its offset from the commanded lowest point
+is recorded.  The mean offset is the rig's ``audio.latency`` (clipped to its range
+[0, 1] s); the standard deviation is the timing jitter of the whole chain (host, bus or
+serial, motor, microphone, audio I/O).  :func:`save_latency` writes the value into the
+rig's YAML config in place, keeping its comments.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .audio.onsets import detect_onsets
+from .errors import ConfigError, ZRobError
+from .trajectory import Stroke, make_plan
+
+
+@dataclass
+class Calibration:
+    arm: str
+    strokes: int
+    offsets: list[float] = field(default_factory=list)   # s, onset - commanded lowest point
+    missed: int = 0
+    bad_takes: int = 0
+    latency_before: float = 0.0
+
+    @property
+    def mean(self) -> float:
+        return float(np.mean(self.offsets)) if self.offsets else math.nan
+
+    @property
+    def sd(self) -> float:
+        return float(np.std(self.offsets, ddof=1)) if len(self.offsets) > 1 else math.nan
+
+    @property
+    def latency(self) -> float:
+        """The value to store as ``audio.latency`` (the mean offset within [0, 1] s)."""
+        return float(min(max(self.mean, 0.0), 1.0))
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d.update(mean=self.mean, sd=self.sd, latency=self.latency)
+        return d
+
+
+def calibration_plan(cfg, arm: str, f: float | None = None, A: float | None = None):
+    """One stroke of ``arm`` at the middle of its exploration range, lowest point at
+    ``min(0.5, window / 2)``; the other arms hold their start angle."""
+    a = cfg.arm(arm)
+    f = float(np.mean(a.f_range)) if f is None else float(f)
+    A = float(np.mean(a.A_range)) if A is None else float(A)
+    t = min(0.5, cfg.pattern.window / 2)
+    hold = {x.name: x.B + float(np.mean(x.A_range)) for x in cfg.arms}
+    return make_plan(cfg.pattern.window, cfg.arm_names, [Stroke(arm, t, f, A, a.B)], hold)
+
+
+def calibrate(rig, cfg, strokes: int = 10, arm: str | None = None, f: float | None = None,
+              A: float | None = None, search: float = 0.1) -> Calibration:
+    """Perform ``strokes`` identical strokes on ``rig`` and measure command -> onset offsets.
+
+    ``search``: an onset counts when it lies within ``search`` seconds of the commanded
+    lowest point (the strongest such onset is taken).
+    """
+    if strokes < 1:
+        raise ConfigError(f"calibrate needs at least 1 stroke, got {strokes}")
+    arm = arm or cfg.arm_names[0]
+    plan = calibration_plan(cfg, arm, f, A)
+    target = plan.strokes[0].time
+    cal = Calibration(arm, strokes, latency_before=cfg.audio.latency)
+    for _ in range(strokes):
+        take = rig.perform(plan)
+        if take.bad:
+            cal.bad_takes += 1
+            continue
+        onsets = detect_onsets(take.audio, take.sr, cfg).shifted(take.t0 + cfg.audio.latency)
+        times, strength = np.asarray(onsets.times), np.asarray(onsets.strengths)
+        near = np.abs(times - target) <= search
+        if not near.any():
+            cal.missed += 1
+            continue
+        i = np.flatnonzero(near)[np.argmax(strength[near])]
+        cal.offsets.append(float(times[i] - target))
+    if not cal.offsets:
+        raise ZRobError(f"calibration found no onset within {1e3 * search:.0f} ms of any of the "
+                        f"{strokes} strokes of arm {arm!r} ({cal.bad_takes} bad takes): is the "
+                        "microphone on and the drum in reach?")
+    return cal
+
+
+_LATENCY = re.compile(r"^(\s+)latency:\s*[^#\n]*(#.*)?$")
+
+
+def save_latency(path: str | Path, latency: float) -> Path:
+    """Set ``audio.latency`` in the YAML file ``path`` in place (keeping comments); add an
+    ``audio:`` section when the file has none."""
+    path = Path(path)
+    text = path.read_text() if path.exists() else ""
+    lines = text.splitlines()
+    value = f"{latency:.6f}"
+    out, in_audio, done = [], False, False
+    for line in lines:
+        if re.match(r"^\S", line):
+            if in_audio and not done:   # audio section without latency: add it at its end
+                out.append(f"  latency: {value}  # written by zrob calibrate")
+                done = True
+            in_audio = line.split("#")[0].strip() == "audio:"
+        m = _LATENCY.match(line) if in_audio and not done else None
+        if m:
+            out.append(f"{m.group(1)}latency: {value}  # written by zrob calibrate")
+            done = True
+            continue
+        out.append(line)
+    if in_audio and not done:
+        out.append(f"  latency: {value}  # written by zrob calibrate")
+        done = True
+    if not done:
+        if re.search(r"^audio:\s*\{", text, re.M):
+            raise ConfigError(f"{path}: write audio.latency = {value} by hand (flow-style audio section)")
+        out += ["", "audio:", f"  latency: {value}  # written by zrob calibrate"]
+    path.write_text("\n".join(out).rstrip("\n") + "\n")
+    return path
+
+
+__all__ = ["Calibration", "calibrate", "calibration_plan", "save_latency"]

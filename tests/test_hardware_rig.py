@@ -1,0 +1,215 @@
+"""HardwareRig: driver + recorder, aligned to pattern time; zrob calibrate on it.
+
+The microphone is a fake recorder on its own clock (perf_counter + 1000 s) that puts a
+click where the simulated hardware really was at the stroke's lowest point: the
+simulated AK motor's receive time of the lowest setpoint (CAN) or the fake board's own
+start time (serial).  Only in-process buses and pseudo-terminals are used.
+"""
+
+from __future__ import annotations
+
+import time
+import uuid
+
+import numpy as np
+import pytest
+
+from zrob_imrl import load_config
+from zrob_imrl.audio.capture import Recording
+from zrob_imrl.audio.onsets import detect_onsets
+from zrob_imrl.calibrate import calibrate, calibration_plan, save_latency
+from zrob_imrl.errors import DriverError
+from zrob_imrl.rig import HardwareRig, make_rig
+
+pytest.importorskip("can")
+pytest.importorskip("serial")
+
+
+class FakeRecorder:
+    def __init__(self, sr=44100, clicks=lambda: [], offset=1000.0, seed=0):
+        self.sr, self.clicks, self.offset = sr, clicks, offset
+        self.rng = np.random.default_rng(seed)
+        self.closed = False
+
+    def now(self):
+        return time.perf_counter() + self.offset
+
+    def start_take(self, duration):
+        self._t0 = self.now() + 0.0123      # the first block's ADC time, a little later
+        self._n = int(round(duration * self.sr))
+
+    def finish_take(self, timeout=None):
+        end = self._t0 + self._n / self.sr - self.offset
+        while time.perf_counter() < end:
+            time.sleep(0.005)
+        audio = self.rng.normal(0, 1e-3, self._n).astype(np.float32)
+        burst = (0.5 * np.exp(-np.arange(2000) / 300.0) * self.rng.normal(0, 1, 2000)).astype(np.float32)
+        for perf in self.clicks():
+            i = int(round((perf + self.offset - self._t0) * self.sr))
+            if 0 <= i < self._n:
+                k = min(2000, self._n - i)
+                audio[i:i + k] += burst[:k]
+        return Recording(audio[:, None], self.sr, self._t0)
+
+    def close(self):
+        self.closed = True
+
+
+def first_onset(take, cfg):
+    on = detect_onsets(take.audio, take.sr, cfg).shifted(take.t0)
+    assert len(on) >= 1
+    return float(on.times[np.argmax(on.strengths)])
+
+
+@pytest.fixture
+def can_rig():
+    from zrob_imrl.robot.sim import SimAkMotors
+
+    channel = f"zrob-rig-{uuid.uuid4().hex}"
+    cfg = load_config(overrides=["rig=can", "robot.can.interface=virtual", f"robot.can.channel={channel}",
+                                 "robot.lead=0.05", "audio.latency=0.0", "pattern.window=1.0"])
+    with SimAkMotors(channel) as sim:
+        def clicks():   # when motor 1 received its lowest setpoint of each take
+            cmds = sim[1].commands
+            out, seen = [], set()
+            for k in range(1, len(cmds) - 1):
+                if cmds[k][1] < cmds[k - 1][1] and cmds[k][1] <= cmds[k + 1][1] and cmds[k][1] < 0.3:
+                    if not any(abs(cmds[k][0] - s) < 0.2 for s in seen):
+                        seen.add(cmds[k][0])
+                        out.append(cmds[k][0])
+            return out
+        rig = HardwareRig(cfg, recorder=FakeRecorder(cfg.audio.sr, clicks))
+        yield rig, cfg, sim
+        rig.close()
+
+
+def test_can_take_is_aligned_to_pattern_time(can_rig):
+    rig, cfg, sim = can_rig
+    plan = calibration_plan(cfg, "right")
+    take = rig.perform(plan)
+    assert not take.bad and take.sr == cfg.audio.sr
+    assert take.duration == pytest.approx(cfg.audio.pre_roll + cfg.pattern.window, abs=1e-3)
+    assert take.t0 == pytest.approx(-cfg.audio.pre_roll, abs=1.5 / take.sr)
+    assert first_onset(take, cfg) == pytest.approx(plan.strokes[0].time, abs=0.006)
+    tel = take.telemetry
+    assert tel["misses"] <= 5 and tel["take"] == 0 and tel["audio_covered"]
+    # latency is removed from t0
+    rig.cfg = load_config(overrides=["audio.latency=0.01"], base=cfg)
+    take2 = rig.perform(plan)
+    assert take2.t0 == pytest.approx(take.t0 - 0.01, abs=2 / take.sr)
+
+
+def test_calibrate_on_the_can_rig_and_save(can_rig, tmp_path):
+    rig, cfg, sim = can_rig
+    cal = calibrate(rig, cfg, strokes=3)
+    assert len(cal.offsets) == 3 and abs(cal.mean) < 0.006 and cal.sd < 0.003
+    f = tmp_path / "rig.yaml"
+    f.write_text("rig: can\naudio:\n  device: ''   # mic\n  latency: 0.001  # old\nrobot:\n  lead: 0.1\n")
+    save_latency(f, 0.0123)
+    text = f.read_text()
+    assert "latency: 0.012300" in text and "# mic" in text and "lead: 0.1" in text
+    assert load_config(f).audio.latency == pytest.approx(0.0123)
+    g = tmp_path / "bare.yaml"
+    g.write_text("rig: can\n")
+    save_latency(g, 0.02)
+    assert load_config(g).audio.latency == pytest.approx(0.02)
+
+
+def test_close_leaves_the_motors_safe(can_rig):
+    rig, cfg, sim = can_rig
+    rig.close()
+    end = time.monotonic() + 1
+    while sim[1].specials[-1] != "exit" and time.monotonic() < end:
+        time.sleep(0.01)
+    assert sim[1].specials[-1] == "exit" and sim[2].specials[-1] == "exit" and rig.recorder.closed
+
+
+def test_serial_take_is_aligned_through_the_board_clock():
+    from zrob_imrl.robot.fakeboard import FakeBoard
+
+    with FakeBoard() as board:
+        cfg = load_config(overrides=["rig=serial", f"robot.serial.port={board.port}", "audio.latency=0.0",
+                                     "robot.serial.heartbeat=0.05", "pattern.window=1.0"])
+        plan = calibration_plan(cfg, "left")
+        # the board's own start time (its clock is perf_counter based) + the stroke time
+        clicks = lambda: [board._t_start + plan.strokes[0].time - board._window[0]]  # noqa: E731
+        with HardwareRig(cfg, recorder=FakeRecorder(cfg.audio.sr, clicks)) as rig:
+            take = rig.perform(plan)
+            assert not take.bad
+            assert first_onset(take, cfg) == pytest.approx(plan.strokes[0].time, abs=0.006)
+        assert board.motors_safe
+
+
+def test_make_rig_needs_a_configured_driver():
+    from zrob_imrl.errors import NotAvailableError
+
+    with pytest.raises(NotAvailableError, match="robot.serial.port is empty"):
+        make_rig(load_config(overrides=["rig=serial"]))
+    with pytest.raises(DriverError, match="cannot open serial port"):
+        make_rig(load_config(overrides=["rig=serial", "robot.serial.port=/nonexistent/tty"]))
+
+
+def _zrob(*args):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "zrob_imrl", *args], capture_output=True, text=True, timeout=120)
+
+
+def test_cli_devices_lists_serial_and_can():
+    import json
+
+    out = _zrob("devices", "--json")
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    assert {"audio_inputs", "serial_ports", "can_interfaces"} <= set(doc)
+    assert all({"device", "description"} <= set(p) for p in doc["serial_ports"])
+    assert all({"interface", "channel"} <= set(c) for c in doc["can_interfaces"])
+
+
+def test_cli_calibrate_on_the_simulated_rig_saves_the_latency(tmp_path):
+    import json
+
+    f = tmp_path / "rig.yaml"
+    f.write_text("audio:\n  latency: 0.5\n")
+    out = _zrob("calibrate", "--strokes", "2", "--json", "--config", str(f), "--save",
+                "--set", "acoustics.latency=0.03")
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    assert len(doc["offsets"]) == 2 and doc["set"].startswith("--set audio.latency=")
+    assert load_config(f).audio.latency == pytest.approx(doc["latency"], abs=1e-6) and doc["latency"] > 0.01
+    bad = _zrob("calibrate", "--save")
+    assert bad.returncode == 2 and "give --config" in bad.stderr
+
+
+def test_board_vanishing_during_training_keeps_the_last_checkpoint(tmp_path, monkeypatch, root):
+    import json
+
+    import zrob_imrl.env as env_mod
+    from zrob_imrl.agent.state import load_state
+    from zrob_imrl.robot.fakeboard import FakeBoard
+    from zrob_imrl.train import train
+
+    with FakeBoard() as board:
+        made = []
+
+        class VanishingRig(HardwareRig):
+            def perform(self, plan):
+                if self.takes == 2:          # the first take of episode 2
+                    board.vanish_after = 0.1
+                return super().perform(plan)
+
+        def fake_make_rig(cfg, seed=None):
+            made.append(VanishingRig(cfg, recorder=FakeRecorder(cfg.audio.sr)))
+            return made[-1]
+
+        monkeypatch.setattr(env_mod, "make_rig", fake_make_rig)
+        sets = ["rig=serial", f"robot.serial.port={board.port}", "robot.serial.heartbeat=0.05",
+                f"train.runs_dir={tmp_path}", "pattern.window=1.0"]
+        with pytest.raises(DriverError, match="watchdog stops the motors"):
+            train(midi=root / "midi" / "straight_eighths.mid", episodes=2, steps=2, quiet=True, overrides=sets)
+        assert board.motors_safe and made and made[0].recorder.closed
+    (run,) = [p for p in tmp_path.iterdir() if p.is_dir()]
+    assert json.loads((run / "run.json").read_text())["status"] == "failed"
+    state = load_state(run / "checkpoint.pt", "zrob-run")
+    assert state["rig_takes"] == 2

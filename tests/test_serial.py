@@ -1,0 +1,140 @@
+"""The serial driver against a fake Arduino on a pseudo-terminal (os.openpty)."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from zrob_imrl import load_config
+from zrob_imrl.errors import DriverError
+from zrob_imrl.robot import protocol as P
+from zrob_imrl.robot.fakeboard import FakeBoard
+from zrob_imrl.robot.serial import SerialDriver
+from zrob_imrl.trajectory import Stroke, make_plan
+
+pytest.importorskip("serial")
+
+
+def plan_of(duration=0.3, n=2):
+    strokes = [Stroke("right" if i % 2 == 0 else "left", 0.05 + 0.1 * i, 8.0, math.pi / 6, math.pi / 12)
+               for i in range(n)]
+    return make_plan(duration, ("right", "left"), strokes, {"right": 0.3, "left": 0.2})
+
+
+def cfg_for(board, *extra):
+    return load_config(overrides=[f"robot.serial.port={board.port}", "robot.serial.reply_timeout=0.15",
+                                  "robot.serial.heartbeat=0.05", *extra])
+
+
+@pytest.fixture
+def board():
+    with FakeBoard() as b:
+        yield b
+
+
+def assert_same_plan(got, want):
+    assert got is not None and got.arms == want.arms and len(got.strokes) == len(want.strokes)
+    for a, b in zip(got.strokes, want.strokes):
+        assert a.arm == b.arm
+        for k in ("time", "f", "A", "B"):
+            assert getattr(a, k) == pytest.approx(getattr(b, k), rel=1e-6, abs=1e-7)  # float32
+    assert got.hold == pytest.approx(dict(want.hold))
+
+
+def test_plan_round_trip(board):
+    plan = plan_of(1.0, n=15)   # three PLAN_STROKES frames
+    with SerialDriver(cfg_for(board)) as drv:
+        assert drv.ready_info[3] == "fakeboard"
+        t = time.perf_counter()
+        tel = drv.perform(plan, -0.1, 0.3)
+        assert_same_plan(board.plan, plan)
+        # the start timestamp, mapped from the board's clock, lies in the performance
+        assert t < tel["start"] < t + 0.3
+        assert tel["end"] - tel["start"] == pytest.approx(0.4, abs=0.03)
+        assert len(tel["telemetry_t"]) >= 6
+        want = plan.evaluate("right", tel["telemetry_t"])[0]
+        assert np.max(np.abs(tel["arms"]["right"]["angle"] - want)) < 0.2
+        assert drv.status()["state"] == "done"
+    assert board.motors_safe and board.received[-1].type == P.STOP
+    assert drv.dropped == 1   # the bootloader noise before the banner
+
+
+def test_garbage_and_crc_errors_are_dropped_and_resent(board):
+    board.garbage_between = True
+    board.corrupt_every = 5
+    plan = plan_of(0.5, n=12)
+    with SerialDriver(cfg_for(board, "robot.serial.retries=6")) as drv:
+        for _ in range(2):
+            try:
+                drv.perform(plan, -0.05, 0.2)
+            except DriverError as exc:  # a corrupted STARTED/DONE is lost: allowed, retake
+                assert "in time" in str(exc)
+        assert drv.dropped > 3
+        assert_same_plan(board.plan, plan)
+
+
+def test_unanswered_frame_is_resent(board):
+    board.ignore_first = {P.PLAN_BEGIN, P.START}
+    with SerialDriver(cfg_for(board)) as drv:
+        drv.perform(plan_of(), -0.05, 0.1)
+    begins = [f for f in board.received if f.type == P.PLAN_BEGIN]
+    assert len(begins) == 2 and begins[0].seq == begins[1].seq
+
+
+def test_device_vanishing_mid_performance(board):
+    board.vanish_after = 0.1
+    drv = SerialDriver(cfg_for(board)).open()
+    t = time.perf_counter()
+    with pytest.raises(DriverError, match="vanished|write failed|closed") as err:
+        drv.perform(plan_of(3.0, n=4), -0.1, 3.0)
+    assert time.perf_counter() - t < 1.5
+    assert "watchdog stops the motors" in str(err.value)
+    assert board.motors_safe
+    drv.close()   # closing a dead link is fine
+
+
+def test_board_error_names_the_arm_and_stops(board):
+    board.error_after = (0.05, 3, 1)
+    with SerialDriver(cfg_for(board)) as drv:
+        with pytest.raises(DriverError, match="arm 'left' reports motor fault: injected; STOP sent"):
+            drv.perform(plan_of(3.0), -0.1, 3.0)
+    assert board.motors_safe
+    assert any(f.type == P.STOP for f in board.received)
+
+
+def test_limits_checked_before_anything_is_sent(board):
+    with SerialDriver(cfg_for(board, "robot.max_angle=0.6")) as drv:
+        n = len([f for f in board.received if f.type != P.PING])
+        with pytest.raises(DriverError, match="nothing was sent"):
+            drv.perform(plan_of(), -0.1, 0.3)
+        assert len([f for f in board.received if f.type != P.PING]) == n
+
+
+def test_board_refusal_is_reported(board):
+    board.max_strokes = 3
+    with SerialDriver(cfg_for(board)) as drv:
+        drv.ready_info = drv.ready_info[:2] + (100,) + drv.ready_info[3:]   # host believes more
+        with pytest.raises(DriverError, match="did not accept PLAN_BEGIN: NACK: plan too large"):
+            drv.perform(plan_of(1.0, n=5), -0.1, 0.3)
+
+
+def test_no_banner_and_missing_port(tmp_path):
+    import os
+    import tty
+
+    master, slave = os.openpty()   # a silent device
+    tty.setraw(slave)
+    try:
+        cfg = load_config(overrides=[f"robot.serial.port={os.ttyname(slave)}", "robot.serial.ready_timeout=0.3"])
+        with pytest.raises(DriverError, match="no READY banner"):
+            SerialDriver(cfg).open()
+    finally:
+        os.close(master)
+        os.close(slave)
+    with pytest.raises(DriverError, match="cannot open serial port"):
+        SerialDriver(load_config(overrides=[f"robot.serial.port={tmp_path / 'nope'}"])).open()
+    with pytest.raises(DriverError, match="robot.serial.port is not set"):
+        SerialDriver(load_config()).open()
