@@ -111,7 +111,9 @@ onsets:  # Onset detection tuned for robot drumming (see ``docs/onsets.md``).
   memory: 1  # rise is measured over the highest of this many earlier frames [frames]
   top: 0.5  # fraction of bands, those rising most, averaged into the envelope
   threshold: 2.5  # mean rise across bands an onset needs [dB]
-  relative: 0.04  # peak also needs this fraction of the loudest peak's strength
+  spread: 3.0  # and this many robust deviations (MAD) above the envelope's median
+  relative: 0.1  # peak also needs this fraction of the loudest peak's strength
+  min_snr: 6.0  # power an onset adds over the stationary background [dB]
   min_gap: 0.025  # closest two onsets may be [s]
   refine: true
 

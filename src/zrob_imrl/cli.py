@@ -252,7 +252,8 @@ def cmd_onsets(args: argparse.Namespace) -> int:
         from .plots import plot_onsets
 
         mono = to_mono(audio)
-        env, _, _, hop = onset_envelope(mono, sr, cfg.onsets)
+        e = onset_envelope(mono, sr, cfg.onsets)
+        env, hop = e.env, e.hop
         plot_onsets(args.plot, mono, sr, onsets.times, env, hop,
                     pattern.times if pattern else None, offset=args.offset, title=args.audio)
     if args.json:

@@ -268,7 +268,9 @@ class OnsetConfig:
     memory: int = fld(1, 1, 50, "frames", "rise is measured over the highest of this many earlier frames")
     top: float = fld(0.5, 0.01, 1.0, "", "fraction of bands, those rising most, averaged into the envelope")
     threshold: float = fld(2.5, 0.0, 60.0, "dB", "mean rise across bands an onset needs")
-    relative: float = fld(0.04, 0.0, 1.0, "", "peak also needs this fraction of the loudest peak's strength")
+    spread: float = fld(3.0, 0.0, 100.0, "", "and this many robust deviations (MAD) above the envelope's median")
+    relative: float = fld(0.1, 0.0, 1.0, "", "peak also needs this fraction of the loudest peak's strength")
+    min_snr: float = fld(6.0, -60.0, 60.0, "dB", "power an onset adds over the stationary background")
     min_gap: float = fld(0.025, 0.0, 1.0, "s", "closest two onsets may be")
     refine: bool = True
 

@@ -12,15 +12,16 @@ wait) merge or miss rebound strokes 35-80 ms apart and quantise time to 23 ms, s
    spectrogram, ``lag`` frames back against a 3-band maximum filter, averaged over
    bands: the mean rise in dB.
 4. **Peak picking**: local maxima at least ``min_gap`` apart whose rise exceeds an
-   absolute ``threshold`` (so silence and steady noise give nothing) and a fraction
+   absolute ``threshold`` and ``spread`` robust deviations (MAD) above the envelope's
+   median (so silence and steady noise give nothing) and a fraction
    ``relative`` of the loudest onset's strength (so reverb tails and small clicks
    next to loud hits are ignored).
 5. **Timing**: each peak is refined on the waveform: the attack is where the
    high-passed signal's envelope first climbs past 20 % of its rise, searched backwards
    from the local maximum; this times onsets to about a millisecond instead of a frame.
-6. **Strength**: the square root of the rise of the percussive band power across the
-   onset, so it grows linearly with the hit's amplitude and ignores the tail of the hit
-   before.
+6. **Strength**: the square root of the percussive band power the onset added (its
+   frame power times ``1 - 10^(-rise/10)``), so it grows linearly with the hit's
+   amplitude and leaves out the tail of the hit before.
 
 ``docs/onsets.md`` gives the reasoning and the benchmark figures.
 """
@@ -30,6 +31,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 
@@ -93,7 +95,9 @@ def _frame_setup(sr: int, frame: float, hop: float, n_mels: int, fmin: float, fm
 def _mel_power(y: np.ndarray, n_fft: int, hop: int, fb: np.ndarray, window: np.ndarray) -> np.ndarray:
     """Centred-frame mel power spectrogram, (n_mels, frames); frame i is centred at i * hop."""
     pad = n_fft // 2
-    yp = np.pad(y, (pad, pad))
+    # reflect, not zeros: a recording that starts in the middle of a noise or a whine
+    # must not "rise" out of silence at its first sample
+    yp = np.pad(y, (pad, pad), mode="reflect") if len(y) > pad else np.pad(y, (pad, pad))
     n_frames = 1 + (len(yp) - n_fft) // hop
     frames = np.lib.stride_tricks.as_strided(
         yp, shape=(n_frames, n_fft), strides=(yp.strides[0] * hop, yp.strides[0]))
@@ -105,8 +109,18 @@ def _mel_power(y: np.ndarray, n_fft: int, hop: int, fb: np.ndarray, window: np.n
     return np.asarray(fb @ power.T)
 
 
-def onset_envelope(y: np.ndarray, sr: int, p: OnsetConfig) -> tuple[np.ndarray, np.ndarray, int, int]:
-    """Onset strength (mean dB rise per frame) and the percussive mel power."""
+class Envelope(NamedTuple):
+    """The onset strength per frame and what it was computed from."""
+
+    env: np.ndarray        # mean dB rise of the most rising bands, per frame
+    power: np.ndarray      # percussive mel power, (bands, frames)
+    background: np.ndarray  # stationary background power, (bands, frames or 1)
+    n_fft: int
+    hop: int
+
+
+def onset_envelope(y: np.ndarray, sr: int, p: OnsetConfig) -> Envelope:
+    """Onset strength (mean dB rise per frame), the percussive mel power and its background."""
     import scipy.ndimage as ndi
 
     n_fft, hop, fb, window = _frame_setup(int(sr), p.frame, p.hop, p.n_mels, p.fmin, p.fmax)
@@ -128,7 +142,31 @@ def onset_envelope(y: np.ndarray, sr: int, p: OnsetConfig) -> tuple[np.ndarray, 
         rise = np.maximum(L[:, lag:] - Lmax[:, :-lag], 0.0)
         k = max(1, int(round(p.top * rise.shape[0])))
         env[lag:] = np.partition(rise, rise.shape[0] - k, axis=0)[-k:].mean(axis=0)
-    return env, P, n_fft, hop
+    # the level the stationary background sits at (a running minimum sits below the
+    # mean of a fluctuating noise): each band's median over the whole signal
+    level = np.median(S, axis=1, keepdims=True)
+    return Envelope(env, P, np.maximum(floor, level), n_fft, hop)
+
+
+def _snr(P: np.ndarray, background: np.ndarray, idx: np.ndarray, p: OnsetConfig) -> np.ndarray:
+    """Per onset: mean over the ``top`` bands of the percussive power over the background, dB."""
+    after = np.stack([P[:, i:i + p.lag + 2].max(axis=1) for i in idx], axis=1)
+    ratio = 10.0 * np.log10((after + 1e-20) / (background[:, idx] + 1e-20))
+    k = max(1, int(round(p.top * ratio.shape[0])))
+    return np.partition(ratio, ratio.shape[0] - k, axis=0)[-k:].mean(axis=0)
+
+
+def _threshold(env: np.ndarray, p: OnsetConfig) -> float:
+    """The rise a peak needs: the absolute ``threshold``, or more where the envelope is noisy.
+
+    ``median + spread * 1.4826 * MAD`` of the envelope: in steady noise the envelope
+    fluctuates around its median, and only rises far outside that spread are onsets.
+    """
+    if len(env) == 0:
+        return p.threshold
+    med = float(np.median(env))
+    mad = float(np.median(np.abs(env - med)))
+    return max(p.threshold, med + p.spread * 1.4826 * mad)
 
 
 def _peaks(env: np.ndarray, min_frames: int, threshold: float) -> np.ndarray:
@@ -183,16 +221,20 @@ def detect_onsets(y: np.ndarray, sr: int, cfg=None) -> Onsets:
     y = to_mono(y)
     if len(y) == 0:
         return EMPTY
-    env, P, n_fft, hop = onset_envelope(y, int(sr), p)
+    env, P, background, n_fft, hop = onset_envelope(y, int(sr), p)
     min_frames = max(1, int(round(p.min_gap * sr / hop)))
-    idx = _peaks(env, min_frames, p.threshold)
+    idx = _peaks(env, min_frames, _threshold(env, p))
     if len(idx) == 0:
         return EMPTY
+    # the power the onset added: its frame power less what a rise of env dB implies was
+    # there before (the tail of an earlier hit, noise)
     total = P.sum(axis=0)
-    before = total[np.maximum(idx - p.lag - 1, 0)]
     after = np.array([total[i:i + p.lag + 2].max() for i in idx])
-    strengths = np.sqrt(np.maximum(after - before, 0.0) / (n_fft * n_fft / 8.0))
-    keep = strengths >= p.relative * strengths.max()
+    added = after * (1.0 - 10.0 ** (-env[idx] / 10.0))
+    strengths = np.sqrt(np.maximum(added, 0.0) / (n_fft * n_fft / 8.0))
+    # an onset stands out of the stationary background (noise, hum) by min_snr dB in the
+    # bands where it stands out most (a hit under a whine is still clear in the others)
+    keep = (strengths >= p.relative * strengths.max()) & (_snr(P, background, idx, p) >= p.min_snr)
     idx, strengths = idx[keep], strengths[keep]
     if p.refine:
         import scipy.ndimage as ndi
