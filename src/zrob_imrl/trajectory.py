@@ -198,6 +198,24 @@ class Plan:
         """Latest moment any arm moves (s), at least ``duration``."""
         return max([self.duration] + [s.end for s in self.strokes])
 
+    def stroke_arrays(self, arm: str) -> tuple[np.ndarray, ...]:
+        """``(times, half_periods, f, A, B, bounds)`` of ``arm``'s strokes as arrays.
+
+        ``bounds[k]`` is where stroke k hands over to stroke k+1: the middle of the rest
+        between them, or, where they overlap, the overlap split in proportion to their
+        half periods (see :meth:`evaluate`).
+        """
+        strokes = self.arm_strokes(arm)
+        times = np.array([s.time for s in strokes], dtype=float)
+        half = np.array([s.half_period for s in strokes], dtype=float)
+        f = np.array([s.f for s in strokes], dtype=float)
+        A = np.array([s.A for s in strokes], dtype=float)
+        B = np.array([s.B for s in strokes], dtype=float)
+        gap_lo, gap_hi = times[:-1] + half[:-1], times[1:] - half[1:]
+        split = times[:-1] + (times[1:] - times[:-1]) * half[:-1] / (half[:-1] + half[1:])
+        bounds = np.where(gap_lo <= gap_hi, 0.5 * (gap_lo + gap_hi), split)
+        return times, half, f, A, B, bounds
+
     def evaluate(self, arm: str, t: np.ndarray | float,
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Commanded (angle, velocity, acceleration) of ``arm`` at times ``t``.
@@ -210,20 +228,11 @@ class Plan:
         if arm not in self.arms:
             raise TrajectoryError(f"unknown arm {arm!r}; arms are {list(self.arms)}")
         t = _as_time(t)
-        strokes = self.arm_strokes(arm)
-        if not strokes:
+        if not self.arm_strokes(arm):
             hold = float(self.hold.get(arm, 0.0))
             zero = np.zeros_like(t)
             return zero + hold, zero, zero.copy()
-        times = np.array([s.time for s in strokes])
-        half = np.array([s.half_period for s in strokes])
-        f = np.array([s.f for s in strokes])
-        A = np.array([s.A for s in strokes])
-        B = np.array([s.B for s in strokes])
-        # boundary between stroke k and k+1
-        gap_lo, gap_hi = times[:-1] + half[:-1], times[1:] - half[1:]
-        split = times[:-1] + (times[1:] - times[:-1]) * half[:-1] / (half[:-1] + half[1:])
-        bounds = np.where(gap_lo <= gap_hi, 0.5 * (gap_lo + gap_hi), split)
+        times, half, f, A, B, bounds = self.stroke_arrays(arm)
         k = np.searchsorted(bounds, t, side="right")
         tau = t - times[k]
         w = TWO_PI * f[k]

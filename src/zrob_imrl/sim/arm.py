@@ -338,18 +338,8 @@ def _stroke_arrays(plan: Plan, arm: str):
     Breakpoints are the instants where the command is not smooth (stroke starts and
     ends, the boundary between overlapping strokes); the integrator never steps over one.
     """
-    strokes = plan.arm_strokes(arm)
-    times = np.array([s.time for s in strokes], dtype=float)
-    half = np.array([s.half_period for s in strokes], dtype=float)
-    w = np.array([2.0 * math.pi * s.f for s in strokes], dtype=float)
-    A = np.array([s.A for s in strokes], dtype=float)
-    B = np.array([s.B for s in strokes], dtype=float)
-    if len(strokes) > 1:
-        gap_lo, gap_hi = times[:-1] + half[:-1], times[1:] - half[1:]
-        split = times[:-1] + (times[1:] - times[:-1]) * half[:-1] / (half[:-1] + half[1:])
-        bounds = np.where(gap_lo <= gap_hi, 0.5 * (gap_lo + gap_hi), split)
-    else:
-        bounds = np.zeros(0)
+    times, half, f, A, B, bounds = plan.stroke_arrays(arm)
+    w = 2.0 * math.pi * f
     breaks = np.unique(np.concatenate([times - half, times + half, bounds]))
     return times, half, w, A, B, bounds, breaks
 
