@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Stream both motors at robot.can.rate (default 500 Hz) for 10 s against simulated AK motors.
 
-    python benchmarks/bench_can.py [--seconds 10] [--rate 500] [--no-realtime]
+    python benchmarks/bench_can.py [--seconds 10] [--rate 500] [--realtime]
 
 Runs on python-can's in-process virtual bus (no network traffic).  Prints the achieved
 rate, median and 99th-percentile period jitter and deadline misses (a tick sent more than
@@ -26,19 +26,20 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--rate", type=float, default=500.0)
-    ap.add_argument("--no-realtime", action="store_true", help="do not ask for SCHED_FIFO")
+    ap.add_argument("--realtime", action="store_true",
+                    help="ask for SCHED_FIFO (robot.can.realtime; off by default, see docs/hardware.md)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     channel = f"zrob-bench-{uuid.uuid4().hex}"
     cfg = load_config(overrides=["robot.can.interface=virtual", f"robot.can.channel={channel}",
                                  f"robot.can.rate={args.rate}", "robot.lead=0",
-                                 f"robot.can.realtime={'false' if args.no_realtime else 'true'}"])
+                                 f"robot.can.realtime={'true' if args.realtime else 'false'}"])
     # a stroke every 0.25 s on each arm, alternating
     strokes = [Stroke("right" if i % 2 == 0 else "left", 0.125 * i + 0.1, 8.0, math.pi / 6, math.pi / 12)
                for i in range(int(args.seconds / 0.125) - 1)]
     plan = make_plan(args.seconds, ("right", "left"), strokes)
-    # the simulated motors get real-time priority as well: real motors are never late
-    with SimAkMotors(channel, {1: "AK80-6", 2: "AK80-6"}, realtime=not args.no_realtime), \
+    # with --realtime the simulated motors get real-time priority as well
+    with SimAkMotors(channel, {1: "AK80-6", 2: "AK80-6"}, realtime=args.realtime), \
             CanDriver(cfg) as drv:
         tel = drv.perform(plan, 0.0, args.seconds)
     doc = {"seconds": args.seconds, "target_rate_hz": args.rate, "motors": 2,

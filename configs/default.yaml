@@ -165,7 +165,7 @@ robot:  # Hardware rigs (``rig: can`` or ``rig: serial``): drivers and safety li
     bitrate: 1000000  # CAN bit rate (AK motors: 1 Mbit/s) [bit/s]
     rate: 500.0  # setpoint streaming rate per motor [Hz]
     reply_timeout: 0.05  # longest silence of a motor before a safe stop [s]
-    realtime: true  # run the streaming thread with SCHED_FIFO priority when the OS allows it
+    realtime: false  # run the streaming thread with SCHED_FIFO priority when the OS allows it (off: with the GIL it stalls more than it helps, see docs/hardware.md)
     sim_motors: false  # with interface virtual: simulated AK motors answer in this process (demos)
     motors:  # One AK motor driving one arm (CAN rig); the ``*_max`` fields override the model's MIT ranges (0 = model's).
       - arm: right  # the arm this motor moves

@@ -22,7 +22,7 @@ robot:
     bitrate: 1000000
     rate: 500.0            # [Hz] setpoints per motor
     reply_timeout: 0.05    # [s]
-    realtime: true         # SCHED_FIFO streaming thread when allowed (root or rtprio limit)
+    realtime: false        # true: SCHED_FIFO streaming thread when allowed; see docs/hardware.md before turning it on
     motors:                # a list given here replaces the default one
       - arm: right
         id: 1

@@ -368,7 +368,7 @@ class CanConfig:
     bitrate: int = fld(1000000, 10000, 8000000, "bit/s", "CAN bit rate (AK motors: 1 Mbit/s)")
     rate: float = fld(500.0, 10.0, 2000.0, "Hz", "setpoint streaming rate per motor")
     reply_timeout: float = fld(0.05, 0.002, 5.0, "s", "longest silence of a motor before a safe stop")
-    realtime: bool = fld(True, doc="run the streaming thread with SCHED_FIFO priority when the OS allows it")
+    realtime: bool = fld(False, doc="run the streaming thread with SCHED_FIFO priority when the OS allows it (off: with the GIL it stalls more than it helps, see docs/hardware.md)")
     sim_motors: bool = fld(False, doc="with interface virtual: simulated AK motors answer in this process (demos)")
     motors: list[MotorConfig] = field(default_factory=_default_motors)
 
