@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from zrob_imrl.errors import SimError
-from zrob_imrl.sim.arm import (DEFAULT_ARMS, G, ArmParams, default_arm, DrumParams, SimParams, simulate,
+from zrob_imrl.sim.arm import (DEFAULT_ARMS, G, default_arm, DrumParams, SimParams, simulate,
                                simulate_arm, static_phi)
 from zrob_imrl.trajectory import Plan, Stroke, make_plan
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-import os
 import shutil
 import signal
 import subprocess
@@ -13,7 +11,6 @@ from pathlib import Path
 
 import pytest
 
-from zrob_imrl import load_config
 from zrob_imrl.errors import DriverError
 from zrob_imrl.train import Run, RunError, train
 
