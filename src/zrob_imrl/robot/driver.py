@@ -14,6 +14,8 @@ commanded safe; ``close()`` always leaves them safe.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+
 import time
 from typing import Any, Callable
 
@@ -71,20 +73,29 @@ def sleep_until(deadline: float, spin: float = 0.0015) -> float:
             time.sleep(left - spin)
 
 
-class Driver:
-    """Base of the hardware drivers: context manager around open/close."""
+class Driver(ABC):
+    """Base of the hardware drivers (one interface, two transports): open, perform, close.
+
+    ``perform`` streams or uploads ``plan`` for pattern time ``[t_begin, t_end]``, calls
+    ``on_start(perf_counter time of t_begin)`` once the plan starts, and returns the
+    take's telemetry; every fault raises :class:`DriverError` with the motors safe.
+    ``close`` always leaves the motors safe.  A driver is a context manager.
+    """
 
     arms: tuple[str, ...] = ()
 
-    def open(self) -> "Driver":  # pragma: no cover - interface
-        raise NotImplementedError
+    @abstractmethod
+    def open(self) -> "Driver":
+        """Connect and put the motors in a known, safe state."""
 
-    def close(self) -> None:  # pragma: no cover - interface
-        raise NotImplementedError
+    @abstractmethod
+    def close(self) -> None:
+        """Stop the motors (zero torque, motor mode off) and disconnect."""
 
+    @abstractmethod
     def perform(self, plan, t_begin: float, t_end: float,
-                on_start: Callable[[float], None] | None = None) -> dict[str, Any]:  # pragma: no cover
-        raise NotImplementedError
+                on_start: Callable[[float], None] | None = None) -> dict[str, Any]:
+        """Execute ``plan`` and return the take's telemetry."""
 
     def __enter__(self):
         return self.open()
