@@ -108,7 +108,6 @@ onsets:  # Onset detection tuned for robot drumming (see ``docs/onsets.md``).
   fmax: 16000.0  # highest band edge (capped at sr/2) [Hz]
   background: 0.15  # window of the stationary background removed from each band [s]
   lag: 2  # spectral flux lag [frames]
-  memory: 1  # rise is measured over the highest of this many earlier frames [frames]
   top: 0.5  # fraction of bands, those rising most, averaged into the envelope
   threshold: 2.5  # mean rise across bands an onset needs [dB]
   spread: 3.0  # and this many robust deviations (MAD) above the envelope's median

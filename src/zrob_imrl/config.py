@@ -265,7 +265,6 @@ class OnsetConfig:
     fmax: float = fld(16000.0, 1000.0, 96000.0, "Hz", "highest band edge (capped at sr/2)")
     background: float = fld(0.15, 0.02, 2.0, "s", "window of the stationary background removed from each band")
     lag: int = fld(2, 1, 10, "frames", "spectral flux lag")
-    memory: int = fld(1, 1, 50, "frames", "rise is measured over the highest of this many earlier frames")
     top: float = fld(0.5, 0.01, 1.0, "", "fraction of bands, those rising most, averaged into the envelope")
     threshold: float = fld(2.5, 0.0, 60.0, "dB", "mean rise across bands an onset needs")
     spread: float = fld(3.0, 0.0, 100.0, "", "and this many robust deviations (MAD) above the envelope's median")

@@ -134,8 +134,6 @@ def onset_envelope(y: np.ndarray, sr: int, p: OnsetConfig) -> Envelope:
     # floor far below any audible signal (full scale = 0 dB)
     L = 10.0 * np.log10(P + floor + 1e-10 * n_fft)
     Lmax = ndi.maximum_filter1d(L, 3, axis=0, mode="nearest")
-    if p.memory > 1:  # the highest level over the last `memory` frames, not a dip between them
-        Lmax = ndi.maximum_filter1d(Lmax, p.memory, axis=1, mode="nearest", origin=(p.memory - 1) // 2)
     lag = p.lag
     env = np.zeros(S.shape[1], dtype=np.float32)
     if S.shape[1] > lag:
