@@ -130,3 +130,13 @@ def test_bad_requests(tmp_path):
     with pytest.raises(RunError, match="already complete"):
         train(resume=done.path, quiet=True)
     assert not list((tmp_path / "runs").glob("*")) if (tmp_path / "runs").exists() else True
+
+
+def test_progress_bar_unless_quiet(tmp_path):
+    args = [*ZROB, "train", "--midi", str(MIDI), "--episodes", "2", "--steps", "2", "--runs-dir", str(tmp_path)]
+    loud = subprocess.run(args, capture_output=True, text=True, timeout=120)
+    assert loud.returncode == 0, loud.stderr
+    assert "episode 2/2" in loud.stderr and "4/4" in loud.stderr and "r_ext=" in loud.stderr
+    quiet = subprocess.run([*args, "--quiet"], capture_output=True, text=True, timeout=120)
+    assert quiet.returncode == 0 and quiet.stderr == ""
+    assert "run: " in quiet.stdout and "play it: zrob play --run" in quiet.stdout
