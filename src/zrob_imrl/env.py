@@ -38,6 +38,7 @@ class StepResult:
     match: Match
     r_ext: float
     take: Take
+    action: np.ndarray  # the action played, clipped to [-1, 1]
 
 
 class DrumEnv(gym.Env):
@@ -82,14 +83,15 @@ class DrumEnv(gym.Env):
         take = self._perform(a)
         onsets = detect_onsets(take.audio, take.sr, self.cfg).shifted(take.t0)
         match = match_onsets(onsets, self.pattern, self.cfg.reward.window)
-        return StepResult(onsets, match, extrinsic_reward(onsets, self.pattern, self.cfg), take)
+        r_ext = extrinsic_reward(onsets, self.pattern, self.cfg, match)
+        return StepResult(onsets, match, r_ext, take, a)
 
     def step(self, action):
         res = self.evaluate(action)
         self.last = res
         self.t += 1
         obs = onset_vector(res.onsets, self.cfg)
-        params = action_to_params(np.clip(np.asarray(action, float).reshape(-1), -1, 1), self.cfg)
+        params = action_to_params(res.action, self.cfg)
         info = {
             "onsets": res.onsets,
             "errors": res.match.errors,

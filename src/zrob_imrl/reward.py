@@ -108,9 +108,14 @@ def matched_reward(onsets: Onsets, pattern: Pattern, rc: RewardConfig,
     return -cost / max(len(notes), 1)
 
 
-def extrinsic_reward(onsets: Onsets, pattern: Pattern, cfg: Config | None = None) -> float:
-    """The configured extrinsic reward (``reward.kind``: ``matched`` or ``paper``)."""
+def extrinsic_reward(onsets: Onsets, pattern: Pattern, cfg: Config | None = None,
+                     match: Match | None = None) -> float:
+    """The configured extrinsic reward (``reward.kind``: ``matched`` or ``paper``).
+
+    ``match``: the onsets already matched to the notes within ``reward.window``, so that
+    a caller that needs the match too does not compute it twice.
+    """
     cfg = cfg or load_config()
     if cfg.reward.kind == "paper":
         return paper_reward(onsets, pattern, cfg)
-    return matched_reward(onsets, pattern, cfg.reward)
+    return matched_reward(onsets, pattern, cfg.reward, match)

@@ -35,7 +35,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..config import OnsetConfig, load_config
+from ..config import OnsetConfig
 from ..errors import AudioError
 
 
@@ -209,7 +209,7 @@ def detect_onsets(y: np.ndarray, sr: int, cfg=None) -> Onsets:
     :class:`Onsets` with times in seconds from the first sample.
     """
     if cfg is None:
-        p = load_config().onsets
+        p = OnsetConfig()  # the defaults, without building a whole config per call
     elif isinstance(cfg, OnsetConfig):
         p = cfg
     else:
