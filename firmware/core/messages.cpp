@@ -1,5 +1,7 @@
 #include "messages.h"
 
+#include "text.h"
+
 namespace zrob {
 
 bool is_host_type(uint8_t t) {
@@ -66,8 +68,8 @@ ParseStatus parse_start(const uint8_t* b, size_t len, StartCmd* out) {
 static size_t put_text(uint8_t* out, const char* text, size_t max) {
     size_t n = 0;
     if (!text) return 0;
-    while (n < max && text[n]) {
-        uint8_t c = (uint8_t)text[n];
+    while (n < max && text_at(text, n)) {
+        uint8_t c = (uint8_t)text_at(text, n);
         out[n] = c < 0x80 ? c : (uint8_t)'?';
         ++n;
     }

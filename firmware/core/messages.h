@@ -12,7 +12,16 @@
 
 namespace zrob {
 
-const uint8_t MAX_ARMS = 4;  // PLAN_BEGIN hold[] the parser can hold
+#ifndef ZROB_MAX_ARMS
+#if defined(__AVR__)
+#define ZROB_MAX_ARMS 2  // the two ZRob arms; RAM is scarce
+#else
+#define ZROB_MAX_ARMS 4
+#endif
+#endif
+const uint8_t MAX_ARMS = ZROB_MAX_ARMS;  // PLAN_BEGIN hold[] the parser can hold
+// Longest bodies the board builds (buffers on an AVR's small stack are sized by these).
+const size_t READY_BODY = 4 + 32, ERROR_BODY = 2 + 48, SHORT_BODY = 1 + 4 + 2 + 4 * MAX_ARMS;
 
 enum NackReason {
     NACK_UNKNOWN_TYPE = 1, NACK_BAD_LENGTH = 2, NACK_STATE = 3, NACK_PLAN = 4,
@@ -66,6 +75,7 @@ void unpack_stroke(const uint8_t* in, Stroke* s);
 // Board -> host bodies into `out` (at least MAX_BODY bytes); return the body length.
 size_t build_ack(uint8_t* out, uint8_t type_acked);
 size_t build_nack(uint8_t* out, uint8_t type_nacked, uint8_t reason);
+// Texts (name, error text) are ZROB_TEXT constants (text.h): in flash on an AVR.
 size_t build_ready(uint8_t* out, uint8_t n_arms, uint16_t max_strokes, const char* name);  // name <= 32 chars used
 size_t build_u32(uint8_t* out, uint32_t value);  // PONG, STARTED
 size_t build_done(uint8_t* out, uint32_t micros, uint16_t overruns, uint16_t max_loop_us);
