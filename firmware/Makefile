@@ -101,25 +101,32 @@ $(1)_OBJ := $$(patsubst $(AVR_CORE_DIR)/%.c,$(AVR_DIR)/$(1)/arduino/%.c.o,$(ARDU
 
 $(AVR_DIR)/$(1)/arduino/%.c.o: $(AVR_CORE_DIR)/%.c
 	@mkdir -p $$(dir $$@)
-	$(AVR_CC) $$($(1)_FLAGS) $(AVR_CFLAGS) -c $$< -o $$@
+	@echo "  AVR $(1)  $$<"
+	@$(AVR_CC) $$($(1)_FLAGS) $(AVR_CFLAGS) -c $$< -o $$@
 $(AVR_DIR)/$(1)/arduino/%.cpp.o: $(AVR_CORE_DIR)/%.cpp
 	@mkdir -p $$(dir $$@)
-	$(AVR_CXX) $$($(1)_FLAGS) $(AVR_CXXFLAGS) -w -c $$< -o $$@
+	@echo "  AVR $(1)  $$<"
+	@$(AVR_CXX) $$($(1)_FLAGS) $(AVR_CXXFLAGS) -w -c $$< -o $$@
 $(AVR_DIR)/$(1)/arduino/SPI.cpp.o: $(SPI_DIR)/SPI.cpp
 	@mkdir -p $$(dir $$@)
-	$(AVR_CXX) $$($(1)_FLAGS) $(AVR_CXXFLAGS) -w -c $$< -o $$@
+	@echo "  AVR $(1)  $$<"
+	@$(AVR_CXX) $$($(1)_FLAGS) $(AVR_CXXFLAGS) -w -c $$< -o $$@
 $(AVR_DIR)/$(1)/arduino/%.S.o: $(AVR_CORE_DIR)/%.S
 	@mkdir -p $$(dir $$@)
-	$(AVR_CC) $$($(1)_FLAGS) -x assembler-with-cpp -c $$< -o $$@
+	@echo "  AVR $(1)  $$<"
+	@$(AVR_CC) $$($(1)_FLAGS) -x assembler-with-cpp -c $$< -o $$@
 $(AVR_DIR)/$(1)/own/%.o: core/%.cpp $(OWN_HDR)
 	@mkdir -p $$(dir $$@)
-	$(AVR_CXX) $$($(1)_FLAGS) $(AVR_CXXFLAGS) $(AVR_OWN_WARN) -Icore -c $$< -o $$@
+	@echo "  AVR $(1)  $$<"
+	@$(AVR_CXX) $$($(1)_FLAGS) $(AVR_CXXFLAGS) $(AVR_OWN_WARN) -Icore -c $$< -o $$@
 $(AVR_DIR)/$(1)/own/%.o: $(SKETCH)/%.cpp $(OWN_HDR)
 	@mkdir -p $$(dir $$@)
-	$(AVR_CXX) $$($(1)_FLAGS) $(AVR_CXXFLAGS) $(AVR_OWN_WARN) -Icore -I$(SKETCH) -c $$< -o $$@
+	@echo "  AVR $(1)  $$<"
+	@$(AVR_CXX) $$($(1)_FLAGS) $(AVR_CXXFLAGS) $(AVR_OWN_WARN) -Icore -I$(SKETCH) -c $$< -o $$@
 $(AVR_DIR)/$(1)/own/$(SKETCH).ino.o: $(SKETCH)/$(SKETCH).ino $(OWN_HDR)
 	@mkdir -p $$(dir $$@)
-	$(AVR_CXX) $$($(1)_FLAGS) $(AVR_CXXFLAGS) $(AVR_OWN_WARN) -Icore -I$(SKETCH) -x c++ -c $$< -o $$@
+	@echo "  AVR $(1)  $$<"
+	@$(AVR_CXX) $$($(1)_FLAGS) $(AVR_CXXFLAGS) $(AVR_OWN_WARN) -Icore -I$(SKETCH) -x c++ -c $$< -o $$@
 
 $(AVR_DIR)/$(1)/zrob.elf: $$($(1)_OBJ)
 	$(AVR_CC) -mmcu=$$($(1)_MCU) -Os -Wl,--gc-sections $$^ -o $$@ -lm
@@ -146,3 +153,17 @@ ide:
 	rm -rf $(BUILD)/ide/$(SKETCH) && mkdir -p $(BUILD)/ide/$(SKETCH)
 	cp $(SKETCH)/* core/*.h core/*.cpp $(BUILD)/ide/$(SKETCH)/
 	@echo "open $(abspath $(BUILD)/ide/$(SKETCH)/$(SKETCH).ino) in the Arduino IDE"
+
+# ------------------------------------------------------------------ firmware in the loop
+SIM_BIN := $(BUILD)/sim/zrob_sim
+$(SIM_BIN): sim/zrob_sim.c
+	@mkdir -p $(dir $@)
+	$(CC) -std=gnu11 -O2 -Wall -Wextra -Werror -I/usr/include/simavr $< -o $@ -lsimavr -lelf -lm
+
+sim: $(SIM_BIN)
+
+# the loop test drives the Uno image through zrob_imrl's SerialDriver: `python` must be
+# the interpreter that has the package installed (the README's test command installs it)
+PYTEST_PYTHON ?= python
+test: test-host avr sim
+	cd .. && $(PYTEST_PYTHON) -m pytest -q firmware/tests/test_loop.py

@@ -38,7 +38,7 @@ const char* motor_error_text(uint8_t code) {
 
 Board::Board(const BoardConfig& cfg, BoardIO& io, Stroke* storage, uint16_t capacity)
     : cfg_(cfg), io_(io), strokes_(storage), capacity_(capacity > 256 ? 256 : capacity), seq_(0),
-      state_(STATE_IDLE), can_ok_(true), have_begin_(false), plan_ok_(false), received_(0),
+      state_(STATE_IDLE), can_ok_(true), boot_error_(0), have_begin_(false), plan_ok_(false), received_(0),
       have_last_(false), last_seq_(0), last_type_(0), last_len_(0), last_crc_(0), reply_type_(0),
       reply_len_(0), motors_on_(false), started_(false), start_us_(0), run_at_(0), next_tick_(0),
       next_tel_(0), last_ping_(0), overruns_(0), max_loop_us_(0) {
@@ -103,10 +103,17 @@ void Board::safe_stop() {
 // ------------------------------------------------------------------------- input
 
 void Board::boot(const char* boot_error) {
+    for (uint8_t a = 0; a < cfg_.n_arms; ++a) {
+        const MitLimits& lim = cfg_.motor[a].lim;
+        gains_[a].kp = float_to_uint(cfg_.motor[a].kp, lim.kp_min, lim.kp_max, 12);
+        gains_[a].kd = float_to_uint(cfg_.motor[a].kd, lim.kd_min, lim.kd_max, 12);
+        gains_[a].torque = float_to_uint(0.0f, -lim.t_max, lim.t_max, 12);
+    }
     safe_stop();
     send_ready();
     if (boot_error) {
         can_ok_ = false;
+        boot_error_ = boot_error;
         fault(ERR_INTERNAL, 0xFF, boot_error);
     }
 }
@@ -126,6 +133,10 @@ void Board::handle(const Frame& fr) {
     }
     if (fr.type == MSG_HELLO) {
         send_ready();
+        if (boot_error_) {  // the boot banner was probably lost (the port opened later)
+            uint8_t body[ERROR_BODY];
+            send(MSG_ERROR, body, build_error(body, ERR_INTERNAL, 0xFF, boot_error_));
+        }
         return;
     }
     uint16_t crc = crc16(fr.body, fr.body_len);
@@ -294,17 +305,16 @@ void Board::read_replies() {
     while (io_.can_receive(&id, data, &len)) {
         for (uint8_t a = 0; a < cfg_.n_arms; ++a) {
             const MotorSetup& m = cfg_.motor[a];
-            MitReply r;
-            if (len < 6 || data[0] != m.can_id || !mit_unpack_reply(data, len, m.lim, &r)) continue;
-            measured_[a] = (r.position - m.zero) * (float)m.direction;
+            if ((len != 6 && len != 8) || data[0] != m.can_id) continue;
+            measured_[a] = (mit_reply_position(data, m.lim) - m.zero) * (float)m.direction;
             last_reply_[a] = io_.micros();
             replied_[a] = true;
             if (!motors_on_) break;
-            if (r.error) {
-                fault(ERR_MOTOR, a, motor_error_text(r.error));
+            if (len == 8 && data[7]) {
+                fault(ERR_MOTOR, a, motor_error_text(data[7]));
                 return;
             }
-            if (r.has_temperature && (float)r.temperature > cfg_.max_temperature) {
+            if (len == 8 && (float)(int8_t)data[6] > cfg_.max_temperature) {
                 fault(ERR_TEMPERATURE, a, ZROB_TEXT("motor above the temperature limit"));
                 return;
             }
@@ -315,16 +325,19 @@ void Board::read_replies() {
 
 void Board::command(uint8_t arm, float angle, float velocity) {
     const MotorSetup& m = cfg_.motor[arm];
+    if (!(angle == angle) || !(velocity == velocity)) {  // NaN
+        fault(ERR_INTERNAL, arm, ZROB_TEXT("setpoint not finite"));
+        return;
+    }
     if (!within(angle, cfg_.min_angle, cfg_.max_angle) || fabsf(velocity) > cfg_.max_velocity * (1.0f + TOL)) {
         fault(ERR_LIMIT, arm, ZROB_TEXT("setpoint outside the board's limits"));
         return;
     }
-    MitCommand c = {arm_to_motor(arm, angle), (float)m.direction * velocity, m.kp, m.kd, 0.0f};
+    MitFields f = gains_[arm];
+    f.position = float_to_uint(arm_to_motor(arm, angle), -m.lim.p_max, m.lim.p_max, 16);
+    f.velocity = float_to_uint((float)m.direction * velocity, -m.lim.v_max, m.lim.v_max, 12);
     uint8_t data[8];
-    if (!mit_pack(c, m.lim, data)) {
-        fault(ERR_INTERNAL, arm, ZROB_TEXT("setpoint not finite"));
-        return;
-    }
+    mit_pack_fields(f, data);
     cmd_angle_[arm] = angle;
     cmd_velocity_[arm] = velocity;
     if (!io_.can_send(m.can_id, data)) {
@@ -377,6 +390,7 @@ void Board::tick(uint32_t deadline) {
 }
 
 void Board::poll() {
+    if (!can_ok_) return;  // no CAN controller: nothing to read, the motors were never started
     read_replies();
     if (!motors_on_) return;
     uint32_t now = io_.micros();

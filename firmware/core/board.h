@@ -45,7 +45,7 @@ struct BoardConfig {
     float min_angle, max_angle;  // rad, every commanded arm angle
     float max_velocity;          // rad/s, stroke peak velocity A * 2 pi f
     float max_temperature;       // degC of a motor reply -> ERROR 4
-    uint32_t control_us;         // control period (2000 = 500 Hz)
+    uint32_t control_us;         // control period (4000 = 250 Hz: what a 16 MHz AVR sustains)
     uint32_t telemetry_us;       // TELEMETRY period while running (>= 20000)
     uint32_t reply_timeout_us;   // longest motor silence while the motors are on
     uint32_t max_lag_us;         // control loop behind by more -> ERROR 6
@@ -101,6 +101,7 @@ private:
     uint8_t seq_;
     uint8_t state_;
     bool can_ok_;
+    const char* boot_error_;  // repeated after READY on HELLO: the host may have missed it
 
     // plan assembly
     bool have_begin_;
@@ -134,6 +135,7 @@ private:
     float cmd_angle_[MAX_ARMS], cmd_velocity_[MAX_ARMS];  // last commanded
     float measured_[MAX_ARMS];
     uint32_t last_reply_[MAX_ARMS];
+    MitFields gains_[MAX_ARMS];  // kp, kd and zero torque, converted once at boot
     bool replied_[MAX_ARMS];  // a reply since the motors were switched on
 };
 

@@ -49,11 +49,18 @@ static bool finite(float x) { return !isnan(x) && !isinf(x); }
 bool mit_pack(const MitCommand& c, const MitLimits& lim, uint8_t out[8]) {
     if (!finite(c.position) || !finite(c.velocity) || !finite(c.kp) || !finite(c.kd) || !finite(c.torque))
         return false;
-    uint16_t p = float_to_uint(c.position, -lim.p_max, lim.p_max, 16);
-    uint16_t v = float_to_uint(c.velocity, -lim.v_max, lim.v_max, 12);
-    uint16_t kp = float_to_uint(c.kp, lim.kp_min, lim.kp_max, 12);
-    uint16_t kd = float_to_uint(c.kd, lim.kd_min, lim.kd_max, 12);
-    uint16_t t = float_to_uint(c.torque, -lim.t_max, lim.t_max, 12);
+    MitFields f;
+    f.position = float_to_uint(c.position, -lim.p_max, lim.p_max, 16);
+    f.velocity = float_to_uint(c.velocity, -lim.v_max, lim.v_max, 12);
+    f.kp = float_to_uint(c.kp, lim.kp_min, lim.kp_max, 12);
+    f.kd = float_to_uint(c.kd, lim.kd_min, lim.kd_max, 12);
+    f.torque = float_to_uint(c.torque, -lim.t_max, lim.t_max, 12);
+    mit_pack_fields(f, out);
+    return true;
+}
+
+void mit_pack_fields(const MitFields& f, uint8_t out[8]) {
+    uint16_t p = f.position, v = f.velocity, kp = f.kp, kd = f.kd, t = f.torque;
     out[0] = (uint8_t)(p >> 8);
     out[1] = (uint8_t)(p & 0xFF);
     out[2] = (uint8_t)(v >> 4);
@@ -62,7 +69,6 @@ bool mit_pack(const MitCommand& c, const MitLimits& lim, uint8_t out[8]) {
     out[5] = (uint8_t)(kd >> 4);
     out[6] = (uint8_t)(((kd & 0xF) << 4) | (t >> 8));
     out[7] = (uint8_t)(t & 0xFF);
-    return true;
 }
 
 void mit_unpack_command(const uint8_t d[8], const MitLimits& lim, MitCommand* c) {
@@ -78,13 +84,16 @@ void mit_unpack_command(const uint8_t d[8], const MitLimits& lim, MitCommand* c)
     c->torque = uint_to_float(t, -lim.t_max, lim.t_max, 12);
 }
 
+float mit_reply_position(const uint8_t* d, const MitLimits& lim) {
+    return uint_to_float((uint16_t)((d[1] << 8) | d[2]), -lim.p_max, lim.p_max, 16);
+}
+
 bool mit_unpack_reply(const uint8_t* d, size_t len, const MitLimits& lim, MitReply* r) {
     if (len != 6 && len != 8) return false;
-    uint16_t p = (uint16_t)((d[1] << 8) | d[2]);
     uint16_t v = (uint16_t)((d[3] << 4) | (d[4] >> 4));
     uint16_t i = (uint16_t)(((d[4] & 0xF) << 8) | d[5]);
     r->motor_id = d[0];
-    r->position = uint_to_float(p, -lim.p_max, lim.p_max, 16);
+    r->position = mit_reply_position(d, lim);
     r->velocity = uint_to_float(v, -lim.v_max, lim.v_max, 12);
     r->current = uint_to_float(i, -lim.t_max, lim.t_max, 12);
     r->has_temperature = len == 8;

@@ -45,8 +45,18 @@ float uint_to_float(uint16_t u, float lo, float hi, uint8_t bits);
 
 // 8 data bytes of a command; false (out untouched) for a non-finite value.
 bool mit_pack(const MitCommand& cmd, const MitLimits& lim, uint8_t out[8]);
+
+// The same frame from already converted fields (float_to_uint of each).  A 16 MHz AVR
+// needs ~120 us per float_to_uint, so a streaming loop with constant gains converts
+// kp, kd and torque once and only position and velocity per setpoint.
+struct MitFields {
+    uint16_t position, velocity, kp, kd, torque;
+};
+void mit_pack_fields(const MitFields& f, uint8_t out[8]);
 // Inverse of mit_pack.
 void mit_unpack_command(const uint8_t data[8], const MitLimits& lim, MitCommand* cmd);
+// Position (rad) of a 6- or 8-byte reply: the one field a position loop needs.
+float mit_reply_position(const uint8_t* data, const MitLimits& lim);
 // A 6- or 8-byte reply; false for any other length.
 bool mit_unpack_reply(const uint8_t* data, size_t len, const MitLimits& lim, MitReply* r);
 bool mit_is_special(const uint8_t* data, size_t len);

@@ -28,7 +28,7 @@
 #define ZROB_MAX_VELOCITY 60.0f
 #define ZROB_MAX_TEMPERATURE 70.0f
 
-#define ZROB_CONTROL_US 2000UL       // 500 Hz control loop
+#define ZROB_CONTROL_US 4000UL       // 250 Hz: two arms take ~1.6 ms per tick on a 16 MHz AVR
 #define ZROB_TELEMETRY_US 20000UL    // TELEMETRY every 20 ms while playing
 #define ZROB_REPLY_TIMEOUT_US 20000UL  // motor silent this long -> safe stop
 #define ZROB_MAX_LAG_US 20000UL      // control loop this far behind -> safe stop

@@ -148,7 +148,7 @@ bool Mcp2515::send(uint16_t id, const uint8_t* data, uint8_t len, uint16_t wait_
 }
 
 bool Mcp2515::receive(uint16_t* id, uint8_t* data, uint8_t* len) {
-    for (;;) {
+    for (uint8_t tries = 0; tries < 2; ++tries) {  // two receive buffers; bounded if SPI reads garbage
         uint8_t st = status();
         if (!(st & (ST_RX0 | ST_RX1))) return false;
         uint8_t which = (st & ST_RX0) ? 0 : 1;
@@ -167,4 +167,5 @@ bool Mcp2515::receive(uint16_t* id, uint8_t* data, uint8_t* len) {
         *len = n;
         return true;
     }
+    return false;
 }

@@ -376,14 +376,16 @@ class SerialDriver(Driver):
             start = self.board_to_host(ev[1])
             if on_start is not None:
                 on_start(start)
+            started_us = ev[1]
             ev = self._next_event((P.DONE,), start + (t_end - t_begin) + self.sc.reply_timeout + 1.0, "DONE")
-            return start, ev[1]
+            return start, started_us, ev[1]
 
-        start, (end_us, overruns, max_loop) = self._guarded(run)
+        start, started_us, (end_us, overruns, max_loop) = self._guarded(run)
         tel_t = np.array([self.board_to_host(us) - start + t_begin for _, (us, _) in self._telemetry])
         tel_a = (np.array([a for _, (_, a) in self._telemetry], dtype=float) if self._telemetry
                  else np.zeros((0, len(self.arms))))
         return {"start": start, "t_begin": t_begin, "end": self.board_to_host(end_us),
+                "board_start_us": started_us, "board_end_us": end_us,
                 "overruns": overruns, "max_loop_us": max_loop, "dropped_frames": self.dropped,
                 "telemetry_t": tel_t,
                 "arms": {a: {"angle": tel_a[:, i]} for a, i in self.arm_index.items()}}
