@@ -67,8 +67,10 @@ AVR_CORE_DIR := $(ARDUINO_AVR)/cores/arduino
 SPI_DIR := $(ARDUINO_AVR)/libraries/SPI/src
 SKETCH := zrob_arduino
 # gcc-avr 5.4 does not define DECIMAL_DIG, which avr-libc's <float.h> users expect
+# AVR_USER: your own -D settings of zrob_arduino/config.h
+AVR_USER ?=
 AVR_COMMON := -Os -g -ffunction-sections -fdata-sections -DF_CPU=16000000L -DARDUINO=10807 \
-	-DARDUINO_ARCH_AVR -DDECIMAL_DIG=__DECIMAL_DIG__
+	-DARDUINO_ARCH_AVR -DDECIMAL_DIG=__DECIMAL_DIG__ $(AVR_USER)
 AVR_CFLAGS := -std=gnu11 -w
 AVR_CXXFLAGS := -std=gnu++11 -fno-exceptions -fno-threadsafe-statics -fno-rtti
 AVR_OWN_WARN := -Wall -Wextra -Werror -Wno-unused-parameter

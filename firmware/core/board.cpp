@@ -359,6 +359,7 @@ void Board::tick(uint32_t deadline) {
                 ramp_t0_[a] = deadline;
                 ramp_known_[a] = true;
             }
+            // straight to the first angle by run_at_; too far for the delay -> limit fault
             float span = (float)(run_at_ - ramp_t0_[a]);
             float left = (float)(run_at_ - deadline);
             float d = target_[a] - ramp_from_[a];
