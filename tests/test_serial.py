@@ -138,3 +138,19 @@ def test_no_banner_and_missing_port(tmp_path):
         SerialDriver(load_config(overrides=[f"robot.serial.port={tmp_path / 'nope'}"])).open()
     with pytest.raises(DriverError, match="robot.serial.port is not set"):
         SerialDriver(load_config()).open()
+
+
+def test_roll_plan_round_trip(board):
+    from zrob_imrl.trajectory import RollPlan
+
+    roll = RollPlan(1.0, ("right", "left"), 8.0, 6.0, math.pi / 6, math.pi / 5, 0.3, 0.35, 1.0, 0.5, t0=0.1)
+    with SerialDriver(cfg_for(board)) as drv:
+        tel = drv.perform(roll, 0.0, 0.7)
+        assert isinstance(board.plan, RollPlan)
+        assert board.plan.wire() == pytest.approx(roll.wire(), rel=1e-6)   # float32 on the wire
+        t = np.linspace(0.0, 0.7, 71)
+        for arm in roll.arms:
+            np.testing.assert_allclose(board.plan.evaluate(arm, t)[0], roll.evaluate(arm, t)[0], atol=1e-5)
+        assert tel["end"] - tel["start"] == pytest.approx(0.7, abs=0.03)
+        with pytest.raises(DriverError, match="in this order"):
+            drv.upload(RollPlan(1.0, ("left", "right"), 8.0, 6.0, 0.5, 0.5, 0.3, 0.3, 0.0, 0.5))

@@ -92,3 +92,20 @@ def test_plan_rejects_two_strokes_of_one_arm_at_once():
         make_plan(1.0, ["right"], [Stroke("right", 0.1, 5, 0.5, 0.1), Stroke("right", 0.1, 6, 0.5, 0.1)])
     with pytest.raises(TrajectoryError, match="unknown arm"):
         make_plan(1.0, ["right"], [Stroke("left", 0.1, 5, 0.5, 0.1)])
+
+
+def test_roll_plan_is_the_table_1_roll():
+    from zrob_imrl.trajectory import RollPlan, roll
+
+    p = dict(f_r=7.0, f_l=9.5, A_r=0.5, A_l=0.6, B_r=0.2, B_l=0.4, phase=2.0)
+    plan = RollPlan(1.0, ("right", "left"), length=0.62, t0=0.15, **p)
+    t = np.linspace(-0.2, 1.2, 2801)
+    (ar, vr), (al, vl) = roll(t, duration=0.62, t0=0.15, **p)
+    for arm, a, v in (("right", ar, vr), ("left", al, vl)):
+        angle, velocity, _ = plan.evaluate(arm, t)
+        np.testing.assert_array_equal(angle, a)
+        np.testing.assert_array_equal(velocity, v)
+    assert plan.hold == pytest.approx({"right": 0.7, "left": 0.4 + 0.6 * math.cos(2.0)})
+    assert (plan.start, plan.end) == (0.0, 1.0)
+    with pytest.raises(TrajectoryError, match="f_r = 16.0 is outside"):
+        RollPlan(1.0, ("right", "left"), length=0.5, **{**p, "f_r": 16.0})

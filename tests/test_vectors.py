@@ -16,7 +16,7 @@ import pytest
 
 from zrob_imrl.robot import mit as M
 from zrob_imrl.robot import protocol as P
-from zrob_imrl.trajectory import Stroke, make_plan
+from zrob_imrl.trajectory import RollPlan, Stroke, make_plan
 
 VECTORS = Path(__file__).resolve().parent / "vectors"
 ARMS = ("right", "left")
@@ -52,6 +52,21 @@ def test_trajectory_vectors(vec):
     samples = np.array(vec["samples"], dtype=float)
     assert len(samples) > 500
     for i, arm in enumerate(arms):
+        rows = samples[samples[:, 0] == i]
+        angle, velocity, _ = plan.evaluate(arm, rows[:, 1])
+        np.testing.assert_allclose(angle, rows[:, 2], rtol=0, atol=TRAJ["angle_tol"])
+        np.testing.assert_allclose(velocity, rows[:, 3], rtol=0, atol=TRAJ["velocity_tol"])
+
+
+@pytest.mark.parametrize("vec", TRAJ["rolls"], ids=[r["name"] for r in TRAJ["rolls"]])
+def test_roll_vectors(vec):
+    t0, length, f_r, f_l, A_r, A_l, B_r, B_l, phase = vec["roll"]
+    assert all(is_f32(x) for x in vec["roll"])
+    plan = RollPlan(3.0, ARMS, f_r, f_l, A_r, A_l, B_r, B_l, phase, length, t0)
+    samples = np.array(vec["samples"], dtype=float)
+    inside = (samples[:, 1] >= t0) & (samples[:, 1] <= t0 + length)
+    assert inside.sum() > 400 and (~inside).sum() > 100   # the roll and the holds around it
+    for i, arm in enumerate(ARMS):
         rows = samples[samples[:, 0] == i]
         angle, velocity, _ = plan.evaluate(arm, rows[:, 1])
         np.testing.assert_allclose(angle, rows[:, 2], rtol=0, atol=TRAJ["angle_tol"])
@@ -195,6 +210,7 @@ _PARSERS = {
     P.PLAN_STROKES: (P.parse_plan_strokes, lambda p: ([p[0], len(p[1])], [float(x) for s in p[1] for x in s])),
     P.PLAN_END: (P.parse_plan_end, lambda p: (list(p), [])),
     P.START: (P.parse_start, lambda p: ([p[2], p[3]], [p[0], p[1]])),
+    P.PLAN_ROLL: (P.parse_plan_roll, lambda p: ([], list(p))),
 }
 
 

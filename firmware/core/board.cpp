@@ -17,6 +17,8 @@ const float PI_F = 3.14159265359f;
 const float F_LO = 1.0f, F_HI = 12.0f;
 const float A_LO = PI_F / 8, A_HI = PI_F / 4;
 const float B_LO = 0.0f, B_HI = PI_F / 6;
+// Table 1 roll ranges (ROLL_RANGES): faster than single strokes, with a phase and a length
+const float ROLL_F_HI = 15.0f, PHASE_HI = TWO_PI_F, ROLL_LENGTH_HI = 30.0f;
 const float TOL = 1e-5f;
 
 bool within(float x, float lo, float hi) { return x >= lo - TOL && x <= hi + TOL; }
@@ -38,13 +40,14 @@ const char* motor_error_text(uint8_t code) {
 
 Board::Board(const BoardConfig& cfg, BoardIO& io, Stroke* storage, uint16_t capacity)
     : cfg_(cfg), io_(io), strokes_(storage), capacity_(capacity > 256 ? 256 : capacity), seq_(0),
-      state_(STATE_IDLE), can_ok_(true), boot_error_(0), have_begin_(false), plan_ok_(false), received_(0),
+      state_(STATE_IDLE), can_ok_(true), boot_error_(0), have_begin_(false), plan_ok_(false), received_(0), have_roll_(false), roll_crc_(0),
       have_last_(false), last_seq_(0), last_type_(0), last_len_(0), last_crc_(0), reply_type_(0),
       reply_len_(0), motors_on_(false), started_(false), start_us_(0), run_at_(0), next_tick_(0),
       next_tel_(0), last_ping_(0), overruns_(0), max_loop_us_(0) {
     memset(&begin_, 0, sizeof(begin_));
     memset(&run_, 0, sizeof(run_));
     memset(seen_, 0, sizeof(seen_));
+    memset(&roll_, 0, sizeof(roll_));
     for (uint8_t a = 0; a < MAX_ARMS; ++a) {
         ramp_from_[a] = target_[a] = cmd_angle_[a] = cmd_velocity_[a] = measured_[a] = 0.0f;
         ramp_t0_[a] = last_reply_[a] = 0;
@@ -165,6 +168,7 @@ void Board::execute(const Frame& fr, uint8_t* type, uint8_t* body, uint8_t* len)
         case MSG_PLAN_BEGIN: reason = plan_begin(fr.body, fr.body_len); break;
         case MSG_PLAN_STROKES: reason = plan_strokes(fr.body, fr.body_len); break;
         case MSG_PLAN_END: reason = plan_end(fr.body, fr.body_len); break;
+        case MSG_PLAN_ROLL: reason = plan_roll(fr.body, fr.body_len); break;
         case MSG_START: reason = start(fr.body, fr.body_len); break;
         case MSG_STOP:
             if (motors_on_) safe_stop();
@@ -192,6 +196,7 @@ uint8_t Board::plan_begin(const uint8_t* body, size_t len) {
     begin_ = b;
     have_begin_ = true;
     plan_ok_ = false;
+    have_roll_ = false;
     received_ = 0;
     memset(seen_, 0, sizeof(seen_));
     state_ = STATE_IDLE;  // also leaves the fault state
@@ -216,10 +221,48 @@ uint8_t Board::plan_strokes(const uint8_t* body, size_t len) {
     return 0;
 }
 
+uint8_t Board::plan_roll(const uint8_t* body, size_t len) {
+    if (!have_begin_ || state_ == STATE_RUNNING) return NACK_STATE;
+    Roll r;
+    if (parse_plan_roll(body, len, &r) != PARSE_OK) return NACK_BAD_LENGTH;
+    if (begin_.n_strokes != 0 || begin_.n_arms != 2) return NACK_PLAN;  // a roll is the whole plan
+    roll_ = r;
+    roll_crc_ = crc16(body, len);
+    have_roll_ = true;
+    plan_ok_ = false;
+    return 0;
+}
+
+uint8_t Board::check_roll() const {
+    const Roll& r = roll_;
+    if (!within(r.phase, 0.0f, PHASE_HI) || !within(r.duration, 0.0f, ROLL_LENGTH_HI) || !(r.t0 == r.t0))
+        return NACK_LIMITS;
+    for (uint8_t a = 0; a < 2; ++a) {
+        if (!within(r.f[a], F_LO, ROLL_F_HI) || !within(r.A[a], A_LO, A_HI) || !within(r.B[a], B_LO, B_HI))
+            return NACK_LIMITS;
+        if (r.B[a] - r.A[a] < cfg_.min_angle - TOL || r.B[a] + r.A[a] > cfg_.max_angle + TOL) return NACK_LIMITS;
+        if (r.A[a] * TWO_PI_F * r.f[a] > cfg_.max_velocity * (1.0f + TOL)) return NACK_LIMITS;
+    }
+    return 0;
+}
+
+ArmState Board::plan_at(uint8_t arm, float t) {
+    if (have_roll_) return roll_eval(roll_, arm, t);
+    return cursor_[arm].at(t);
+}
+
 uint8_t Board::plan_end(const uint8_t* body, size_t len) {
     PlanEnd e;
     if (parse_plan_end(body, len, &e) != PARSE_OK) return NACK_BAD_LENGTH;
     if (!have_begin_ || state_ == STATE_RUNNING) return have_begin_ ? NACK_STATE : NACK_PLAN;
+    if (have_roll_) {
+        if (e.n_strokes != 0 || e.crc != roll_crc_) return NACK_PLAN;
+        uint8_t reason = check_roll();
+        if (reason) return reason;
+        plan_ok_ = true;
+        state_ = STATE_LOADED;
+        return 0;
+    }
     if (e.n_strokes != begin_.n_strokes || received_ != e.n_strokes) return NACK_PLAN;
     uint16_t crc = CRC16_INIT;
     uint8_t rec[STROKE_SIZE];
@@ -275,7 +318,7 @@ uint8_t Board::start(const uint8_t* body, size_t len) {
     for (uint8_t a = 0; a < cfg_.n_arms; ++a) {
         float hold = a < begin_.n_arms ? begin_.hold[a] : 0.0f;
         cursor_[a].begin(strokes_, begin_.n_strokes, a, hold);
-        target_[a] = cursor_[a].at(c.t_begin).angle;
+        target_[a] = plan_at(a, c.t_begin).angle;
         if (motors_on_) {  // holding since the last take: ramp from the last setpoint
             ramp_from_[a] = cmd_angle_[a];
             ramp_t0_[a] = next_tick_;
@@ -371,7 +414,7 @@ void Board::tick(uint32_t deadline) {
     bool last = t >= run_.t_end;
     if (last) t = run_.t_end;
     for (uint8_t a = 0; a < cfg_.n_arms && motors_on_; ++a) {
-        ArmState s = cursor_[a].at(t);
+        ArmState s = plan_at(a, t);
         command(a, s.angle, s.velocity);
     }
     if (!motors_on_) return;  // a limit fault

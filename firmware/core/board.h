@@ -79,8 +79,11 @@ private:
     uint8_t plan_begin(const uint8_t* body, size_t len);
     uint8_t plan_strokes(const uint8_t* body, size_t len);
     uint8_t plan_end(const uint8_t* body, size_t len);
+    uint8_t plan_roll(const uint8_t* body, size_t len);
     uint8_t start(const uint8_t* body, size_t len);
     uint8_t check_plan() const;  // 0 or a NACK reason
+    uint8_t check_roll() const;
+    ArmState plan_at(uint8_t arm, float t);  // the loaded plan (strokes or roll) at time t
 
     void send(uint8_t type, const uint8_t* body, size_t len, int16_t seq = -1);
     void send_ready();
@@ -110,6 +113,9 @@ private:
     uint16_t received_;   // strokes received so far (they may arrive in any order)
     uint8_t seen_[32];    // bitmap of received indices (capacity <= 256)
     ArmCursor cursor_[MAX_ARMS];
+    bool have_roll_;      // the plan is a roll (PLAN_ROLL) instead of strokes
+    Roll roll_;
+    uint16_t roll_crc_;   // CRC of the PLAN_ROLL body, checked by PLAN_END
 
     // resend memory: the last executed frame and its answer
     bool have_last_;

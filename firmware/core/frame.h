@@ -13,10 +13,11 @@ const size_t MAX_FRAME = 128;  // bytes on the wire, delimiter included
 const size_t MAX_BODY = 120;   // body bytes of one frame (encoder limit)
 const size_t STROKE_SIZE = 17;
 const size_t STROKES_PER_FRAME = 6;
+const size_t ROLL_SIZE = 36;  // PLAN_ROLL: 9 x f32
 
 enum MsgType {
     MSG_HELLO = 0x01, MSG_PING = 0x02, MSG_PLAN_BEGIN = 0x10, MSG_PLAN_STROKES = 0x11,
-    MSG_PLAN_END = 0x12, MSG_START = 0x20, MSG_STOP = 0x21, MSG_STATUS_REQ = 0x22,
+    MSG_PLAN_END = 0x12, MSG_PLAN_ROLL = 0x13, MSG_START = 0x20, MSG_STOP = 0x21, MSG_STATUS_REQ = 0x22,
     MSG_ACK = 0x80, MSG_NACK = 0x81, MSG_READY = 0x82, MSG_PONG = 0x83, MSG_STARTED = 0x84,
     MSG_DONE = 0x85, MSG_TELEMETRY = 0x86, MSG_ERROR = 0x87, MSG_STATUS = 0x88
 };

@@ -6,7 +6,7 @@ namespace zrob {
 
 bool is_host_type(uint8_t t) {
     return t == MSG_HELLO || t == MSG_PING || t == MSG_PLAN_BEGIN || t == MSG_PLAN_STROKES ||
-           t == MSG_PLAN_END || t == MSG_START || t == MSG_STOP || t == MSG_STATUS_REQ;
+           t == MSG_PLAN_END || t == MSG_PLAN_ROLL || t == MSG_START || t == MSG_STOP || t == MSG_STATUS_REQ;
 }
 
 ParseStatus parse_plan_begin(const uint8_t* b, size_t len, PlanBegin* out) {
@@ -61,6 +61,20 @@ ParseStatus parse_start(const uint8_t* b, size_t len, StartCmd* out) {
     out->t_end = get_f32(b + 4);
     out->delay_ms = get_u16(b + 8);
     out->watchdog_ms = get_u16(b + 10);
+    return PARSE_OK;
+}
+
+ParseStatus parse_plan_roll(const uint8_t* b, size_t len, Roll* out) {
+    if (len != ROLL_SIZE) return PARSE_BAD_LENGTH;
+    out->t0 = get_f32(b);
+    out->duration = get_f32(b + 4);
+    out->f[0] = get_f32(b + 8);
+    out->f[1] = get_f32(b + 12);
+    out->A[0] = get_f32(b + 16);
+    out->A[1] = get_f32(b + 20);
+    out->B[0] = get_f32(b + 24);
+    out->B[1] = get_f32(b + 28);
+    out->phase = get_f32(b + 32);
     return PARSE_OK;
 }
 

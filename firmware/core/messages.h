@@ -65,6 +65,8 @@ ParseStatus parse_plan_begin(const uint8_t* body, size_t len, PlanBegin* out);
 ParseStatus parse_plan_strokes(const uint8_t* body, size_t len, PlanStrokes* out);
 ParseStatus parse_plan_end(const uint8_t* body, size_t len, PlanEnd* out);
 ParseStatus parse_start(const uint8_t* body, size_t len, StartCmd* out);
+// t0, duration, f_r, f_l, A_r, A_l, B_r, B_l, phase
+ParseStatus parse_plan_roll(const uint8_t* body, size_t len, Roll* out);
 // body without payload (HELLO, PING, STOP, STATUS_REQ): the Python board ignores extra
 // bytes, so does this (always PARSE_OK); kept for symmetry.
 

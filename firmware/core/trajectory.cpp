@@ -27,6 +27,22 @@ void stroke_eval(const Stroke& s, float t, float* angle, float* velocity) {
     }
 }
 
+ArmState roll_eval(const Roll& r, uint8_t arm, float t) {
+    float ph = arm ? r.phase : 0.0f;
+    ArmState st;
+    st.stroke = -1;
+    if (t >= r.t0 && t <= r.t0 + r.duration) {
+        float w = TWO_PI_F * r.f[arm];
+        float x = w * (t - r.t0) + ph;
+        st.angle = r.B[arm] + r.A[arm] * cosf(x);
+        st.velocity = -r.A[arm] * w * sinf(x);
+    } else {
+        st.angle = r.B[arm] + r.A[arm] * cosf(ph);
+        st.velocity = 0.0f;
+    }
+    return st;
+}
+
 static ArmState make_state(const Stroke* strokes, int16_t k, float hold, float t) {
     ArmState st;
     st.stroke = k;

@@ -27,6 +27,16 @@ struct ArmState {
     int16_t stroke;  // index (into the stroke array) of the owning stroke, -1 = hold
 };
 
+// A Table 1 roll of two arms (zrob_imrl.trajectory.RollPlan, PLAN_ROLL): arm 0 follows
+// B[0] + A[0] cos(2 pi f[0] (t - t0)), arm 1 B[1] + A[1] cos(2 pi f[1] (t - t0) + phase),
+// for t0 <= t <= t0 + duration; outside, each holds its start angle B + A cos(phase).
+struct Roll {
+    float t0, duration;
+    float f[2], A[2], B[2];
+    float phase;
+};
+ArmState roll_eval(const Roll& r, uint8_t arm, float t);
+
 // Hand-over time between two consecutive strokes a, b (a.time < b.time) of one arm.
 float stroke_bound(const Stroke& a, const Stroke& b);
 

@@ -362,3 +362,60 @@ TEST(board_motor_error_and_silence_stop_both_motors) {
     e = q.io.last(MSG_ERROR);
     CHECK(e && e->body[0] == ERR_MOTOR && q.board.state() == STATE_FAULT && stopped_safely(q.io));
 }
+
+TEST(board_plays_a_roll_and_checks_it) {
+    Rig r;
+    uint8_t b[40];
+    const float roll[9] = {0.1f, 0.8f, 10.0f, 8.0f, 0.5f, 0.45f, 0.3f, 0.25f, PI_F};
+    uint8_t begin[15] = {2, 0, 0};
+    put_f32(begin + 3, 1.0f);
+    put_f32(begin + 7, 0.0f);
+    put_f32(begin + 11, 0.0f);
+    for (int k = 0; k < 9; ++k) put_f32(b + 4 * k, roll[k]);
+    // a roll is the whole plan: not after strokes were announced
+    uint8_t with_strokes[15];
+    memcpy(with_strokes, begin, 15);
+    put_u16(with_strokes + 1, 2);
+    r.host(MSG_PLAN_BEGIN, with_strokes, 15);
+    r.host(MSG_PLAN_ROLL, b, 36);
+    CHECK(r.answer() == NACK_PLAN);
+    r.host(MSG_PLAN_BEGIN, begin, 15);
+    r.host(MSG_PLAN_ROLL, b, 35);
+    CHECK(r.answer() == NACK_BAD_LENGTH);
+    r.host(MSG_PLAN_ROLL, b, 36);
+    CHECK(r.answer() == 0);
+    uint8_t end[4];
+    put_u16(end, 0);
+    put_u16(end + 2, (uint16_t)(crc16(b, 36) ^ 1));
+    r.host(MSG_PLAN_END, end, 4);
+    CHECK(r.answer() == NACK_PLAN);  // CRC of the roll body
+    put_u16(end + 2, crc16(b, 36));
+    r.host(MSG_PLAN_END, end, 4);
+    CHECK(r.answer() == 0 && r.board.state() == STATE_LOADED);
+    start(r, 0.0f, 1.0f, 50, 0);
+    r.run_until(50000 + 1000000 + 8000);
+    CHECK(r.io.last(MSG_DONE) != 0);
+    Roll want;
+    parse_plan_roll(b, 36, &want);
+    int checked = 0;
+    for (int i = 0; i < r.io.n_can; ++i) {
+        const CanFrame& c = r.io.can[i];
+        if (mit_is_special(c.data, 8) || c.us < 50000 || c.us > 1050000) continue;
+        uint8_t arm = (uint8_t)(c.id - 1);
+        float t = (float)((c.us - 50000) / 4000) * 0.004f;
+        ArmState s = roll_eval(want, arm, t);
+        MitCommand got;
+        mit_unpack_command(c.data, *mit_limits_for("AK80-6"), &got);
+        float motor = r.cfg.motor[arm].zero + (float)r.cfg.motor[arm].direction * s.angle;
+        CHECKF(fabsf(got.position - motor) < 4e-4f, "arm %d t %.3f", arm, t);
+        ++checked;
+    }
+    CHECK(checked == 2 * 251);
+    // f_r = 16 Hz is outside Table 1's roll range
+    put_f32(b + 8, 16.0f);
+    r.host(MSG_PLAN_BEGIN, begin, 15);
+    r.host(MSG_PLAN_ROLL, b, 36);
+    put_u16(end + 2, crc16(b, 36));
+    r.host(MSG_PLAN_END, end, 4);
+    CHECK(r.answer() == NACK_LIMITS);
+}

@@ -22,7 +22,7 @@ from zrob_imrl import load_config
 from zrob_imrl.errors import DriverError
 from zrob_imrl.robot import protocol as P
 from zrob_imrl.robot.serial import SerialDriver
-from zrob_imrl.trajectory import Stroke, make_plan
+from zrob_imrl.trajectory import RollPlan, Stroke, make_plan
 
 FIRMWARE = Path(__file__).resolve().parent.parent
 ELF = FIRMWARE / "build" / "avr" / "uno" / "zrob.elf"
@@ -130,7 +130,24 @@ def test_plan_plays_on_the_chip_at_its_control_rate(sim):
     lag = plan.evaluate("right", tt - 0.005)[0]
     assert np.median(np.abs(tel["arms"]["right"]["angle"] - lag)) < 0.05
 
-    # every setpoint the motors received, on the chip's 4 ms grid from the STARTED instant
+    check_setpoints(sim, tel, plan, t_begin, t_end)
+    # closing sends STOP: both motors leave motor mode
+    last_cmd = max(us for us, c in sim.commands(1) if c["kp"] > 0)
+    assert any(us > last_cmd for us in sim.times("motor 1 exit"))
+    assert any(us > last_cmd for us in sim.times("motor 2 exit"))
+
+
+def test_roll_plays_on_the_chip(sim):
+    # the two arms half a period apart, 10 Hz, from t0 = 0.1 s for 0.8 s
+    roll = RollPlan(1.0, ("right", "left"), 10.0, 10.0, 0.5, 0.5, 0.3, 0.3, math.pi, 0.8, t0=0.1)
+    with SerialDriver(cfg_for(sim)) as drv:
+        tel = drv.perform(roll, 0.0, 1.0)
+    assert tel["overruns"] == 0 and tel["max_loop_us"] < CONTROL_US
+    check_setpoints(sim, tel, roll, 0.0, 1.0)
+
+
+def check_setpoints(sim: Sim, tel: dict, plan, t_begin: float, t_end: float) -> None:
+    """Every setpoint the motors received, on the chip's 4 ms grid from STARTED, is the plan."""
     start_us = tel["board_start_us"]
     n_ticks = int(round((t_end - t_begin) * 1e6 / CONTROL_US)) + 1
     for motor, arm in ((1, "right"), (2, "left")):
@@ -147,10 +164,6 @@ def test_plan_plays_on_the_chip_at_its_control_rate(sim):
         assert np.max(np.abs(v - vel)) < 2 * 76.0 / 4095 + 1e-3       # 12-bit velocity quantum
         assert all(c["kp"] == pytest.approx(40.0, abs=0.07) and c["kd"] == pytest.approx(1.0, abs=0.002)
                    for _, c in cmds)
-    # closing sends STOP: both motors leave motor mode
-    last_cmd = max(us for us, c in sim.commands(1) if c["kp"] > 0)
-    assert any(us > last_cmd for us in sim.times("motor 1 exit"))
-    assert any(us > last_cmd for us in sim.times("motor 2 exit"))
 
 
 def test_garbage_frames_are_dropped_and_the_board_keeps_working(sim):

@@ -48,6 +48,12 @@ TEST(vectors_message_parse) {
             st = parse_start(b, n, &p);
             fields = st == PARSE_OK && p.t_begin == v.floats[0] && p.t_end == v.floats[1] &&
                      p.delay_ms == v.ints[0] && p.watchdog_ms == v.ints[1];
+        } else if (v.type == MSG_PLAN_ROLL) {
+            Roll p;
+            st = parse_plan_roll(b, n, &p);
+            const float got[9] = {p.t0, p.duration, p.f[0], p.f[1], p.A[0], p.A[1], p.B[0], p.B[1], p.phase};
+            fields = st == PARSE_OK && v.n_floats == 9;
+            for (int k = 0; k < 9 && fields; ++k) fields = got[k] == v.floats[k];
         }
         CHECKF((st == PARSE_OK) == v.ok, "parse %zu (type 0x%02x): status %d", i, v.type, (int)st);
         if (v.ok) CHECKF(fields, "parse %zu (type 0x%02x): fields differ", i, v.type);
@@ -77,10 +83,10 @@ TEST(vectors_message_build) {
 }
 
 TEST(host_types_and_plan_crc) {
-    const uint8_t host[] = {0x01, 0x02, 0x10, 0x11, 0x12, 0x20, 0x21, 0x22};
+    const uint8_t host[] = {0x01, 0x02, 0x10, 0x11, 0x12, 0x13, 0x20, 0x21, 0x22};
     int count = 0;
     for (int t = 0; t < 256; ++t) count += is_host_type((uint8_t)t);
-    CHECK(count == 8);
+    CHECK(count == 9);
     for (size_t i = 0; i < sizeof host; ++i) CHECK(is_host_type(host[i]));
     // the PLAN_END CRC runs over the 17-byte records in index order, incrementally
     Stroke s[3] = {{0, 0.1f, 5.0f, 0.5f, 0.2f}, {1, 0.2f, 6.0f, 0.6f, 0.3f}, {0, 0.3f, 7.0f, 0.7f, 0.4f}};

@@ -53,6 +53,27 @@ TEST(vectors_trajectory_cursor) {  // playback in time order gives the same angl
     }
 }
 
+TEST(vectors_roll) {  // PLAN_ROLL plans: both arms, in the roll and in the holds around it
+    size_t total = 0;
+    double max_da = 0, max_dv = 0;
+    for (size_t i = 0; i < N_OF(ROLL_VECS); ++i) {
+        const RollVec& r = ROLL_VECS[i];
+        for (uint16_t j = 0; j < r.n_samples; ++j) {
+            const TrajSample& s = r.samples[j];
+            ArmState a = roll_eval(r.roll, s.arm, s.t);
+            CHECKF(fabs(a.angle - s.angle) <= TRAJ_ANGLE_TOL && fabs(a.velocity - s.velocity) <= TRAJ_VELOCITY_TOL,
+                   "%s arm %d t %.9g: angle %.7g vs %.7g, velocity %.6g vs %.6g", r.name, s.arm, s.t, a.angle,
+                   s.angle, a.velocity, s.velocity);
+            if (fabs(a.angle - s.angle) > max_da) max_da = fabs(a.angle - s.angle);
+            if (fabs(a.velocity - s.velocity) > max_dv) max_dv = fabs(a.velocity - s.velocity);
+            ++total;
+        }
+    }
+    printf("     %zu roll samples, max |angle error| %.2e rad, max |velocity error| %.2e rad/s\n", total, max_da,
+           max_dv);
+    CHECK(total > 3000);
+}
+
 TEST(vectors_mit_commands) {
     for (size_t i = 0; i < N_OF(MIT_CMDS); ++i) {
         const MitCmdVec& v = MIT_CMDS[i];

@@ -28,6 +28,12 @@ struct TrajPlanVec {
     const TrajSample* samples;
     uint16_t n_samples;
 };
+struct RollVec {
+    const char* name;
+    zrob::Roll roll;
+    const TrajSample* samples;
+    uint16_t n_samples;
+};
 struct MitCmdVec {
     uint8_t model;
     float cmd[5];

@@ -23,7 +23,7 @@ import numpy as np
 
 from zrob_imrl.robot import mit as M
 from zrob_imrl.robot import protocol as P
-from zrob_imrl.trajectory import Stroke, make_plan
+from zrob_imrl.trajectory import RollPlan, Stroke, make_plan
 
 ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "tests" / "vectors"
@@ -104,7 +104,37 @@ def trajectory_vectors(rng: random.Random) -> dict:
             "strokes": [[arm_index[s.arm], s.time, s.f, s.A, s.B] for s in plan.strokes],
             "samples": samples,   # [arm, t, angle, velocity]
         })
-    return {"angle_tol": 1e-4, "velocity_tol": 1e-3, "bound_margin": BOUND_MARGIN, "plans": out}
+    return {"angle_tol": 1e-4, "velocity_tol": 1e-3, "bound_margin": BOUND_MARGIN, "plans": out,
+            "rolls": roll_vectors(rng)}
+
+
+def roll_vectors(rng: random.Random) -> list[dict]:
+    """Table 1 rolls (RollPlan, as PLAN_ROLL carries them): both arms, samples in and
+    around the roll (left out within BOUND_MARGIN of its start and end, where it jumps)."""
+    p8, p4, p6 = math.pi / 8, math.pi / 4, math.pi / 6
+    cases = [("roll in phase", dict(f_r=8.0, f_l=8.0, A_r=0.5, A_l=0.5, B_r=0.3, B_l=0.3, phase=0.0), 1.0, 0.0),
+             ("roll half a period apart", dict(f_r=10.0, f_l=10.0, A_r=0.6, A_l=0.6, B_r=0.2, B_l=0.2,
+                                               phase=math.pi), 0.75, 0.1),
+             ("fast roll, odd length", dict(f_r=15.0, f_l=14.0, A_r=p8, A_l=0.45, B_r=0.0, B_l=0.5,
+                                            phase=1.3), 0.537, -0.2)]
+    for n in range(3):
+        cases.append((f"random roll {n}", dict(
+            f_r=rng.uniform(1.0, 15.0), f_l=rng.uniform(1.0, 15.0), A_r=rng.uniform(p8, p4) * 0.999 + 1e-6,
+            A_l=rng.uniform(p8, p4) * 0.999 + 1e-6, B_r=rng.uniform(0.0, p6) * 0.999,
+            B_l=rng.uniform(0.0, p6) * 0.999, phase=rng.uniform(0.0, 2 * math.pi) * 0.999),
+            rng.uniform(0.1, 2.5), rng.uniform(-0.5, 0.5)))
+    out = []
+    for name, params, length, t0 in cases:
+        plan = RollPlan(3.0, ARMS, length=f32(length), t0=f32(t0), **{k: f32(v) for k, v in params.items()})
+        lo, hi = plan.t0 - 0.2, plan.t0 + plan.length + 0.2
+        times = sorted({f32(t) for t in list(np.linspace(lo, hi, 401)) + [rng.uniform(lo, hi) for _ in range(100)]
+                        if min(abs(t - plan.t0), abs(t - plan.t0 - plan.length)) > BOUND_MARGIN})
+        samples = []
+        for i, arm in enumerate(ARMS):
+            ang, vel, _ = plan.evaluate(arm, np.array(times))
+            samples += [[i, t, float(a), float(v)] for t, a, v in zip(times, ang, vel)]
+        out.append({"name": name, "roll": list(plan.wire()), "samples": samples})
+    return out
 
 
 # ------------------------------------------------------------------------- MIT
@@ -213,7 +243,8 @@ def frame_vectors(rng: random.Random) -> dict:
     encode = []
     bodies = [(P.PING, 5, b""), (P.HELLO, 0, b""), (P.PLAN_BEGIN, 1, P.plan_begin(2, 8, 1.5, [0.1, 0.2])),
               (P.PLAN_STROKES, 2, P.plan_strokes(0, [P.pack_stroke(i % 2, 0.1 * i, 5.0, 0.5, 0.2) for i in range(6)])),
-              (P.PLAN_END, 4, P.plan_end(8, 0x1234)), (P.START, 6, P.start(-0.5, 1.5, 50, 600)),
+              (P.PLAN_END, 4, P.plan_end(8, 0x1234)), (P.PLAN_ROLL, 5, P.plan_roll(0, 1, 8, 8, .5, .5, .3, .3, 0)),
+              (P.START, 6, P.start(-0.5, 1.5, 50, 600)),
               (P.ACK, 255, P.ack(P.START)), (P.NACK, 7, P.nack(P.START, 3)),
               (P.READY, 0, P.ready(2, 64, "zrob-uno")), (P.PONG, 9, P.u32(0xDEADBEEF)),
               (P.DONE, 1, P.done(123456, 0, 180)), (P.TELEMETRY, 3, P.telemetry(77, [0.5, -0.25])),
@@ -323,6 +354,9 @@ def message_vectors(rng: random.Random) -> dict:
         case(P.PLAN_END, body, P.parse_plan_end, fl_end)
     for body in (P.start(-0.5, 1.5, 50, 600), P.start(rf(), rf(), 65535, 0), bytes(11), bytes(13)):
         case(P.START, body, P.parse_start, fl_start)
+    roll = P.plan_roll(*[rf() for _ in range(9)])
+    for body in (roll, roll[:-1], roll + b"\x00"):
+        case(P.PLAN_ROLL, body, P.parse_plan_roll, lambda p: ([], list(p)))
 
     build = []
 

@@ -56,6 +56,14 @@ def main(src, dst):
         plans.append(f"  {{{json.dumps(p['name'])}, {p['n_arms']}, {{{hold}}}, traj_strokes_{i}, "
                      f"{len(p['strokes'])}, traj_samples_{i}, {len(p['samples'])}}}")
     L.append("static const TrajPlanVec TRAJ_PLANS[] = {\n" + ",\n".join(plans) + "\n};")
+    rolls = []
+    for i, r in enumerate(traj["rolls"]):
+        t0, length, f_r, f_l, A_r, A_l, B_r, B_l, phase = (flt(x) for x in r["roll"])
+        sm = ",\n".join(f"  {{{a}, {flt(t)}, {flt(an)}, {flt(v)}}}" for a, t, an, v in r["samples"])
+        L.append(f"static const TrajSample roll_samples_{i}[] = {{\n{sm}\n}};")
+        rolls.append(f"  {{{json.dumps(r['name'])}, {{{t0}, {length}, {{{f_r}, {f_l}}}, {{{A_r}, {A_l}}}, "
+                     f"{{{B_r}, {B_l}}}, {phase}}}, roll_samples_{i}, {len(r['samples'])}}}")
+    L.append("static const RollVec ROLL_VECS[] = {\n" + ",\n".join(rolls) + "\n};")
     # ----------------------------------------------------------------------- MIT
     models = list(mit["limits"])
     lims = ",\n".join("  {" + ", ".join(flt(x) for x in mit["limits"][m]) + "}" for m in models)

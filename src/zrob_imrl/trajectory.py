@@ -253,6 +253,74 @@ class Plan:
         }
 
 
+@dataclass(frozen=True)
+class RollPlan:
+    """A Table 1 roll of both arms, played like a :class:`Plan` by the hardware drivers.
+
+    The first of ``arms`` follows ``B_r + A_r cos(2 pi f_r (t - t0))``, the second
+    ``B_l + A_l cos(2 pi f_l (t - t0) + phase)``, for ``t0 <= t <= t0 + length``; outside
+    that interval each holds its start angle, exactly as :func:`roll`.  ``duration`` is
+    the pattern's length.  It has no strokes (the serial board receives it as PLAN_ROLL).
+    """
+
+    duration: float
+    arms: tuple[str, str]
+    f_r: float
+    f_l: float
+    A_r: float
+    A_l: float
+    B_r: float
+    B_l: float
+    phase: float
+    length: float
+    t0: float = 0.0
+    strokes: tuple = ()
+
+    def __post_init__(self) -> None:
+        if len(self.arms) != 2:
+            raise TrajectoryError(f"a roll plays two arms, got {list(self.arms)}")
+        object.__setattr__(self, "arms", tuple(self.arms))
+        for name in ("f_r", "f_l", "A_r", "A_l", "B_r", "B_l", "phase"):
+            object.__setattr__(self, name, check_param(name, getattr(self, name), ROLL_RANGES))
+        object.__setattr__(self, "length", check_param("duration", self.length, ROLL_RANGES))
+        if not math.isfinite(self.t0):
+            raise TrajectoryError(f"roll start t0 must be finite, got {self.t0!r}")
+
+    def _arm(self, arm: str) -> tuple[float, float, float, float]:
+        if arm not in self.arms:
+            raise TrajectoryError(f"unknown arm {arm!r}; arms are {list(self.arms)}")
+        if arm == self.arms[0]:
+            return self.f_r, self.A_r, self.B_r, 0.0
+        return self.f_l, self.A_l, self.B_l, self.phase
+
+    @property
+    def hold(self) -> dict[str, float]:
+        """Each arm's angle before and after the roll (its start angle)."""
+        return {a: B + A * math.cos(ph) for a, (_, A, B, ph) in ((a, self._arm(a)) for a in self.arms)}
+
+    @property
+    def start(self) -> float:
+        return min(0.0, self.t0)
+
+    @property
+    def end(self) -> float:
+        return max(self.duration, self.t0 + self.length)
+
+    def evaluate(self, arm: str, t: np.ndarray | float,
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Commanded (angle, velocity, acceleration) of ``arm`` at times ``t``."""
+        f, A, B, ph = self._arm(arm)
+        return _cosine(_as_time(t), f, A, B, self.t0, self.t0 + self.length, phase=ph)
+
+    def wire(self) -> tuple[float, ...]:
+        """(t0, length, f_r, f_l, A_r, A_l, B_r, B_l, phase): the PLAN_ROLL fields."""
+        return (self.t0, self.length, self.f_r, self.f_l, self.A_r, self.A_l, self.B_r, self.B_l, self.phase)
+
+    def to_dict(self) -> dict:
+        return {"duration": self.duration, "arms": list(self.arms), "roll": dict(zip(
+            ("t0", "duration", "f_r", "f_l", "A_r", "A_l", "B_r", "B_l", "phase"), self.wire()))}
+
+
 def make_plan(duration: float, arms: Iterable[str], strokes: Iterable[Stroke],
               hold: Mapping[str, float] | None = None) -> Plan:
     """Build a :class:`Plan`; arms without strokes hold ``hold[arm]`` (default 0 rad)."""

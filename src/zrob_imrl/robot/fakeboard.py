@@ -37,6 +37,7 @@ class FakeBoard:
         self.plan = None
         self._begin = None
         self._strokes: dict[int, tuple] = {}
+        self._roll = None
         self._last_seq: tuple | None = None
         self._last_reply: bytes = b""
         self.received: list[P.Frame] = []
@@ -145,6 +146,14 @@ class FakeBoard:
             if n > self.max_strokes:
                 return P.NACK, P.nack(t, 6)
             self._begin, self._strokes, self.plan, self.state = (n_arms, n, duration, hold), {}, None, 0
+            self._roll = None
+            return ok
+        if t == P.PLAN_ROLL:
+            if self._begin is None:
+                return P.NACK, P.nack(t, 3)
+            if self._begin[1] != 0 or self._begin[0] != 2:
+                return P.NACK, P.nack(t, 4)
+            self._roll = (P.parse_plan_roll(fr.body), fr.body)
             return ok
         if t == P.PLAN_STROKES:
             if self._begin is None:
@@ -155,6 +164,8 @@ class FakeBoard:
             return ok
         if t == P.PLAN_END:
             n, crc = P.parse_plan_end(fr.body)
+            if self._roll is not None and self._begin is not None:
+                return self._load_roll(n, crc)
             if self._begin is None or n != self._begin[1] or sorted(self._strokes) != list(range(n)):
                 return P.NACK, P.nack(t, 4)
             recs = [P.pack_stroke(*self._strokes[i]) for i in range(n)]
@@ -192,6 +203,19 @@ class FakeBoard:
         if t == P.STATUS_REQ:
             return ok
         return P.NACK, P.nack(t, 1)
+
+    def _load_roll(self, n: int, crc: int) -> tuple[int, bytes]:
+        from ..trajectory import RollPlan, TrajectoryError
+
+        (t0, length, f_r, f_l, A_r, A_l, B_r, B_l, phase), body = self._roll
+        if n != 0 or P.crc16(body) != crc:
+            return P.NACK, P.nack(P.PLAN_END, 4)
+        try:
+            self.plan = RollPlan(self._begin[2], self.arms[:2], f_r, f_l, A_r, A_l, B_r, B_l, phase, length, t0)
+        except TrajectoryError:  # out of Table 1: the board refuses it
+            return P.NACK, P.nack(P.PLAN_END, 5)
+        self.state = 1
+        return P.ACK, P.ack(P.PLAN_END)
 
     # ---------------------------------------------------------------- playing
 

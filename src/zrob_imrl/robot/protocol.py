@@ -22,16 +22,17 @@ MAX_FRAME = 128           # bytes on the wire, delimiter included
 MAX_BODY = 120            # body bytes of one frame
 STROKE_SIZE = 17          # u8 arm, f32 time, f32 f, f32 A, f32 B
 STROKES_PER_FRAME = 6     # 3 + 6 * 17 = 105 <= MAX_BODY
+ROLL_SIZE = 36            # f32 t0, duration, f_r, f_l, A_r, A_l, B_r, B_l, phase
 
 # host -> board
-HELLO, PING, PLAN_BEGIN, PLAN_STROKES, PLAN_END, START, STOP, STATUS_REQ = (
-    0x01, 0x02, 0x10, 0x11, 0x12, 0x20, 0x21, 0x22)
+HELLO, PING, PLAN_BEGIN, PLAN_STROKES, PLAN_END, PLAN_ROLL, START, STOP, STATUS_REQ = (
+    0x01, 0x02, 0x10, 0x11, 0x12, 0x13, 0x20, 0x21, 0x22)
 # board -> host
 ACK, NACK, READY, PONG, STARTED, DONE, TELEMETRY, ERROR, STATUS = (
     0x80, 0x81, 0x82, 0x83, 0x84, 0x85, 0x86, 0x87, 0x88)
 
 NAMES = {HELLO: "HELLO", PING: "PING", PLAN_BEGIN: "PLAN_BEGIN", PLAN_STROKES: "PLAN_STROKES",
-         PLAN_END: "PLAN_END", START: "START", STOP: "STOP", STATUS_REQ: "STATUS_REQ",
+         PLAN_END: "PLAN_END", PLAN_ROLL: "PLAN_ROLL", START: "START", STOP: "STOP", STATUS_REQ: "STATUS_REQ",
          ACK: "ACK", NACK: "NACK", READY: "READY", PONG: "PONG", STARTED: "STARTED",
          DONE: "DONE", TELEMETRY: "TELEMETRY", ERROR: "ERROR", STATUS: "STATUS"}
 
@@ -220,6 +221,17 @@ def parse_plan_strokes(body: bytes) -> tuple[int, list[tuple[int, float, float, 
     return first, [struct.unpack_from("<Bffff", body, 3 + STROKE_SIZE * i) for i in range(count)]
 
 
+def plan_roll(t0: float, duration: float, f_r: float, f_l: float, A_r: float, A_l: float,
+              B_r: float, B_l: float, phase: float) -> bytes:
+    """A Table 1 roll of both arms (the plan's only content; PLAN_END's CRC covers this body)."""
+    return struct.pack("<9f", t0, duration, f_r, f_l, A_r, A_l, B_r, B_l, phase)
+
+
+def parse_plan_roll(body: bytes) -> tuple[float, ...]:
+    _need(body, ROLL_SIZE, "PLAN_ROLL")
+    return struct.unpack("<9f", body)
+
+
 def plan_end(n_strokes: int, crc: int) -> bytes:
     return struct.pack("<HH", n_strokes, crc)
 
@@ -323,7 +335,7 @@ def parse_status(body: bytes) -> tuple[int, int, int, list[float]]:
 #: body parser of every message type (the fuzz tests run each on random bytes)
 PARSERS = {
     PLAN_BEGIN: parse_plan_begin, PLAN_STROKES: parse_plan_strokes, PLAN_END: parse_plan_end,
-    START: parse_start, READY: parse_ready, PONG: lambda b: parse_u32(b, "PONG"),
+    PLAN_ROLL: parse_plan_roll, START: parse_start, READY: parse_ready, PONG: lambda b: parse_u32(b, "PONG"),
     STARTED: lambda b: parse_u32(b, "STARTED"), ACK: parse_ack, NACK: parse_nack, DONE: parse_done,
     TELEMETRY: parse_telemetry, ERROR: parse_error, STATUS: parse_status,
 }
@@ -336,5 +348,5 @@ def plan_records(plan, arm_index: dict[str, int]) -> list[bytes]:
 
 __all__ = [n for n in dir() if n.isupper() or n.startswith(("parse_", "encode", "decode"))] + [
     "Frame", "FrameError", "Deframer", "crc16", "cobs_encode", "cobs_decode", "plan_begin",
-    "pack_stroke", "plan_strokes", "plan_end", "start", "ready", "u32", "ack", "nack", "done",
+    "pack_stroke", "plan_strokes", "plan_roll", "plan_end", "start", "ready", "u32", "ack", "nack", "done",
     "telemetry", "error", "status", "plan_records"]

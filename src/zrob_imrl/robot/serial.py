@@ -287,9 +287,20 @@ class SerialDriver(Driver):
     # ------------------------------------------------------------- performing
 
     def upload(self, plan) -> None:
+        """PLAN_BEGIN, then PLAN_STROKES frames (a :class:`Plan`) or one PLAN_ROLL (a
+        :class:`~zrob_imrl.trajectory.RollPlan`), then PLAN_END with the CRC."""
         missing = [a for a in plan.arms if a not in self.arm_index]
         if missing:
             raise DriverError(f"the plan plays arm(s) {missing} the board does not drive")
+        if hasattr(plan, "wire"):   # a roll: its arms are the board's first two, in order
+            if [self.arm_index[a] for a in plan.arms] != [0, 1]:
+                raise DriverError(f"a roll plays arms {list(self.arms[:2])} in this order, got {list(plan.arms)}")
+            hold = [float(plan.hold.get(a, 0.0)) for a in self.arms]
+            body = P.plan_roll(*plan.wire())
+            self.request(P.PLAN_BEGIN, P.plan_begin(len(self.arms), 0, plan.duration, hold))
+            self.request(P.PLAN_ROLL, body)
+            self.request(P.PLAN_END, P.plan_end(0, P.crc16(body)))
+            return
         max_strokes = self.ready_info[2] if self.ready_info else 65535
         if len(plan.strokes) > max_strokes:
             raise DriverError(f"plan has {len(plan.strokes)} strokes, the board holds {max_strokes}")
