@@ -101,7 +101,7 @@ audio:  # Recording and onset detection.
   bin: 0.02  # onset feature vector bin width [s]
 
 onsets:  # Onset detection tuned for robot drumming (see ``docs/onsets.md``).
-  frame: 0.0116  # analysis window (rounded to a power of two in samples) [s]
+  frame: 0.0232  # analysis window (rounded to a power of two in samples) [s]
   hop: 0.0029  # hop between frames [s]
   n_mels: 64  # mel bands
   fmin: 40.0  # lowest band edge [Hz]
@@ -109,12 +109,15 @@ onsets:  # Onset detection tuned for robot drumming (see ``docs/onsets.md``).
   background: 0.15  # window of the stationary background removed from each band [s]
   lag: 2  # spectral flux lag [frames]
   top: 0.5  # fraction of bands, those rising most, averaged into the envelope
-  threshold: 2.5  # mean rise across bands an onset needs [dB]
-  spread: 3.0  # and this many robust deviations (MAD) above the envelope's median
+  threshold: 1.0  # mean rise across bands an onset needs [dB]
+  spread: 2.5  # and this many robust deviations (MAD) above the envelope's median
   relative: 0.1  # peak also needs this fraction of the loudest peak's strength
   min_snr: 6.0  # power an onset adds over the stationary background [dB]
   min_gap: 0.025  # closest two onsets may be [s]
   refine: true
+  attack_contrast: 15.0  # rise of the waveform envelope that times an onset to the sample (else soft_lead) [dB]
+  sharp_rise: 6.0  # fine flux rise that marks a sharp attack, timed on the waveform whatever its contrast [dB]
+  soft_lead: 0.01  # an onset not visible in the waveform starts this long before the fine flux peak [s]
 
 reward:  # Extrinsic reward (see ``docs/reward.md``).
   kind: matched  # matched | paper (Eq. 6)

@@ -110,3 +110,34 @@ def test_real_snare_recordings_single_strokes():
     assert np.all(err < 0.006) and np.median(err) < 0.001 and np.mean(err < 0.003) >= 0.9
     # a few recordings hold a second burst of their own (snare wires) 20-70 ms later
     assert len(truth) <= len(o) <= len(truth) + 3
+
+
+def _f1(ref: np.ndarray, est: np.ndarray, window: float = 0.02) -> tuple[float, list[float]]:
+    """F1 of one-to-one matches within ``window`` (greedy, nearest first) and their errors."""
+    pairs = sorted((abs(e - r), i, j) for i, r in enumerate(ref) for j, e in enumerate(est) if abs(e - r) <= window)
+    used_r, used_e, errs = set(), set(), []
+    for d, i, j in pairs:
+        if i not in used_r and j not in used_e:
+            used_r.add(i)
+            used_e.add(j)
+            errs.append(d)
+    n = len(ref) + len(est)
+    return (2 * len(errs) / n if n else 1.0), errs
+
+
+def test_real_snare_rebounds_on_held_out_scenes():
+    """Recorded snares as single, double and triple strokes (35-80 ms apart, rebounds at
+    35-65 %), on scenes the detector was not tuned on (the benchmark uses seeds 1000+,
+    tuning used 5000+).  Pins the rebound timing of docs/onsets.md, step 5: the earlier
+    pipeline (12 ms frames, one-step refine) scored 0.88 here, this one 0.92."""
+    onset_scenes = pytest.importorskip("onset_scenes")
+    if not onset_scenes.available():
+        pytest.skip("hydrogen-drumkits is not installed")
+    scores, errs = [], []
+    for seed in range(7000, 7008):
+        sc = onset_scenes.make_scene(seed, "clean", duration=3.0)
+        f, e = _f1(sc.onsets, detect_onsets(sc.audio, sc.sr).times)
+        scores.append(f)
+        errs += e
+    assert np.mean(scores) >= 0.9, np.round(scores, 3)
+    assert np.median(errs) <= 0.003

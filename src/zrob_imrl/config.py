@@ -258,7 +258,7 @@ class AudioConfig:
 class OnsetConfig:
     """Onset detection tuned for robot drumming (see ``docs/onsets.md``)."""
 
-    frame: float = fld(0.0116, 0.002, 0.1, "s", "analysis window (rounded to a power of two in samples)")
+    frame: float = fld(0.0232, 0.002, 0.1, "s", "analysis window (rounded to a power of two in samples)")
     hop: float = fld(0.0029, 0.0005, 0.05, "s", "hop between frames")
     n_mels: int = fld(64, 8, 256, "", "mel bands")
     fmin: float = fld(40.0, 0.0, 10000.0, "Hz", "lowest band edge")
@@ -266,12 +266,15 @@ class OnsetConfig:
     background: float = fld(0.15, 0.02, 2.0, "s", "window of the stationary background removed from each band")
     lag: int = fld(2, 1, 10, "frames", "spectral flux lag")
     top: float = fld(0.5, 0.01, 1.0, "", "fraction of bands, those rising most, averaged into the envelope")
-    threshold: float = fld(2.5, 0.0, 60.0, "dB", "mean rise across bands an onset needs")
-    spread: float = fld(3.0, 0.0, 100.0, "", "and this many robust deviations (MAD) above the envelope's median")
+    threshold: float = fld(1.0, 0.0, 60.0, "dB", "mean rise across bands an onset needs")
+    spread: float = fld(2.5, 0.0, 100.0, "", "and this many robust deviations (MAD) above the envelope's median")
     relative: float = fld(0.1, 0.0, 1.0, "", "peak also needs this fraction of the loudest peak's strength")
     min_snr: float = fld(6.0, -60.0, 60.0, "dB", "power an onset adds over the stationary background")
     min_gap: float = fld(0.025, 0.0, 1.0, "s", "closest two onsets may be")
     refine: bool = True
+    attack_contrast: float = fld(15.0, 0.0, 120.0, "dB", "rise of the waveform envelope that times an onset to the sample (else soft_lead)")
+    sharp_rise: float = fld(6.0, 0.0, 120.0, "dB", "fine flux rise that marks a sharp attack, timed on the waveform whatever its contrast")
+    soft_lead: float = fld(0.010, 0.0, 0.05, "s", "an onset not visible in the waveform starts this long before the fine flux peak")
 
 
 @dataclass

@@ -4,7 +4,9 @@ The paper's pipeline is: percussive component -> onset strength envelope -> peak
 picking.  librosa's defaults for it (HPSS on a 2048-point STFT, 23 ms frames, a 30 ms
 wait) merge or miss rebound strokes 35-80 ms apart and quantise time to 23 ms, so:
 
-1. **Spectrogram**: a mel power spectrogram with ~12 ms windows and a ~3 ms hop.
+1. **Spectrogram**: a mel power spectrogram with ~23 ms windows and a ~3 ms hop (the
+   longer window averages out the snare wires' fluctuation, against which a rebound's
+   slow 10-15 ms energy buildup is measured).
 2. **Percussive component**: each band's stationary background (a running minimum over
    ``onsets.background`` seconds) is removed, which takes out motor hum and whine and
    the slowly decaying body of earlier hits, and keeps what rises quickly.
@@ -16,9 +18,12 @@ wait) merge or miss rebound strokes 35-80 ms apart and quantise time to 23 ms, s
    median (so silence and steady noise give nothing) and a fraction
    ``relative`` of the loudest onset's strength (so reverb tails and small clicks
    next to loud hits are ignored).
-5. **Timing**: each peak is refined on the waveform: the attack is where the
-   high-passed signal's envelope first climbs past 20 % of its rise, searched backwards
-   from the local maximum; this times onsets to about a millisecond instead of a frame.
+5. **Timing**: each peak is placed within its frame by a fine flux (the same measure
+   on half-frame windows every millisecond), then, where the attack is visible in the
+   waveform, at the sample where the high-passed envelope first climbs past 20 % of
+   its rise; a quiet rebound on a tail, invisible there, is put ``soft_lead`` before
+   the fine flux peak.  Onsets that refining moved within ``min_gap`` of a stronger
+   one are dropped.
 6. **Strength**: the square root of the percussive band power the onset added (its
    frame power times ``1 - 10^(-rise/10)``), so it grows linearly with the hit's
    amplitude and leaves out the tail of the hit before.
@@ -186,19 +191,115 @@ def _peaks(env: np.ndarray, min_frames: int, threshold: float) -> np.ndarray:
     return np.sort(np.array(keep, dtype=int))
 
 
-def _refine(y_hp: np.ndarray, centre: int, n_fft: int, hop: int, lag: int) -> int:
-    """Sample where the attack starts, near the frame centred at sample ``centre``."""
-    a = max(0, centre - n_fft // 2 - lag * hop)
-    b = min(len(y_hp), centre + n_fft // 2)
+def _inside(idx: np.ndarray, hop: int, n_fft: int, n: int) -> np.ndarray:
+    """Mask of the frames whose window ends inside the signal (or the signal is shorter than one).
+
+    Past the last sample the frame sees the reflected padding, where a steady whine's
+    waveform has a kink: a broadband click that is not an onset.
+    """
+    if n <= n_fft:
+        return np.ones(len(idx), dtype=bool)
+    return idx * hop + n_fft // 2 <= n + hop
+
+
+# the fine flux that places an onset within its frame: windows of half the frame, a
+# 1 ms hop, each compared with the one FINE_LAG before it (like the coarse envelope,
+# but on a millisecond grid)
+FINE_HOP = 0.001
+FINE_LAG = 0.005
+# where the waveform's attack is looked for around the fine flux peak
+ATTACK_SEARCH = 0.004
+
+
+class Waveform(NamedTuple):
+    """What the timing step needs of the signal, computed once per call."""
+
+    y: np.ndarray       # the mono signal
+    y_hp: np.ndarray    # high-passed envelope: 0.5 ms max filter of |diff(y)|
+    sr: int
+
+
+def _waveform(y: np.ndarray, sr: int) -> Waveform:
+    import scipy.ndimage as ndi
+
+    y_hp = np.abs(np.diff(y, prepend=y[:1]))
+    y_hp = ndi.maximum_filter1d(y_hp, max(1, int(round(0.0005 * sr))), mode="nearest")
+    return Waveform(y, y_hp, sr)
+
+
+def _fine_peak(w: Waveform, a: int, b: int, p: OnsetConfig) -> tuple[int, float] | None:
+    """Sample (a fine frame's centre) in ``[a, b]`` where the fine multiband flux peaks, and its rise (dB).
+
+    The same measure as the coarse envelope (mean dB rise of the most rising mel bands)
+    on half-frame windows every millisecond: it finds a rebound's 1-3 dB rise on a
+    snare's tail where the broadband waveform shows nothing, to a few milliseconds.
+    None if the signal is too short for it.
+    """
+    import scipy.fft
+    import scipy.ndimage as ndi
+
+    n_fft, hop, fb, window = _frame_setup(w.sr, p.frame / 2.0, FINE_HOP, p.n_mels // 2, p.fmin, p.fmax)
+    lag = max(1, int(round(FINE_LAG / FINE_HOP)))
+    centres = np.arange(a - lag * hop, b + 1, hop)
+    centres = centres[(centres >= n_fft // 2) & (centres + n_fft // 2 <= len(w.y))]
+    if len(centres) <= lag:
+        return None
+    frames = w.y[centres[:, None] + np.arange(-(n_fft // 2), n_fft // 2)[None, :]]
+    spec = scipy.fft.rfft(frames * window, axis=1, workers=1)
+    L = 10.0 * np.log10(np.asarray(fb @ (spec.real ** 2 + spec.imag ** 2).T) + 1e-10 * n_fft)
+    Lmax = ndi.maximum_filter1d(L, 3, axis=0, mode="nearest")
+    rise = np.maximum(L[:, lag:] - Lmax[:, :-lag], 0.0)
+    k = max(1, int(round(p.top * rise.shape[0])))
+    env = np.partition(rise, rise.shape[0] - k, axis=0)[-k:].mean(axis=0)
+    best = int(np.argmax(env))
+    return int(centres[lag:][best]), float(env[best])
+
+
+def _attack(y_hp: np.ndarray, a: int, b: int, contrast: float) -> int | None:
+    """Sample in ``[a, b)`` where the high-passed envelope first climbs past 20 % of its rise.
+
+    Searched backwards from the envelope's maximum.  None if that maximum stands less
+    than ``contrast`` dB above the lowest level before it: then the attack is not
+    visible in the waveform (a quiet rebound on a loud tail, a hit in noise).
+    """
+    a, b = max(0, a), min(len(y_hp), b)
     if b - a < 8:
-        return centre
+        return None
     seg = y_hp[a:b]
     k = int(np.argmax(seg))
-    peak = seg[k]
+    peak = float(seg[k])
     base = float(np.min(seg[: k + 1]))
-    level = base + 0.2 * (peak - base)
-    below = np.nonzero(seg[: k + 1] < level)[0]
+    if 20.0 * math.log10((peak + 1e-12) / (base + 1e-12)) < contrast:
+        return None
+    below = np.nonzero(seg[: k + 1] < base + 0.2 * (peak - base))[0]
     return a + (int(below[-1]) + 1 if len(below) else 0)
+
+
+def _refine(w: Waveform, centre: int, n_fft: int, hop: int, p: OnsetConfig) -> int:
+    """Sample where the attack starts, for the envelope peak at the frame centred at ``centre``.
+
+    Two steps.  The fine flux peak places the onset within the frame's window (a sharp
+    attack peaks the coarse envelope as soon as it enters the window's leading edge, a
+    slow rebound on a tail only once it fills it).  Around that peak the waveform gives
+    the exact sample if the attack is visible in it (``attack_contrast``, or a fine rise
+    of ``sharp_rise``, which white noise cannot hide from the bands); otherwise the
+    onset is put ``soft_lead`` before the fine peak, which is how long a rebound's
+    energy takes to build up on a tail.
+    """
+    a = centre - n_fft // 2 - p.lag * hop
+    b = centre + n_fft // 2
+    found = _fine_peak(w, max(0, a), min(len(w.y), b), p)
+    if found is None:
+        exact = _attack(w.y_hp, a, b, 0.0)
+        return centre if exact is None else exact
+    fine, rise = found
+    search = int(round(ATTACK_SEARCH * w.sr))
+    # a sharp rise is an attack even where noise hides it in the waveform's contrast
+    contrast = 0.0 if rise >= p.sharp_rise else p.attack_contrast
+    exact = _attack(w.y_hp, fine - search, fine + search, contrast)
+    if exact is not None:
+        return exact
+    return max(0, fine - int(round(p.soft_lead * w.sr)))
 
 
 def detect_onsets(y: np.ndarray, sr: int, cfg=None) -> Onsets:
@@ -222,6 +323,7 @@ def detect_onsets(y: np.ndarray, sr: int, cfg=None) -> Onsets:
     env, P, background, n_fft, hop = onset_envelope(y, int(sr), p)
     min_frames = max(1, int(round(p.min_gap * sr / hop)))
     idx = _peaks(env, min_frames, _threshold(env, p))
+    idx = idx[_inside(idx, hop, n_fft, len(y))]
     if len(idx) == 0:
         return EMPTY
     # the power the onset added: its frame power less what a rise of env dB implies was
@@ -235,12 +337,31 @@ def detect_onsets(y: np.ndarray, sr: int, cfg=None) -> Onsets:
     keep = (strengths >= p.relative * strengths.max()) & (_snr(P, background, idx, p) >= p.min_snr)
     idx, strengths = idx[keep], strengths[keep]
     if p.refine:
-        import scipy.ndimage as ndi
-
-        y_hp = np.abs(np.diff(y, prepend=y[:1]))
-        smooth = max(1, int(round(0.0005 * sr)))
-        y_hp = ndi.maximum_filter1d(y_hp, smooth, mode="nearest")
-        samples = np.array([_refine(y_hp, int(i) * hop, n_fft, hop, p.lag) for i in idx])
+        w = _waveform(y, int(sr))
+        samples = np.array([_refine(w, int(i) * hop, n_fft, hop, p) for i in idx])
+        samples, strengths = _dedupe(samples, strengths, max(1, int(round(p.min_gap * sr))))
     else:
         samples = idx * hop
     return Onsets(samples.astype(float) / sr, strengths.astype(float))
+
+
+def _dedupe(samples: np.ndarray, strengths: np.ndarray, min_gap: int) -> tuple[np.ndarray, np.ndarray]:
+    """Drop onsets that refining moved within ``min_gap`` samples of a stronger one.
+
+    Two envelope peaks ``min_gap`` apart can be refined back to the same attack (the
+    second one being the buildup of the first hit's wires); keep the stronger.
+    """
+    order = np.argsort(samples, kind="stable")
+    samples, strengths = samples[order], strengths[order]
+    keep = np.ones(len(samples), dtype=bool)
+    last = -1
+    for i in range(len(samples)):
+        if last >= 0 and samples[i] - samples[last] < min_gap:
+            if strengths[i] > strengths[last]:
+                keep[last] = False
+                last = i
+            else:
+                keep[i] = False
+        else:
+            last = i
+    return samples[keep], strengths[keep]
