@@ -204,8 +204,9 @@ def test_heartbeat_watchdog_stops_the_motors_in_simulated_time(sim, heartbeat):
     exits = [us for us in sim.times("motor 1 exit") + sim.times("motor 2 exit") if us > last_host]
     assert len(exits) == 2
     quiet_ms = (min(exits) - last_host) / 1e3
-    # the board checks the heartbeat on every loop pass; a control tick takes < 2 ms
-    assert watchdog_ms <= quiet_ms <= watchdog_ms + 3, quiet_ms
+    # the last PING may wait for a tick in progress (< 2 ms) before it is handled, the check
+    # runs on the next loop pass (after at most one more tick), then two CAN frames per motor
+    assert watchdog_ms <= quiet_ms <= watchdog_ms + 5, quiet_ms
     for motor in (1, 2):
         assert not [us for us, c in sim.commands(motor) if us > max(exits) and c["kp"] > 0]
 
