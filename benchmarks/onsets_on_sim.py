@@ -20,21 +20,10 @@ from zrob_imrl import load_config
 from zrob_imrl.audio.onsets import detect_onsets
 from zrob_imrl.latent import plan_from_action
 from zrob_imrl.rig import SimRig
+from zrob_imrl.reward import match_times
 from zrob_imrl.score import load_midi
 
 MIDI = Path(__file__).resolve().parent.parent / "midi"
-
-
-def match(ref: list[float], est: list[float], window: float) -> tuple[list[int], list[float]]:
-    """Indices of ``ref`` left unmatched and the errors of the matches (nearest first)."""
-    pairs = sorted((abs(e - r), i, j) for i, r in enumerate(ref) for j, e in enumerate(est) if abs(e - r) <= window)
-    used_r, used_e, errs = set(), set(), []
-    for d, i, j in pairs:
-        if i not in used_r and j not in used_e:
-            used_r.add(i)
-            used_e.add(j)
-            errs.append(d)
-    return [i for i in range(len(ref)) if i not in used_r], errs
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -56,10 +45,10 @@ def main(argv: list[str] | None = None) -> int:
             vmax = max([h.velocity for h in take.hits] or [1.0])
             ref = sorted(h.time for h in take.hits if h.velocity >= args.min_velocity * vmax)
             est = list(detect_onsets(take.audio, take.sr, cfg.onsets).times + take.t0)
-            missed, e = match(ref, est, 0.02)
+            m = match_times(ref, est, 0.02)
             n_ref, n_est = n_ref + len(ref), n_est + len(est)
-            errs += e
-            missed_gaps += [ref[i] - ref[i - 1] if i else np.inf for i in missed]
+            errs += [abs(e) for e in m.errors if np.isfinite(e)]
+            missed_gaps += [ref[i] - ref[i - 1] if i else np.inf for i in range(len(ref)) if np.isnan(m.errors[i])]
     tp = n_ref - len(missed_gaps)
     g = np.array(missed_gaps)
     print(f"onsets_on_sim: {args.takes} random actions x {len(list(MIDI.glob('*.mid')))} patterns, "

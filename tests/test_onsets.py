@@ -11,6 +11,7 @@ import pytest
 from zrob_imrl import detect_onsets
 from zrob_imrl.config import load_config
 from zrob_imrl.errors import AudioError
+from zrob_imrl.reward import match_times
 from zrob_imrl.sim.acoustics import render
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
@@ -112,19 +113,6 @@ def test_real_snare_recordings_single_strokes():
     assert len(truth) <= len(o) <= len(truth) + 3
 
 
-def _f1(ref: np.ndarray, est: np.ndarray, window: float = 0.02) -> tuple[float, list[float]]:
-    """F1 of one-to-one matches within ``window`` (greedy, nearest first) and their errors."""
-    pairs = sorted((abs(e - r), i, j) for i, r in enumerate(ref) for j, e in enumerate(est) if abs(e - r) <= window)
-    used_r, used_e, errs = set(), set(), []
-    for d, i, j in pairs:
-        if i not in used_r and j not in used_e:
-            used_r.add(i)
-            used_e.add(j)
-            errs.append(d)
-    n = len(ref) + len(est)
-    return (2 * len(errs) / n if n else 1.0), errs
-
-
 def test_real_snare_rebounds_on_held_out_scenes():
     """Recorded snares as single, double and triple strokes (35-80 ms apart, rebounds at
     35-65 %), on scenes the detector was not tuned on (the benchmark uses seeds 1000+,
@@ -136,8 +124,9 @@ def test_real_snare_rebounds_on_held_out_scenes():
     scores, errs = [], []
     for seed in range(7000, 7008):
         sc = onset_scenes.make_scene(seed, "clean", duration=3.0)
-        f, e = _f1(sc.onsets, detect_onsets(sc.audio, sc.sr).times)
-        scores.append(f)
-        errs += e
+        est = detect_onsets(sc.audio, sc.sr).times
+        m = match_times(sc.onsets, est, 0.02)
+        scores.append(2 * len(m.pairs) / (len(sc.onsets) + len(est)))
+        errs += list(np.abs(m.errors[np.isfinite(m.errors)]))
     assert np.mean(scores) >= 0.9, np.round(scores, 3)
     assert np.median(errs) <= 0.003

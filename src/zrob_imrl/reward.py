@@ -45,8 +45,13 @@ class Match:
 
 def match_onsets(onsets: Onsets, pattern: Pattern, window: float) -> Match:
     """Optimal one-to-one matching minimising the total |dt|, pairs within ``window`` only."""
-    notes = np.array(pattern.times, dtype=float)
-    times = np.asarray(onsets.times, dtype=float)
+    return match_times(pattern.times, onsets.times, window)
+
+
+def match_times(reference, detected, window: float) -> Match:
+    """:func:`match_onsets` for plain arrays of times: reference (notes, true hits) and detected."""
+    notes = np.asarray(reference, dtype=float)
+    times = np.asarray(detected, dtype=float)
     errors = np.full(len(notes), np.nan)
     pairs: list[tuple[int, int]] = []
     if len(notes) and len(times):
