@@ -16,25 +16,36 @@ using namespace zrob;
 
 static bool same(const Bytes& b, const uint8_t* p, size_t n) { return b.n == n && (n == 0 || memcmp(b.p, p, n) == 0); }
 
+// One computed sample against its vector: checked, and the largest errors tracked.
+struct SampleStats {
+    size_t total;
+    double max_da, max_dv;
+    SampleStats() : total(0), max_da(0.0), max_dv(0.0) {}
+    void check(const char* name, const TrajSample& s, const ArmState& a) {
+        double da = fabs(a.angle - s.angle), dv = fabs(a.velocity - s.velocity);
+        CHECKF(da <= TRAJ_ANGLE_TOL && dv <= TRAJ_VELOCITY_TOL, "%s arm %d t %.9g: angle %.7g vs %.7g, velocity %.6g vs %.6g",
+               name, s.arm, s.t, a.angle, s.angle, a.velocity, s.velocity);
+        if (da > max_da) max_da = da;
+        if (dv > max_dv) max_dv = dv;
+        ++total;
+    }
+    void print(const char* what) const {
+        printf("     %zu %s, max |angle error| %.2e rad (tol %.0e), max |velocity error| %.2e rad/s (tol %.0e)\n",
+               total, what, max_da, (double)TRAJ_ANGLE_TOL, max_dv, (double)TRAJ_VELOCITY_TOL);
+    }
+};
+
 TEST(vectors_trajectory) {
-    size_t total = 0;
-    double max_da = 0.0, max_dv = 0.0;
+    SampleStats st;
     for (size_t i = 0; i < N_OF(TRAJ_PLANS); ++i) {
         const TrajPlanVec& p = TRAJ_PLANS[i];
         for (uint16_t j = 0; j < p.n_samples; ++j) {
             const TrajSample& s = p.samples[j];
-            ArmState a = evaluate_arm(p.strokes, p.n_strokes, s.arm, p.hold[s.arm], s.t);
-            CHECKF(fabs(a.angle - s.angle) <= TRAJ_ANGLE_TOL && fabs(a.velocity - s.velocity) <= TRAJ_VELOCITY_TOL,
-                   "%s arm %d t %.9g: angle %.7g vs %.7g, velocity %.6g vs %.6g", p.name, s.arm, s.t, a.angle,
-                   s.angle, a.velocity, s.velocity);
-            if (fabs(a.angle - s.angle) > max_da) max_da = fabs(a.angle - s.angle);
-            if (fabs(a.velocity - s.velocity) > max_dv) max_dv = fabs(a.velocity - s.velocity);
-            ++total;
+            st.check(p.name, s, evaluate_arm(p.strokes, p.n_strokes, s.arm, p.hold[s.arm], s.t));
         }
     }
-    printf("     %zu samples, max |angle error| %.2e rad (tol %.0e), max |velocity error| %.2e rad/s (tol %.0e)\n",
-           total, max_da, (double)TRAJ_ANGLE_TOL, max_dv, (double)TRAJ_VELOCITY_TOL);
-    CHECK(total > 1000);
+    st.print("samples");
+    CHECK(st.total > 1000);
 }
 
 TEST(vectors_trajectory_cursor) {  // playback in time order gives the same angles
@@ -54,24 +65,13 @@ TEST(vectors_trajectory_cursor) {  // playback in time order gives the same angl
 }
 
 TEST(vectors_roll) {  // PLAN_ROLL plans: both arms, in the roll and in the holds around it
-    size_t total = 0;
-    double max_da = 0, max_dv = 0;
+    SampleStats st;
     for (size_t i = 0; i < N_OF(ROLL_VECS); ++i) {
         const RollVec& r = ROLL_VECS[i];
-        for (uint16_t j = 0; j < r.n_samples; ++j) {
-            const TrajSample& s = r.samples[j];
-            ArmState a = roll_eval(r.roll, s.arm, s.t);
-            CHECKF(fabs(a.angle - s.angle) <= TRAJ_ANGLE_TOL && fabs(a.velocity - s.velocity) <= TRAJ_VELOCITY_TOL,
-                   "%s arm %d t %.9g: angle %.7g vs %.7g, velocity %.6g vs %.6g", r.name, s.arm, s.t, a.angle,
-                   s.angle, a.velocity, s.velocity);
-            if (fabs(a.angle - s.angle) > max_da) max_da = fabs(a.angle - s.angle);
-            if (fabs(a.velocity - s.velocity) > max_dv) max_dv = fabs(a.velocity - s.velocity);
-            ++total;
-        }
+        for (uint16_t j = 0; j < r.n_samples; ++j) st.check(r.name, r.samples[j], roll_eval(r.roll, r.samples[j].arm, r.samples[j].t));
     }
-    printf("     %zu roll samples, max |angle error| %.2e rad, max |velocity error| %.2e rad/s\n", total, max_da,
-           max_dv);
-    CHECK(total > 3000);
+    st.print("roll samples");
+    CHECK(st.total > 3000);
 }
 
 TEST(vectors_mit_commands) {
