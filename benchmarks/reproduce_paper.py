@@ -31,12 +31,12 @@ ROOT = Path(__file__).resolve().parent.parent
 PATTERNS = ["straight_eighths", "waltz_3_4", "triplets", "syncopated", "accented"]
 
 
-def _train(job: tuple[str, bool, int, int, int, str]) -> str:
-    name, intrinsic, seed, episodes, steps, runs_dir = job
+def _train(job: tuple[str, bool, int, int, int, str, tuple[str, ...]]) -> str:
+    name, intrinsic, seed, episodes, steps, runs_dir, extra = job
     from zrob_imrl.train import train
 
     run = train(midi=ROOT / "midi" / f"{name}.mid", intrinsic=intrinsic, episodes=episodes, steps=steps,
-                seed=seed, quiet=True, overrides=[f"train.runs_dir={runs_dir}"])
+                seed=seed, quiet=True, overrides=[f"train.runs_dir={runs_dir}", *extra])
     return str(run.path)
 
 
@@ -145,13 +145,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--readme", default=str(ROOT / "README.md"))
     ap.add_argument("--no-readme", action="store_true")
     ap.add_argument("--evaluate-only", action="store_true", help="skip training, evaluate the runs in --runs")
+    ap.add_argument("--rewards", default="ext,int", help="which rows to train: ext, int or both")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="config override for every run, e.g. curiosity.normalize=true (repeatable)")
     args = ap.parse_args(argv)
     out = Path(args.out)
     runs_dir = Path(args.runs) if args.runs else out / "runs"
     out.mkdir(parents=True, exist_ok=True)
     names = [p for p in args.patterns.split(",") if p]
-    jobs = [(n, intrinsic, seed, args.episodes, args.steps, str(runs_dir))
-            for n in names for intrinsic in (False, True) for seed in range(args.repeats)]
+    kinds = {"ext": False, "int": True}
+    rewards = [kinds[r] for r in args.rewards.split(",") if r]
+    jobs = [(n, intrinsic, seed, args.episodes, args.steps, str(runs_dir), tuple(args.set))
+            for n in names for intrinsic in rewards for seed in range(args.repeats)]
     if args.evaluate_only:  # the runs exist: evaluate them again (e.g. after changing this script)
         paths = sorted(str(p) for p in runs_dir.iterdir() if (p / "policy.pt").exists())
     else:
