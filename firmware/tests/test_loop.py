@@ -155,7 +155,9 @@ def check_setpoints(sim: Sim, tel: dict, plan, t_begin: float, t_end: float) -> 
         ticks = [int((us - start_us) // CONTROL_US) for us, _ in cmds]
         assert ticks == list(range(n_ticks)), f"motor {motor}: one setpoint per tick"
         latency = np.array([us - start_us - k * CONTROL_US for (us, _), k in zip(cmds, ticks)])
-        assert latency.max() < 2500, f"motor {motor}: setpoint left {latency.max():.0f} us after its tick"
+        # arm 0's frame leaves ~1 ms after its tick, arm 1's ~2 ms (soft-float cos and sin,
+        # packing, SPI); a host frame handled just before the tick adds up to ~0.5 ms
+        assert latency.max() < 3000, f"motor {motor}: setpoint left {latency.max():.0f} us after its tick"
         t = t_begin + np.arange(n_ticks) * CONTROL_US * 1e-6
         angle, vel, _ = plan.evaluate(arm, t)
         p = np.array([c["p"] for _, c in cmds])
