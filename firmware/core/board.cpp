@@ -42,7 +42,7 @@ Board::Board(const BoardConfig& cfg, BoardIO& io, Stroke* storage, uint16_t capa
     : cfg_(cfg), io_(io), strokes_(storage), capacity_(capacity > 256 ? 256 : capacity), seq_(0),
       state_(STATE_IDLE), can_ok_(true), boot_error_(0), have_begin_(false), plan_ok_(false), received_(0), have_roll_(false), roll_crc_(0),
       have_last_(false), last_seq_(0), last_type_(0), last_len_(0), last_crc_(0), reply_type_(0),
-      reply_len_(0), motors_on_(false), started_(false), start_us_(0), run_at_(0), next_tick_(0),
+      reply_len_(0), motors_on_(false), started_(false), run_at_(0), next_tick_(0),
       next_tel_(0), last_ping_(0), overruns_(0), max_loop_us_(0) {
     memset(&begin_, 0, sizeof(begin_));
     memset(&run_, 0, sizeof(run_));
@@ -307,7 +307,6 @@ uint8_t Board::start(const uint8_t* body, size_t len) {
     if (!(c.t_end >= c.t_begin)) return NACK_PLAN;
     uint32_t now = io_.micros();
     run_ = c;
-    start_us_ = now;
     run_at_ = now + (uint32_t)c.delay_ms * 1000u;
     uint32_t lead_ticks = (uint32_t)c.delay_ms * 1000u / cfg_.control_us;
     next_tick_ = run_at_ - lead_ticks * cfg_.control_us;  // ticks land exactly on run_at_

@@ -128,7 +128,6 @@ private:
     bool motors_on_;
     bool started_;
     StartCmd run_;
-    uint32_t start_us_;      // START received
     uint32_t run_at_;        // micros at pattern time t_begin
     uint32_t next_tick_;
     uint32_t next_tel_;

@@ -1,6 +1,6 @@
 // Message bodies of docs/protocol.md: parsers of the host -> board bodies and builders
 // of the board -> host bodies, exactly like the functions of zrob_imrl.robot.protocol.
-// The board's state machine (plan assembly, ACK/NACK, resend memory) is not here yet.
+// The board's state machine (plan assembly, ACK/NACK, resend memory) is board.h.
 #ifndef ZROB_MESSAGES_H
 #define ZROB_MESSAGES_H
 

@@ -22,6 +22,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ..errors import DriverError
+from ..trajectory import RollPlan
 from . import protocol as P
 from .driver import Driver, check_plan_limits
 
@@ -292,7 +293,7 @@ class SerialDriver(Driver):
         missing = [a for a in plan.arms if a not in self.arm_index]
         if missing:
             raise DriverError(f"the plan plays arm(s) {missing} the board does not drive")
-        if hasattr(plan, "wire"):   # a roll: its arms are the board's first two, in order
+        if isinstance(plan, RollPlan):   # its arms are the board's first two, in order
             if [self.arm_index[a] for a in plan.arms] != [0, 1]:
                 raise DriverError(f"a roll plays arms {list(self.arms[:2])} in this order, got {list(plan.arms)}")
             hold = [float(plan.hold.get(a, 0.0)) for a in self.arms]
