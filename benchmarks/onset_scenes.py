@@ -9,6 +9,11 @@ noise at 20 dB SNR, a servo-like harmonic whine, or a room reverb.
 The true onset of a placed sample is where its waveform first reaches 10 % of its peak.
 Used by ``benchmarks/bench_onsets.py`` and by the tests (which skip when the package is
 not installed).
+
+``make_training_scene`` builds the scenes the onset model learns from
+(``scripts/train_onset_model.py``) out of *other* recordings of the same package (rim
+shots, snares with the wires off, electronic snares and the kits the benchmark leaves
+out), so that the benchmark measures the model on drums it has never heard.
 """
 
 from __future__ import annotations
@@ -24,6 +29,12 @@ KITS = Path("/usr/share/hydrogen/data/drumkits")
 SNARE_GLOBS = ["ColomboAcousticDrumkit/snare-opaque*normal?shot*", "ForzeeStereo/Snare-*.wav",
                "Millo-Drums_v.1/snare*.flac", "Millo_MultiLayered2/?snare_0[2-5].flac",
                "The Black Pearl 1.0/PearlSnare-[HMS]*.wav"]
+# the onset model's training hits: none of them is in SNARE_GLOBS
+TRAIN_GLOBS = ["BJA_Pacific/SN*.aiff", "ColomboAcousticDrumkit/snare-opaque-normal-mic-rimshot*",
+               "ForzeeStereo/SnareOff-*.wav", "ForzeeStereo/SnareRim-*.wav", "ForzeeStereo/SnareOffRim-*.wav",
+               "Millo_MultiLayered2/?snare_01.flac",
+               "The Black Pearl 1.0/PearlSnareRimshot-*.wav", "VariBreaks/VP Snare *.flac",
+               "ElectricEmpireKit/EE_Snare_*.flac"]
 CONDITIONS = ("clean", "noise20dB", "whine", "reverb")
 
 
@@ -38,21 +49,22 @@ def available() -> bool:
     return KITS.is_dir() and bool(sample_paths())
 
 
-def sample_paths() -> list[Path]:
+def sample_paths(globs: tuple[str, ...] = tuple(SNARE_GLOBS)) -> list[Path]:
     out: list[Path] = []
-    for g in SNARE_GLOBS:
+    for g in globs:
         out.extend(sorted(KITS.glob(g)))
     return out
 
 
 @lru_cache(maxsize=8)
-def load_samples(sr: int = 44100, max_len: float = 0.6) -> tuple[Sample, ...]:
+def load_samples(sr: int = 44100, max_len: float = 0.6,
+                 globs: tuple[str, ...] = tuple(SNARE_GLOBS)) -> tuple[Sample, ...]:
     """Every snare sample, mono, resampled to ``sr``, trimmed to start 2 ms before its onset."""
     import librosa
     import soundfile as sf
 
     out = []
-    for path in sample_paths():
+    for path in sample_paths(globs):
         y, file_sr = sf.read(str(path), dtype="float32", always_2d=True)
         y = y.mean(axis=1)
         if file_sr != sr:
@@ -123,3 +135,75 @@ def make_scene(seed: int, condition: str = "clean", sr: int = 44100, duration: f
     elif condition == "reverb":
         y = np.convolve(y, _room_ir(sr, rng))[: len(y)].astype(np.float32)
     return Scene(y.astype(np.float32), sr, np.array(times), np.array(levels), np.array(groups), condition)
+
+
+def _kit(sample: Sample) -> str:
+    """Which drum a training sample is (the file name's stem up to its take number)."""
+    return sample.name.split("-")[0].split("_")[0][:4]
+
+
+def _vary(a: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Another hit of the same drum, roughly: +-4 % in speed and pitch, and a spectral tilt."""
+    import scipy.signal as ss
+
+    r = rng.uniform(0.96, 1.04)
+    b = np.interp(np.arange(0, len(a) - 1, r), np.arange(len(a)), a).astype(np.float32)
+    if rng.random() < 0.5:
+        kind = "high" if rng.random() < 0.5 else "low"
+        num, den = ss.butter(1, rng.uniform(2000, 8000) / 22050, kind)
+        b = (0.6 * b + 0.4 * ss.lfilter(num, den, b)).astype(np.float32)
+    return b / np.abs(b).max()
+
+
+def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
+    """A scene for training the onset model: ``(audio, true onset times)``.
+
+    Like ``make_scene`` but from ``TRAIN_GLOBS``, with wider ranges (strokes 30-85 ms
+    apart, rebounds at 25-75 %), rebounds that are another take of the same drum or a
+    varied copy as often as an exact copy, one of clean / noise (12-35 dB SNR) / whine
+    (100-600 Hz, any harmonic tilt) / reverb (RT60 0.2-0.9 s) / all three, and a random
+    overall gain.
+    """
+    rng = np.random.default_rng(seed)
+    samples = load_samples(sr, globs=tuple(TRAIN_GLOBS))
+    kits = [_kit(s) for s in samples]
+    y = np.zeros(int(duration * sr) + sr, dtype=np.float32)
+    times = []
+    t = 0.15 + rng.uniform(0, 0.05)
+    while t < duration - 0.35:
+        i = int(rng.integers(len(samples)))
+        same = [s for s, k in zip(samples, kits) if k == kits[i]]
+        size = int(rng.choice([1, 2, 3]))
+        level = rng.uniform(0.2, 1.0)
+        tt, lv = t, level
+        for k in range(size):
+            a, pre = samples[i].audio, samples[i].pre
+            if k:
+                tt += rng.uniform(0.030, 0.085)
+                lv = level * rng.uniform(0.25, 0.75)
+                u = rng.random()
+                if u < 0.4:
+                    other = same[int(rng.integers(len(same)))]
+                    a, pre = other.audio, other.pre
+                elif u < 0.8:
+                    a = _vary(a, rng)
+            start = int(round(tt * sr)) - pre
+            y[start: start + len(a)] += lv * a[: len(y) - start]
+            times.append(tt)
+        t = tt + rng.uniform(0.15, 0.45)
+    y = y[: int(duration * sr)]
+    rms = float(np.sqrt(np.mean(y ** 2)))
+    n = np.arange(len(y)) / sr
+    cond = rng.choice(["clean", "noise", "whine", "reverb", "mix"])
+    if cond in ("noise", "mix"):
+        y = y + rng.standard_normal(len(y)).astype(np.float32) * rms / 10 ** (rng.uniform(12, 35) / 20)
+    if cond in ("whine", "mix"):
+        f0, harmonics = rng.uniform(100, 600), int(rng.integers(3, 12))
+        whine = sum(np.sin(2 * np.pi * f0 * h * n + rng.uniform(0, 6.3)) / h ** rng.uniform(0.5, 1.5)
+                    for h in range(1, harmonics))
+        whine *= 1 + rng.uniform(0, 0.2) * np.sin(2 * np.pi * rng.uniform(0.5, 6) * n)
+        y = y + (rms * rng.uniform(0.3, 2.0) * whine / np.sqrt(np.mean(whine ** 2))).astype(np.float32)
+    if cond in ("reverb", "mix") and rng.random() < 0.8:
+        y = np.convolve(y, _room_ir(sr, rng, rt60=rng.uniform(0.2, 0.9)))[: len(y)].astype(np.float32)
+    y *= rng.uniform(0.1, 1.0)
+    return y.astype(np.float32), np.array(times)

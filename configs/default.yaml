@@ -101,6 +101,9 @@ audio:  # Recording and onset detection.
   bin: 0.02  # onset feature vector bin width [s]
 
 onsets:  # Onset detection tuned for robot drumming (see ``docs/onsets.md``).
+  method: rules  # rules: the thresholds below pick the envelope peaks; learned: the onset model does (docs/onsets.md)
+  candidate_threshold: 0.4  # learned: envelope peaks the model looks at [dB]
+  min_prob: 0.5  # learned: probability a peak belongs to a stroke that keeps it
   frame: 0.0232  # analysis window (rounded to a power of two in samples) [s]
   hop: 0.0029  # hop between frames [s]
   n_mels: 64  # mel bands
@@ -109,15 +112,15 @@ onsets:  # Onset detection tuned for robot drumming (see ``docs/onsets.md``).
   background: 0.15  # window of the stationary background removed from each band [s]
   lag: 2  # spectral flux lag [frames]
   top: 0.5  # fraction of bands, those rising most, averaged into the envelope
-  threshold: 1.0  # mean rise across bands an onset needs [dB]
-  spread: 2.5  # and this many robust deviations (MAD) above the envelope's median
-  relative: 0.1  # peak also needs this fraction of the loudest peak's strength
+  threshold: 1.0  # rules: mean rise across bands an onset needs [dB]
+  spread: 2.5  # rules: and this many robust deviations (MAD) above the envelope's median
+  relative: 0.1  # rules: peak also needs this fraction of the loudest peak's strength
   min_snr: 6.0  # power an onset adds over the stationary background [dB]
   min_gap: 0.025  # closest two onsets may be [s]
   refine: true
   attack_contrast: 15.0  # rise of the waveform envelope that times an onset to the sample (else soft_lead) [dB]
   sharp_rise: 6.0  # fine flux rise that marks a sharp attack, timed on the waveform whatever its contrast [dB]
-  soft_lead: 0.01  # an onset not visible in the waveform starts this long before the fine flux peak [s]
+  soft_lead: 0.01  # rules: an onset not visible in the waveform starts this long before the fine flux peak [s]
 
 reward:  # Extrinsic reward (see ``docs/reward.md``).
   kind: matched  # matched | paper (Eq. 6)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from zrob_imrl import detect_onsets
-from zrob_imrl.config import load_config
+from zrob_imrl.config import OnsetConfig, load_config
 from zrob_imrl.errors import AudioError
 from zrob_imrl.reward import match_times
 from zrob_imrl.sim.acoustics import render
@@ -17,6 +17,9 @@ from zrob_imrl.sim.acoustics import render
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 QUIET = load_config().acoustics
 LAT = QUIET.latency
+# the default hand-set peak picking and the onset model (docs/onsets.md, step 4)
+RULES, LEARNED = OnsetConfig(method="rules"), OnsetConfig(method="learned")
+METHODS = pytest.mark.parametrize("p", [RULES, LEARNED], ids=["rules", "learned"])
 
 
 def hits_audio(hits, sr=44100, duration=1.0, seed=0, **kw):
@@ -24,29 +27,32 @@ def hits_audio(hits, sr=44100, duration=1.0, seed=0, **kw):
     return render(hits, duration, sr=sr, params=params, seed=seed)
 
 
+@METHODS
 @pytest.mark.parametrize("gap", [0.035, 0.05, 0.08])
-def test_resolves_rebounds_35_ms_and_more_apart(gap):
+def test_resolves_rebounds_35_ms_and_more_apart(gap, p):
     # a primary and a rebound at 35 % of its speed, as the soft arm plays them
     y = hits_audio([(0.3, 10.0), (0.3 + gap, 3.5), (0.7, 8.0)])
-    o = detect_onsets(y, 44100)
+    o = detect_onsets(y, 44100, p)
     expected = np.array([0.3, 0.3 + gap, 0.7]) + LAT
     assert len(o) == 3
     assert np.max(np.abs(o.times - expected)) < 0.0015
 
 
-def test_times_onsets_to_a_millisecond():
+@METHODS
+def test_times_onsets_to_a_millisecond(p):
     rng = np.random.default_rng(1)
     times = np.sort(rng.uniform(0.1, 2.8, 12))
     times = times[np.concatenate([[True], np.diff(times) > 0.06])]
     y = hits_audio([(t, rng.uniform(3, 15)) for t in times], duration=3.0)
-    o = detect_onsets(y, 44100)
+    o = detect_onsets(y, 44100, p)
     assert len(o) == len(times)
     assert np.median(np.abs(o.times - (times + LAT))) < 0.001
 
 
-def test_strength_grows_with_loudness():
+@METHODS
+def test_strength_grows_with_loudness(p):
     y = hits_audio([(0.2, 2.0), (0.5, 5.0), (0.8, 12.0)])
-    o = detect_onsets(y, 44100)
+    o = detect_onsets(y, 44100, p)
     assert len(o) == 3 and np.all(np.diff(o.strengths) > 0)
 
 
@@ -55,22 +61,25 @@ def test_strength_grows_with_loudness():
     lambda rng: (0.05 * rng.standard_normal(44100)).astype(np.float32),
     lambda rng: (0.2 * sum(np.sin(2 * np.pi * 310 * k * np.arange(44100) / 44100) / k for k in range(1, 8))).astype(np.float32),
 ])
-def test_silence_noise_and_steady_whine_give_no_onsets(make):
-    assert len(detect_onsets(make(np.random.default_rng(0)), 44100)) == 0
+@METHODS
+def test_silence_noise_and_steady_whine_give_no_onsets(make, p):
+    assert len(detect_onsets(make(np.random.default_rng(0)), 44100, p)) == 0
 
 
-def test_hits_under_a_loud_motor_whine():
+@METHODS
+def test_hits_under_a_loud_motor_whine(p):
     t = np.arange(44100) / 44100
     whine = 0.1 * sum(np.sin(2 * np.pi * 280 * k * t) / k for k in range(1, 8))
     y = hits_audio([(0.25, 6.0), (0.6, 6.0)]) + whine.astype(np.float32)
-    o = detect_onsets(y, 44100)
+    o = detect_onsets(y, 44100, p)
     np.testing.assert_allclose(o.times, np.array([0.25, 0.6]) + LAT, atol=0.0015)
 
 
+@METHODS
 @pytest.mark.parametrize("sr", [22050, 44100, 48000])
-def test_sample_rates(sr):
+def test_sample_rates(sr, p):
     y = hits_audio([(0.2, 8.0), (0.5, 8.0), (0.535, 3.0)], sr=sr)
-    o = detect_onsets(y, sr)
+    o = detect_onsets(y, sr, p)
     np.testing.assert_allclose(o.times, np.array([0.2, 0.5, 0.535]) + LAT, atol=0.002)
 
 
@@ -93,19 +102,24 @@ def test_bad_input():
     assert len(detect_onsets(np.zeros(0), 44100)) == 0
 
 
-def test_real_snare_recordings_single_strokes():
-    """Recorded snares (Debian's hydrogen-drumkits), one stroke at a time, 0.7 s apart."""
-    onset_scenes = pytest.importorskip("onset_scenes")
-    if not onset_scenes.available():
-        pytest.skip("hydrogen-drumkits is not installed")
-    samples = onset_scenes.load_samples()
-    sr = 44100
+def isolated_strokes(onset_scenes, sr: int = 44100) -> tuple[np.ndarray, int, np.ndarray]:
+    """Every benchmark snare hit once, 0.7 s apart, at 0.6 of full scale: (audio, sr, onset times)."""
+    samples = onset_scenes.load_samples(sr)
     y = np.zeros(int(sr * (0.7 * len(samples) + 1)), np.float32)
     truth = []
     for i, s in enumerate(samples):
         start = int((0.2 + 0.7 * i) * sr)
         y[start:start + len(s.audio)] += 0.6 * s.audio
         truth.append((start + s.pre) / sr)
+    return y, sr, np.array(truth)
+
+
+def test_real_snare_recordings_single_strokes():
+    """Recorded snares (Debian's hydrogen-drumkits), one stroke at a time, 0.7 s apart."""
+    onset_scenes = pytest.importorskip("onset_scenes")
+    if not onset_scenes.available():
+        pytest.skip("hydrogen-drumkits is not installed")
+    y, sr, truth = isolated_strokes(onset_scenes)
     o = detect_onsets(y, sr)
     err = np.array([np.min(np.abs(o.times - t)) for t in truth])
     assert np.all(err < 0.006) and np.median(err) < 0.001 and np.mean(err < 0.003) >= 0.9
@@ -130,3 +144,117 @@ def test_real_snare_rebounds_on_held_out_scenes():
         errs += list(np.abs(m.errors[np.isfinite(m.errors)]))
     assert np.mean(scores) >= 0.9, np.round(scores, 3)
     assert np.median(errs) <= 0.003
+
+
+def test_votes_merge_one_stroke_and_keep_a_rebound():
+    from zrob_imrl.audio.onset_model import vote
+
+    # three candidates of one slowly building hit vote within 5 ms; a rebound 35 ms later
+    times = np.array([0.100, 0.103, 0.1045, 0.139])
+    prob = np.array([0.6, 0.9, 0.7, 0.8])
+    strength = np.array([0.2, 0.5, 0.4, 0.3])
+    t, votes, s = vote(times, prob, strength)
+    np.testing.assert_allclose(t, [0.103, 0.139])
+    np.testing.assert_allclose(votes, [2.2, 0.8])
+    np.testing.assert_allclose(s, [0.5, 0.3])
+    assert len(vote(np.zeros(0), np.zeros(0), np.zeros(0))[0]) == 0
+
+
+def test_rules_method_still_detects():
+    from zrob_imrl.config import OnsetConfig
+
+    y = hits_audio([(0.3, 10.0), (0.335, 3.5), (0.7, 8.0)])
+    o = detect_onsets(y, 44100, OnsetConfig(method="rules"))
+    np.testing.assert_allclose(o.times, np.array([0.3, 0.335, 0.7]) + LAT, atol=0.0015)
+
+
+def test_onset_model_never_heard_the_benchmark_drums():
+    """The shipped weights record the hits they were trained on; none is a benchmark hit."""
+    from zrob_imrl.audio.onset_model import OnsetModel, default_model
+
+    onset_scenes = pytest.importorskip("onset_scenes")
+    from importlib import resources
+
+    with resources.files("zrob_imrl.audio").joinpath("onset_model.npz").open("rb") as f:
+        trained_on = set(np.load(f)["training_hits"].tolist())
+    assert len(trained_on) >= 40
+    assert not trained_on & set(onset_scenes.SNARE_GLOBS)
+    if onset_scenes.available():
+        assert not trained_on & {p.name for p in onset_scenes.sample_paths()}
+        assert trained_on == {p.name for p in onset_scenes.sample_paths(tuple(onset_scenes.TRAIN_GLOBS))}
+    assert isinstance(default_model(), OnsetModel)
+
+
+def test_onset_model_refuses_another_feature_layout(tmp_path):
+    from zrob_imrl.audio.onset_model import OnsetModel
+
+    path = tmp_path / "m.npz"
+    np.savez(path, feature_version=1, bands=8, before=24, after=12, n_scalars=22, offset_scale=0.01)
+    with pytest.raises(AudioError, match="feature layout"):
+        OnsetModel.load(path)
+    with pytest.raises(AudioError, match="cannot read"):
+        OnsetModel.load(tmp_path / "missing.npz")
+
+
+def test_training_script_makes_a_model_that_loads(tmp_path):
+    """scripts/train_onset_model.py end to end on a few scenes (the shipped model used 3200)."""
+    onset_scenes = pytest.importorskip("onset_scenes")
+    if not onset_scenes.available():
+        pytest.skip("hydrogen-drumkits is not installed")
+    import runpy
+
+    from zrob_imrl.audio.onset_model import OnsetModel
+
+    script = Path(__file__).resolve().parent.parent / "scripts" / "train_onset_model.py"
+    main = runpy.run_path(str(script))["main"]
+    out = tmp_path / "m.npz"
+    assert main(["--scenes", "6", "--epochs", "1", "--workers", "1", "--out", str(out)]) == 0
+    model = OnsetModel.load(out)
+    y = hits_audio([(0.3, 10.0), (0.7, 8.0)])
+    from zrob_imrl.audio import onsets as O
+    from zrob_imrl.audio.onset_model import features
+    from zrob_imrl.config import OnsetConfig
+
+    p = OnsetConfig()
+    env, P, bg, n_fft, hop = O.onset_envelope(y, 44100, p)
+    idx = O._peaks(env, 1, p.candidate_threshold)
+    st = O._strengths(env, P, idx, n_fft, p.lag)
+    prob, offset = model.predict(features(env, P, bg, n_fft, idx, st, O._snr(P, bg, idx, p), p.lag))
+    assert prob.shape == offset.shape == (len(idx),) and np.all((prob >= 0) & (prob <= 1))
+
+
+def test_onset_model_on_held_out_scenes_beats_the_rules():
+    """Seeds 7000+ were used for neither the rules' tuning (5000+) nor the benchmark (1000+);
+    the model has heard none of these drums.  Measured: learned 0.928 / 0.937 / 0.901 /
+    0.901 (clean, noise, whine, reverb), rules 0.920 / 0.922 / 0.854 / 0.868."""
+    onset_scenes = pytest.importorskip("onset_scenes")
+    if not onset_scenes.available():
+        pytest.skip("hydrogen-drumkits is not installed")
+    f1 = {"rules": [], "learned": []}
+    for cond in onset_scenes.CONDITIONS:
+        for seed in range(7000, 7008):
+            sc = onset_scenes.make_scene(seed, cond, duration=3.0)
+            for name, p in (("rules", RULES), ("learned", LEARNED)):
+                est = detect_onsets(sc.audio, sc.sr, p).times
+                m = match_times(sc.onsets, est, 0.02)
+                f1[name].append(2 * len(m.pairs) / (len(sc.onsets) + len(est)))
+    assert np.mean(f1["learned"]) >= 0.905
+    assert np.mean(f1["learned"]) >= np.mean(f1["rules"]) + 0.01
+
+
+def test_onset_model_on_isolated_real_snare_strokes():
+    """The model's known weakness (docs/onsets.md): on some long-sustain snares it hears a
+    rebound 30-40 ms after a single stroke (10 of 23 here).  Every hit is still found and
+    timed; the extra onsets are all later than 25 ms and quieter than the hit."""
+    onset_scenes = pytest.importorskip("onset_scenes")
+    if not onset_scenes.available():
+        pytest.skip("hydrogen-drumkits is not installed")
+    y, sr, truth = isolated_strokes(onset_scenes)
+    o = detect_onsets(y, sr, LEARNED)
+    err = np.array([np.min(np.abs(o.times - t)) for t in truth])
+    assert np.all(err < 0.006) and np.median(err) < 0.001
+    extra = [(t, s) for t, s in zip(o.times, o.strengths) if np.min(np.abs(truth - t)) > 0.006]
+    assert len(extra) <= 12
+    for t, s in extra:
+        k = int(np.argmin(np.abs(o.times - truth[truth < t].max())))
+        assert t - truth[truth < t].max() > 0.025 and s < o.strengths[k]

@@ -258,6 +258,10 @@ class AudioConfig:
 class OnsetConfig:
     """Onset detection tuned for robot drumming (see ``docs/onsets.md``)."""
 
+    method: str = fld("rules", doc="rules: the thresholds below pick the envelope peaks; learned: the onset model does (docs/onsets.md)")
+    candidate_threshold: float = fld(0.4, 0.0, 60.0, "dB", "learned: envelope peaks the model looks at")
+    min_prob: float = fld(0.5, 0.0, 1.0, "", "learned: probability a peak belongs to a stroke that keeps it")
+
     frame: float = fld(0.0232, 0.002, 0.1, "s", "analysis window (rounded to a power of two in samples)")
     hop: float = fld(0.0029, 0.0005, 0.05, "s", "hop between frames")
     n_mels: int = fld(64, 8, 256, "", "mel bands")
@@ -266,15 +270,15 @@ class OnsetConfig:
     background: float = fld(0.15, 0.02, 2.0, "s", "window of the stationary background removed from each band")
     lag: int = fld(2, 1, 10, "frames", "spectral flux lag")
     top: float = fld(0.5, 0.01, 1.0, "", "fraction of bands, those rising most, averaged into the envelope")
-    threshold: float = fld(1.0, 0.0, 60.0, "dB", "mean rise across bands an onset needs")
-    spread: float = fld(2.5, 0.0, 100.0, "", "and this many robust deviations (MAD) above the envelope's median")
-    relative: float = fld(0.1, 0.0, 1.0, "", "peak also needs this fraction of the loudest peak's strength")
+    threshold: float = fld(1.0, 0.0, 60.0, "dB", "rules: mean rise across bands an onset needs")
+    spread: float = fld(2.5, 0.0, 100.0, "", "rules: and this many robust deviations (MAD) above the envelope's median")
+    relative: float = fld(0.1, 0.0, 1.0, "", "rules: peak also needs this fraction of the loudest peak's strength")
     min_snr: float = fld(6.0, -60.0, 60.0, "dB", "power an onset adds over the stationary background")
     min_gap: float = fld(0.025, 0.0, 1.0, "s", "closest two onsets may be")
     refine: bool = True
     attack_contrast: float = fld(15.0, 0.0, 120.0, "dB", "rise of the waveform envelope that times an onset to the sample (else soft_lead)")
     sharp_rise: float = fld(6.0, 0.0, 120.0, "dB", "fine flux rise that marks a sharp attack, timed on the waveform whatever its contrast")
-    soft_lead: float = fld(0.010, 0.0, 0.05, "s", "an onset not visible in the waveform starts this long before the fine flux peak")
+    soft_lead: float = fld(0.010, 0.0, 0.05, "s", "rules: an onset not visible in the waveform starts this long before the fine flux peak")
 
 
 @dataclass
@@ -458,6 +462,7 @@ class Config:
 CHOICES: dict[str, tuple[str, ...]] = {
     "rig": ("sim", "can", "serial"),
     "reward.kind": ("matched", "paper"),
+    "onsets.method": ("learned", "rules"),
     "agent.noise": ("ou", "gaussian", "none"),
     "curiosity.kind": ("progress", "surprise", "none"),
     "robot.can.interface": ("", "socketcan", "pcan", "slcan", "gs_usb", "kvaser", "virtual",

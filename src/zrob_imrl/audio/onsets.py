@@ -209,6 +209,8 @@ FINE_HOP = 0.001
 FINE_LAG = 0.005
 # where the waveform's attack is looked for around the fine flux peak
 ATTACK_SEARCH = 0.004
+# and around the onset model's prediction (its error on audio unlike its training's)
+LEARNED_SEARCH = 0.006
 
 
 class Waveform(NamedTuple):
@@ -321,47 +323,97 @@ def detect_onsets(y: np.ndarray, sr: int, cfg=None) -> Onsets:
     if len(y) == 0:
         return EMPTY
     env, P, background, n_fft, hop = onset_envelope(y, int(sr), p)
+    if p.method == "learned":
+        samples, strengths = _learned(y, int(sr), env, P, background, n_fft, hop, p)
+    else:
+        samples, strengths = _rules(y, int(sr), env, P, background, n_fft, hop, p)
+    return Onsets(samples.astype(float) / sr, strengths.astype(float))
+
+
+def _strengths(env: np.ndarray, P: np.ndarray, idx: np.ndarray, n_fft: int, lag: int) -> np.ndarray:
+    """The square root of the power each onset added: its frame power less what a rise of
+    env dB implies was there before (the tail of an earlier hit, noise)."""
+    total = P.sum(axis=0)
+    after = np.array([total[i:i + lag + 2].max() for i in idx])
+    added = after * (1.0 - 10.0 ** (-env[idx] / 10.0))
+    return np.sqrt(np.maximum(added, 0.0) / (n_fft * n_fft / 8.0))
+
+
+def _rules(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background: np.ndarray,
+           n_fft: int, hop: int, p: OnsetConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Hand-set peak picking (``method: rules``): thresholds, then the two-step timing."""
     min_frames = max(1, int(round(p.min_gap * sr / hop)))
     idx = _peaks(env, min_frames, _threshold(env, p))
     idx = idx[_inside(idx, hop, n_fft, len(y))]
     if len(idx) == 0:
-        return EMPTY
-    # the power the onset added: its frame power less what a rise of env dB implies was
-    # there before (the tail of an earlier hit, noise)
-    total = P.sum(axis=0)
-    after = np.array([total[i:i + p.lag + 2].max() for i in idx])
-    added = after * (1.0 - 10.0 ** (-env[idx] / 10.0))
-    strengths = np.sqrt(np.maximum(added, 0.0) / (n_fft * n_fft / 8.0))
+        return np.zeros(0, dtype=int), np.zeros(0)
+    strengths = _strengths(env, P, idx, n_fft, p.lag)
     # an onset stands out of the stationary background (noise, hum) by min_snr dB in the
     # bands where it stands out most (a hit under a whine is still clear in the others)
     keep = (strengths >= p.relative * strengths.max()) & (_snr(P, background, idx, p) >= p.min_snr)
     idx, strengths = idx[keep], strengths[keep]
+    if not p.refine:
+        return idx * hop, strengths
+    w = _waveform(y, sr)
+    samples = np.array([_refine(w, int(i) * hop, n_fft, hop, p) for i in idx])
+    keep = _dedupe(samples, strengths, max(1, int(round(p.min_gap * sr))))
+    return samples[keep], strengths[keep]
+
+
+def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background: np.ndarray,
+             n_fft: int, hop: int, p: OnsetConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Every envelope peak over ``candidate_threshold`` is a candidate; the onset model keeps
+    the strokes' and says when each began (``audio/onset_model.py``), the waveform's attack
+    gives the exact sample where it is visible."""
+    from .onset_model import default_model, features, vote
+
+    idx = _peaks(env, 1, p.candidate_threshold)
+    # nor before the first sample: the reflected padding has the same kink there
+    idx = idx[_inside(idx, hop, n_fft, len(y)) & ((idx * hop >= n_fft // 2) | (len(y) <= n_fft))]
+    if len(idx) == 0:
+        return np.zeros(0, dtype=int), np.zeros(0)
+    strengths = _strengths(env, P, idx, n_fft, p.lag)
+    snr = _snr(P, background, idx, p)
+    prob, offset = default_model().predict(features(env, P, background, n_fft, idx, strengths, snr, p.lag))
+    # as in the rules: a stroke stands out of the stationary background (noise, hum)
+    keep = (prob >= p.min_prob) & (snr >= p.min_snr)
+    if not keep.any():
+        return np.zeros(0, dtype=int), np.zeros(0)
+    times, votes, strengths = vote(idx[keep] * hop / sr + offset[keep], prob[keep], strengths[keep])
+    samples = np.clip(np.round(times * sr).astype(int), 0, len(y) - 1)
     if p.refine:
-        w = _waveform(y, int(sr))
-        samples = np.array([_refine(w, int(i) * hop, n_fft, hop, p) for i in idx])
-        samples, strengths = _dedupe(samples, strengths, max(1, int(round(p.min_gap * sr))))
-    else:
-        samples = idx * hop
-    return Onsets(samples.astype(float) / sr, strengths.astype(float))
+        w = _waveform(y, sr)
+        search = int(round(LEARNED_SEARCH * sr))
+        for k, c in enumerate(samples):
+            a, b = int(c) - search, int(c) + search
+            # a sharp rise is an attack even where its contrast in the waveform is low
+            found = _fine_peak(w, max(0, a), min(len(y), b), p)
+            sharp = found is not None and found[1] >= p.sharp_rise
+            exact = _attack(w.y_hp, a, b, 0.0 if sharp else p.attack_contrast)
+            if exact is not None:
+                samples[k] = exact
+    keep = _dedupe(samples, votes, max(1, int(round(p.min_gap * sr))))
+    return samples[keep], strengths[keep]
 
 
-def _dedupe(samples: np.ndarray, strengths: np.ndarray, min_gap: int) -> tuple[np.ndarray, np.ndarray]:
-    """Drop onsets that refining moved within ``min_gap`` samples of a stronger one.
+def _dedupe(samples: np.ndarray, priority: np.ndarray, min_gap: int) -> np.ndarray:
+    """Indices (in time order) of the onsets kept when those closer than ``min_gap`` samples
+    are merged into the one of higher ``priority``.
 
     Two envelope peaks ``min_gap`` apart can be refined back to the same attack (the
     second one being the buildup of the first hit's wires); keep the stronger.
     """
     order = np.argsort(samples, kind="stable")
-    samples, strengths = samples[order], strengths[order]
-    keep = np.ones(len(samples), dtype=bool)
+    keep = np.ones(len(order), dtype=bool)
     last = -1
-    for i in range(len(samples)):
-        if last >= 0 and samples[i] - samples[last] < min_gap:
-            if strengths[i] > strengths[last]:
+    for k in range(len(order)):
+        i = order[k]
+        if last >= 0 and samples[i] - samples[order[last]] < min_gap:
+            if priority[i] > priority[order[last]]:
                 keep[last] = False
-                last = i
+                last = k
             else:
-                keep[i] = False
+                keep[k] = False
         else:
-            last = i
-    return samples[keep], strengths[keep]
+            last = k
+    return order[keep]

@@ -1,0 +1,190 @@
+"""Train the onset model (``src/zrob_imrl/audio/onset_model.npz``) from recorded snare hits.
+
+Scenes come from ``benchmarks/onset_scenes.make_training_scene``: hits of Debian's
+``hydrogen-drumkits`` that the onset benchmark does *not* use, placed as single, double
+and triple strokes under noise, whine and reverb.  Every envelope peak over
+``onsets.candidate_threshold`` in them is a candidate; a candidate is a stroke's if it
+lies from 12 ms before to 30 ms after a true onset (the nearest such onset to its
+window's centre, +8 ms), and it then also learns that onset's offset.  The network
+(3 temporal convolutions over the 16-band patch, then 64 units with the scalars) is
+trained with binary cross-entropy plus a smooth-L1 offset loss, Adam, cosine schedule.
+
+    apt-get install hydrogen-drumkits
+    python scripts/train_onset_model.py [--scenes 3200] [--epochs 15] [--out FILE]
+
+About 6 minutes on 2 cores.  Deterministic for a given seed and thread count.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+import onset_scenes  # noqa: E402
+
+from zrob_imrl.audio import onset_model as M  # noqa: E402
+from zrob_imrl.audio import onsets as O  # noqa: E402
+from zrob_imrl.config import OnsetConfig  # noqa: E402
+
+SR = 44100
+# a candidate belongs to an onset from 12 ms before it to 30 ms after (where its
+# envelope peaks: a sharp attack about 10 ms early, a slow rebound up to 20 ms late)
+WINDOW = (-0.012, 0.030)
+OFFSET_SCALE = 0.01  # the network's offset output is in units of 10 ms
+
+
+def candidates(y: np.ndarray, p: OnsetConfig):
+    """The candidate frames of one take and their features, as ``detect_onsets`` makes them."""
+    env, P, bg, n_fft, hop = O.onset_envelope(y, SR, p)
+    idx = O._peaks(env, 1, p.candidate_threshold)
+    idx = idx[O._inside(idx, hop, n_fft, len(y))]
+    if len(idx) == 0:
+        return idx, hop, None
+    strengths = O._strengths(env, P, idx, n_fft, p.lag)
+    f = M.features(env, P, bg, n_fft, idx, strengths, O._snr(P, bg, idx, p), p.lag)
+    return idx, hop, f
+
+
+def labels(times: np.ndarray, truth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """1 and the offset (s) to its onset for a stroke's candidate, 0 for the others."""
+    lab = np.zeros(len(times), dtype=np.float32)
+    off = np.zeros(len(times), dtype=np.float32)
+    best = np.full(len(times), np.inf)
+    centre = (WINDOW[0] + WINDOW[1]) / 2
+    for o in truth:
+        w = np.nonzero((times >= o + WINDOW[0]) & (times <= o + WINDOW[1]))[0]
+        d = np.abs(times[w] - (o + centre))
+        closer = d < best[w]
+        w = w[closer]
+        lab[w], off[w], best[w] = 1.0, o - times[w], d[closer]
+    return lab, off
+
+
+def scene_block(seeds: range) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    p = OnsetConfig()
+    X, S, Y, D = [], [], [], []
+    for seed in seeds:
+        y, truth = onset_scenes.make_training_scene(seed, SR)
+        idx, hop, f = candidates(y, p)
+        if f is None:
+            continue
+        lab, off = labels(idx * hop / SR, truth)
+        X.append(f.patch), S.append(f.scalars), Y.append(lab), D.append(off)
+    return np.concatenate(X), np.concatenate(S), np.concatenate(Y), np.concatenate(D)
+
+
+def build(n: int, workers: int):
+    blocks = [range(a, min(n, a + 100)) for a in range(0, n, 100)]
+    if workers <= 1:
+        parts = [scene_block(b) for b in blocks]
+    else:
+        with ProcessPoolExecutor(workers) as ex:
+            parts = list(ex.map(scene_block, blocks))
+    return tuple(np.concatenate([p[k] for p in parts]) for k in range(4))
+
+
+def train(X, S, Y, D, epochs: int, seed: int):
+    import torch
+
+    torch.manual_seed(seed)
+    patch_scale = float(X.std()) + 1e-3
+    s_mean, s_std = S.mean(0), S.std(0) + 1e-3
+    Xt = torch.tensor(X / patch_scale)
+    St = torch.tensor((S - s_mean) / s_std)
+    Yt, Dt = torch.tensor(Y), torch.tensor(D / OFFSET_SCALE)
+    C, T, H = X.shape[1], X.shape[2], 32
+
+    class Net(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.c1 = torch.nn.Conv1d(C, H, 5)
+            self.c2 = torch.nn.Conv1d(H, H, 5, stride=2)
+            self.c3 = torch.nn.Conv1d(H, H, 5, stride=2)
+            with torch.no_grad():
+                n = self.conv(torch.zeros(1, C, T)).shape[1]
+            self.f1 = torch.nn.Linear(n + S.shape[1], 64)
+            self.f2 = torch.nn.Linear(64, 2)
+
+        def conv(self, x):
+            x = torch.relu(self.c1(x))
+            x = torch.relu(self.c2(x))
+            return torch.relu(self.c3(x)).flatten(1)
+
+        def forward(self, x, z):
+            return self.f2(torch.relu(self.f1(torch.cat([self.conv(x), z], 1))))
+
+    net = Net()
+    opt = torch.optim.Adam(net.parameters(), 1e-3, weight_decay=1e-4)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, epochs)
+    perm = torch.randperm(len(X))
+    val, tr = perm[: len(X) // 20], perm[len(X) // 20:]
+    for epoch in range(epochs):
+        net.train()
+        order = tr[torch.randperm(len(tr))]
+        for b in range(0, len(order), 512):
+            j = order[b:b + 512]
+            out = net(Xt[j], St[j])
+            pos = Yt[j] > 0
+            loss = torch.nn.functional.binary_cross_entropy_with_logits(out[:, 0], Yt[j])
+            if pos.any():
+                loss = loss + torch.nn.functional.smooth_l1_loss(out[pos, 1], Dt[j][pos])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        sched.step()
+        net.eval()
+        with torch.no_grad():
+            out = net(Xt[val], St[val])
+            guess = (out[:, 0] > 0).float()
+            pos = Yt[val] > 0
+            tp = float(((guess == 1) & pos).sum())
+            mae = float((out[pos, 1] - Dt[val][pos]).abs().mean()) * OFFSET_SCALE * 1e3
+        print(f"  epoch {epoch + 1:2d}/{epochs}: held-out candidates: accuracy {float((guess == Yt[val]).float().mean()):.4f}, "
+              f"precision {tp / max(1.0, float(guess.sum())):.3f}, recall {tp / max(1.0, float(pos.sum())):.3f}, "
+              f"offset error {mae:.2f} ms", flush=True)
+    weights = {k.replace(".", "_"): v.detach().numpy().astype(np.float32) for k, v in net.state_dict().items()}
+    return weights, patch_scale, s_mean, s_std
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenes", type=int, default=3200)
+    ap.add_argument("--epochs", type=int, default=15)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--out", type=Path, default=ROOT / "src" / "zrob_imrl" / "audio" / M.MODEL_FILE)
+    args = ap.parse_args(argv)
+    if not onset_scenes.KITS.is_dir():
+        print("train_onset_model: the hydrogen-drumkits samples are not installed (apt-get install hydrogen-drumkits)")
+        return 2
+    train_paths = onset_scenes.sample_paths(tuple(onset_scenes.TRAIN_GLOBS))
+    bench = {p.name for p in onset_scenes.sample_paths()}
+    if bench & {p.name for p in train_paths}:
+        print(f"train_onset_model: training hits overlap the benchmark's: {sorted(bench & {p.name for p in train_paths})}")
+        return 2
+    t0 = time.time()
+    print(f"train_onset_model: {args.scenes} scenes of 3 s from {len(train_paths)} hits "
+          f"(none of the benchmark's {len(bench)}), {args.workers} workers", flush=True)
+    X, S, Y, D = build(args.scenes, args.workers)
+    print(f"  {len(Y)} candidates, {int(Y.sum())} of them strokes' ({time.time() - t0:.0f} s)", flush=True)
+    weights, patch_scale, s_mean, s_std = train(X, S, Y, D, args.epochs, args.seed)
+    np.savez(args.out, **weights, patch_scale=np.float32(patch_scale), scalar_mean=s_mean.astype(np.float32),
+             scalar_std=s_std.astype(np.float32), offset_scale=np.float32(OFFSET_SCALE),
+             feature_version=M.FEATURE_VERSION, bands=M.BANDS, before=M.BEFORE, after=M.AFTER,
+             n_scalars=M.N_SCALARS, scenes=args.scenes, epochs=args.epochs, seed=args.seed,
+             training_hits=np.array(sorted(p.name for p in train_paths)))
+    n = sum(v.size for v in weights.values())
+    print(f"train_onset_model: wrote {args.out} ({n} weights) in {time.time() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

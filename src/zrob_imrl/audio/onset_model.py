@@ -1,0 +1,151 @@
+"""The learned stage of onset detection: which envelope peaks are strokes, and when each began.
+
+The onset envelope (``onsets.onset_envelope``) rises for every stroke, but on a snare's
+sustained tail it rises as much for the wires' own rattle as for a quiet rebound stroke.
+A small convolutional network looks at the 105 ms of band energies around each
+candidate peak (16 bands, every 2.9 ms, in dB relative to the level just before the
+peak) and answers two things: how likely the peak belongs to a stroke, and how far the
+stroke's onset lies from the peak.  Every candidate of a stroke votes for that
+stroke's time; votes closer than ``GROUP`` are one onset.  So the several peaks that a
+slowly building hit raises fall together into one onset, and a rebound 35 ms later
+keeps its own.
+
+The weights (``onset_model.npz``, 30 k numbers) were trained by
+``scripts/train_onset_model.py`` on scenes made from recorded snare hits that the
+benchmark does not use; ``docs/onsets.md`` gives the training set and the figures.
+Inference is plain numpy: no torch at import or run time.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from ..errors import AudioError
+
+# the feature layout; the weights file records the same numbers and is refused if they differ
+BANDS = 16     # groups of mel bands
+BEFORE = 24    # frames before the candidate peak in the patch (70 ms at a 2.9 ms hop)
+AFTER = 12     # frames after it (35 ms)
+N_SCALARS = BANDS + 6
+FEATURE_VERSION = 1
+# votes for onset times closer than this are one onset
+GROUP = 0.008
+MODEL_FILE = "onset_model.npz"
+
+
+class Features(NamedTuple):
+    """Per candidate: the band-energy patch (n, BANDS + 1, T) and scalar context (n, N_SCALARS)."""
+
+    patch: np.ndarray
+    scalars: np.ndarray
+
+
+def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: int,
+             idx: np.ndarray, strengths: np.ndarray, snr: np.ndarray, lag: int) -> Features:
+    """The network's input for the candidate frames ``idx``.
+
+    ``patch``: each band group's level (percussive power over the stationary background,
+    dB) relative to its level ``lag`` frames before the candidate, from ``BEFORE`` frames
+    before to ``AFTER`` after, plus the onset envelope on the same frames.
+    ``scalars``: the background level of each group against that reference, the
+    candidate's envelope height, the envelope's median and spread over the take, its
+    strength relative to the take's strongest candidate (dB), its SNR and its height in
+    robust deviations.
+    """
+    edges = np.linspace(0, power.shape[0], BANDS + 1).astype(int)[:-1]
+    Pg = np.add.reduceat(power, edges, axis=0)
+    Bg = np.add.reduceat(np.broadcast_to(background, power.shape), edges, axis=0)
+    eps = 1e-10 * n_fft
+    level = 10.0 * np.log10(Pg + Bg + eps)
+    floor = 10.0 * np.log10(Bg + eps)
+    pad = BEFORE + lag + 1
+    level_p = np.pad(level, ((0, 0), (pad, AFTER + 1)), mode="edge")
+    floor_p = np.pad(floor, ((0, 0), (pad, AFTER + 1)), mode="edge")
+    env_p = np.pad(env, (pad, AFTER + 1))
+    c = np.asarray(idx, dtype=int) + pad
+    win = np.arange(-BEFORE, AFTER + 1)
+    ref = level_p[:, c - lag]                                      # (BANDS, n)
+    X = level_p[:, c[:, None] + win[None, :]] - ref[:, :, None]    # (BANDS, n, T)
+    X = np.concatenate([np.transpose(X, (1, 0, 2)), env_p[c[:, None] + win[None, :]][:, None, :]], axis=1)
+    med = float(np.median(env))
+    mad = 1.4826 * float(np.median(np.abs(env - med)))
+    height = env[idx]
+    rel = 20.0 * np.log10(strengths / max(float(strengths.max()), 1e-30) + 1e-9)
+    S = np.column_stack([(floor_p[:, c] - ref).T, height, np.full(len(idx), med), np.full(len(idx), mad),
+                         rel, snr, (height - med) / (mad + 0.05)])
+    return Features(X.astype(np.float32), S.astype(np.float32))
+
+
+def _conv(x: np.ndarray, w: np.ndarray, b: np.ndarray, stride: int = 1) -> np.ndarray:
+    """1-D convolution over time, (n, C, T) with (H, C, k) -> (n, H, T'), as torch's Conv1d."""
+    v = np.lib.stride_tricks.sliding_window_view(x, w.shape[2], axis=2)[:, :, ::stride]
+    return np.einsum("nctk,hck->nht", v, w, optimize=True) + b[None, :, None]
+
+
+class OnsetModel:
+    """The trained network: ``predict(features) -> (probability, offset in s)`` per candidate."""
+
+    def __init__(self, weights: dict[str, np.ndarray]):
+        layout = (int(weights["feature_version"]), int(weights["bands"]), int(weights["before"]),
+                  int(weights["after"]), int(weights["n_scalars"]))
+        if layout != (FEATURE_VERSION, BANDS, BEFORE, AFTER, N_SCALARS):
+            raise AudioError(f"onset model was trained for feature layout {layout}, this code makes "
+                             f"{(FEATURE_VERSION, BANDS, BEFORE, AFTER, N_SCALARS)}; "
+                             "retrain it with scripts/train_onset_model.py")
+        self.w = {k: np.asarray(v, dtype=np.float32) for k, v in weights.items()
+                  if np.issubdtype(np.asarray(v).dtype, np.number)}
+        self.offset_scale = float(weights["offset_scale"])
+
+    @classmethod
+    def load(cls, path: str | Path | None = None) -> "OnsetModel":
+        try:
+            if path is None:
+                with resources.files(__package__).joinpath(MODEL_FILE).open("rb") as f:
+                    data = dict(np.load(f))
+            else:
+                data = dict(np.load(path))
+        except (OSError, ValueError, KeyError) as e:
+            raise AudioError(f"cannot read the onset model {path or MODEL_FILE}: {e}") from e
+        return cls(data)
+
+    def predict(self, f: Features) -> tuple[np.ndarray, np.ndarray]:
+        w = self.w
+        x = f.patch / w["patch_scale"]
+        z = (f.scalars - w["scalar_mean"]) / w["scalar_std"]
+        x = np.maximum(_conv(x, w["c1_weight"], w["c1_bias"]), 0.0)
+        x = np.maximum(_conv(x, w["c2_weight"], w["c2_bias"], 2), 0.0)
+        x = np.maximum(_conv(x, w["c3_weight"], w["c3_bias"], 2), 0.0)
+        h = np.concatenate([x.reshape(len(x), -1), z], axis=1)
+        h = np.maximum(h @ w["f1_weight"].T + w["f1_bias"], 0.0)
+        out = h @ w["f2_weight"].T + w["f2_bias"]
+        prob = 1.0 / (1.0 + np.exp(-np.clip(out[:, 0], -50.0, 50.0)))
+        return prob, out[:, 1] * self.offset_scale
+
+
+@lru_cache(maxsize=1)
+def default_model() -> OnsetModel:
+    """The shipped model, read once."""
+    return OnsetModel.load()
+
+
+def vote(times: np.ndarray, prob: np.ndarray, strengths: np.ndarray,
+         group: float = GROUP) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Merge candidates' predicted onset times closer than ``group`` (chained) into one onset each.
+
+    Returns per onset: the time predicted by its most confident candidate, the summed
+    probability of its candidates (its votes) and the largest strength among them.
+    """
+    if len(times) == 0:
+        return np.zeros(0), np.zeros(0), np.zeros(0)
+    order = np.argsort(times, kind="stable")
+    t, p, s = times[order], prob[order], strengths[order]
+    starts = np.concatenate([[0], np.nonzero(np.diff(t) >= group)[0] + 1])
+    ends = np.concatenate([starts[1:], [len(t)]])
+    best = np.array([a + int(np.argmax(p[a:b])) for a, b in zip(starts, ends)])
+    votes = np.add.reduceat(p, starts)
+    return t[best], votes, np.maximum.reduceat(s, starts)
