@@ -5,7 +5,9 @@ single, double and triple strokes).  For each condition it reports F1 at +-20 ms
 +-50 ms (mir_eval), the median and 90th percentile absolute timing error of the
 matched onsets, and the compute time per second of 44.1 kHz audio, for
 
-- ``zrob``:  ``zrob_imrl.detect_onsets`` with the default config;
+- ``zrob``:  ``zrob_imrl.detect_onsets`` with the default config (``method: rules``);
+- ``learned``: the same with ``onsets.method: learned`` (the onset model, trained on
+  other recordings than these: ``scripts/train_onset_model.py``);
 - ``plain``: ``librosa.effects.percussive`` then ``librosa.onset.onset_detect``
   with default settings, times from ``frames_to_time``.
 
@@ -39,6 +41,13 @@ def ours(y: np.ndarray, sr: int) -> np.ndarray:
     return detect_onsets(y, sr).times
 
 
+def learned(y: np.ndarray, sr: int) -> np.ndarray:
+    from zrob_imrl.audio.onsets import detect_onsets
+    from zrob_imrl.config import OnsetConfig
+
+    return detect_onsets(y, sr, OnsetConfig(method="learned")).times
+
+
 def score(ref: np.ndarray, est: np.ndarray) -> tuple[float, float, list[float]]:
     import mir_eval
 
@@ -57,12 +66,12 @@ def main(argv: list[str] | None = None) -> int:
         print("bench_onsets: the hydrogen-drumkits samples are not installed "
               "(apt-get install hydrogen-drumkits)")
         return 2
-    methods = {"zrob": ours, "plain": plain}
+    methods = {"zrob": ours, "learned": learned, "plain": plain}
     for f in methods.values():  # warm-up: imports, caches, numba
         f(make_scene(0, "clean", duration=1.0).audio, 44100)
     print(f"bench_onsets: {args.scenes} scenes x {args.duration:.0f} s per condition, 44.1 kHz; "
           "F1 by mir_eval; timing error of onsets matched at +-20 ms")
-    print(f"  {'condition':10s} {'method':6s} {'F1@20ms':>8} {'F1@50ms':>8} {'med err':>8} {'p90 err':>8} {'ms per s':>9}")
+    print(f"  {'condition':10s} {'method':7s} {'F1@20ms':>8} {'F1@50ms':>8} {'med err':>8} {'p90 err':>8} {'ms per s':>9}")
     speed: dict[str, list[float]] = {m: [] for m in methods}
     allf: dict[str, list[float]] = {m: [] for m in methods}
     allerr: dict[str, list[float]] = {m: [] for m in methods}
@@ -82,17 +91,17 @@ def main(argv: list[str] | None = None) -> int:
             speed[name] += per_s
             allf[name] += f20s
             allerr[name] += list(e)
-            print(f"  {cond:10s} {name:6s} {np.mean(f20s):8.3f} {np.mean(f50s):8.3f} {np.median(e):6.2f}ms "
+            print(f"  {cond:10s} {name:7s} {np.mean(f20s):8.3f} {np.mean(f50s):8.3f} {np.median(e):6.2f}ms "
                   f"{np.percentile(e, 90):6.2f}ms {np.median(per_s):7.2f}ms")
     med = {m: float(np.median(v)) for m, v in speed.items()}
-    print(f"  all        zrob   F1@20ms {np.mean(allf['zrob']):.3f}, median error {np.nanmedian(allerr['zrob']):.2f} ms, "
-          f"{med['zrob']:.2f} ms per s of audio")
-    print(f"  all        plain  F1@20ms {np.mean(allf['plain']):.3f}, median error {np.nanmedian(allerr['plain']):.2f} ms, "
-          f"{med['plain']:.2f} ms per s of audio")
-    print(f"  speed-up zrob vs plain: {med['plain'] / med['zrob']:.1f}x (median time per second of audio)")
+    for name in methods:
+        print(f"  all        {name:7s} F1@20ms {np.mean(allf[name]):.3f}, median error {np.nanmedian(allerr[name]):.2f} ms, "
+              f"{med[name]:.2f} ms per s of audio")
+    print(f"  speed-up vs plain: zrob {med['plain'] / med['zrob']:.1f}x, learned {med['plain'] / med['learned']:.1f}x "
+          "(median time per second of audio)")
     ok = np.mean(allf["zrob"]) >= 0.95 and np.nanmedian(allerr["zrob"]) <= 3.0 and med["zrob"] <= 10.0 \
         and med["plain"] / med["zrob"] >= 5.0
-    print(f"  targets (F1 >= 0.95, median error <= 3 ms, <= 10 ms per s, >= 5x): {'PASS' if ok else 'FAIL'}")
+    print(f"  targets for the default (F1 >= 0.95, median error <= 3 ms, <= 10 ms per s, >= 5x): {'PASS' if ok else 'FAIL'}")
     return 0 if ok else 1
 
 
