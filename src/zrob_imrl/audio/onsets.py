@@ -17,7 +17,10 @@ wait) merge or miss rebound strokes 35-80 ms apart and quantise time to 23 ms, s
    absolute ``threshold`` and ``spread`` robust deviations (MAD) above the envelope's
    median (so silence and steady noise give nothing) and a fraction
    ``relative`` of the loudest onset's strength (so reverb tails and small clicks
-   next to loud hits are ignored).
+   next to loud hits are ignored).  Or, with ``method: learned``, every peak over
+   ``candidate_threshold`` goes to the onset model (``onset_model.py``), which keeps
+   the strokes' peaks and predicts each stroke's onset; the peaks' votes within 8 ms
+   are one onset.
 5. **Timing**: each peak is placed within its frame by a fine flux (the same measure
    on half-frame windows every millisecond), then, where the attack is visible in the
    waveform, at the sample where the high-passed envelope first climbs past 20 % of
