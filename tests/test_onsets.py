@@ -83,13 +83,15 @@ def test_sample_rates(sr, p):
     np.testing.assert_allclose(o.times, np.array([0.2, 0.5, 0.535]) + LAT, atol=0.002)
 
 
-def test_multichannel_layouts_agree():
+@METHODS
+def test_multichannel_layouts_agree(p):
     y = hits_audio([(0.2, 8.0), (0.6, 4.0)])
-    mono = detect_onsets(y, 44100).times
+    mono = detect_onsets(y, 44100, p).times
+    assert len(mono) == 2
     stereo_cn = np.stack([y, 0.8 * y])   # librosa's (channels, n)
     stereo_nc = stereo_cn.T.copy()       # sounddevice's (n, channels)
-    np.testing.assert_allclose(detect_onsets(stereo_cn, 44100).times, mono, atol=1e-4)
-    np.testing.assert_allclose(detect_onsets(stereo_nc, 44100).times, mono, atol=1e-4)
+    np.testing.assert_allclose(detect_onsets(stereo_cn, 44100, p).times, mono, atol=1e-4)
+    np.testing.assert_allclose(detect_onsets(stereo_nc, 44100, p).times, mono, atol=1e-4)
 
 
 def test_bad_input():
