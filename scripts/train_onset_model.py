@@ -42,14 +42,9 @@ OFFSET_SCALE = 0.01  # the network's offset output is in units of 10 ms
 
 
 def candidates(y: np.ndarray, p: OnsetConfig):
-    """The candidate frames of one take and their features, as ``detect_onsets`` makes them."""
+    """The candidate frames of one take and their features, exactly as ``detect_onsets`` makes them."""
     env, P, bg, n_fft, hop = O.onset_envelope(y, SR, p)
-    idx = O._peaks(env, 1, p.candidate_threshold)
-    idx = idx[O._inside(idx, hop, n_fft, len(y))]
-    if len(idx) == 0:
-        return idx, hop, None
-    strengths = O._strengths(env, P, idx, n_fft, p.lag)
-    f = M.features(env, P, bg, n_fft, idx, strengths, O._snr(P, bg, idx, p), p.lag)
+    idx, _, _, f = O.candidates(len(y), env, P, bg, n_fft, hop, p)
     return idx, hop, f
 
 

@@ -212,23 +212,19 @@ def test_training_script_makes_a_model_that_loads(tmp_path):
     out = tmp_path / "m.npz"
     assert main(["--scenes", "6", "--epochs", "1", "--workers", "1", "--out", str(out)]) == 0
     model = OnsetModel.load(out)
-    y = hits_audio([(0.3, 10.0), (0.7, 8.0)])
     from zrob_imrl.audio import onsets as O
-    from zrob_imrl.audio.onset_model import features
-    from zrob_imrl.config import OnsetConfig
 
-    p = OnsetConfig()
-    env, P, bg, n_fft, hop = O.onset_envelope(y, 44100, p)
-    idx = O._peaks(env, 1, p.candidate_threshold)
-    st = O._strengths(env, P, idx, n_fft, p.lag)
-    prob, offset = model.predict(features(env, P, bg, n_fft, idx, st, O._snr(P, bg, idx, p), p.lag))
-    assert prob.shape == offset.shape == (len(idx),) and np.all((prob >= 0) & (prob <= 1))
+    y = hits_audio([(0.3, 10.0), (0.7, 8.0)])
+    env, P, bg, n_fft, hop = O.onset_envelope(y, 44100, LEARNED)
+    idx, _, _, f = O.candidates(len(y), env, P, bg, n_fft, hop, LEARNED)
+    prob, offset = model.predict(f)
+    assert len(idx) >= 2 and prob.shape == offset.shape == (len(idx),) and np.all((prob >= 0) & (prob <= 1))
 
 
 def test_onset_model_on_held_out_scenes_beats_the_rules():
     """Seeds 7000+ were used for neither the rules' tuning (5000+) nor the benchmark (1000+);
-    the model has heard none of these drums.  Measured: learned 0.928 / 0.937 / 0.901 /
-    0.901 (clean, noise, whine, reverb), rules 0.920 / 0.922 / 0.854 / 0.868."""
+    the model has heard none of these drums.  Measured: learned 0.933 / 0.933 / 0.920 /
+    0.913 (clean, noise, whine, reverb), rules 0.920 / 0.922 / 0.854 / 0.868."""
     onset_scenes = pytest.importorskip("onset_scenes")
     if not onset_scenes.available():
         pytest.skip("hydrogen-drumkits is not installed")
@@ -240,7 +236,7 @@ def test_onset_model_on_held_out_scenes_beats_the_rules():
                 est = detect_onsets(sc.audio, sc.sr, p).times
                 m = match_times(sc.onsets, est, 0.02)
                 f1[name].append(2 * len(m.pairs) / (len(sc.onsets) + len(est)))
-    assert np.mean(f1["learned"]) >= 0.905
+    assert np.mean(f1["learned"]) >= 0.91
     assert np.mean(f1["learned"]) >= np.mean(f1["rules"]) + 0.01
 
 

@@ -363,21 +363,33 @@ def _rules(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background: n
     return samples[keep], strengths[keep]
 
 
+def candidates(n: int, env: np.ndarray, P: np.ndarray, background: np.ndarray, n_fft: int, hop: int,
+               p: OnsetConfig):
+    """The onset model's candidates in a signal of ``n`` samples: every envelope peak over
+    ``candidate_threshold`` whose window lies inside the signal, with its strength, SNR
+    and the model's features (``onset_model.features``); the training script uses the same."""
+    from .onset_model import features
+
+    idx = _peaks(env, 1, p.candidate_threshold)
+    # nor before the first sample: the reflected padding has the same kink there
+    idx = idx[_inside(idx, hop, n_fft, n) & ((idx * hop >= n_fft // 2) | (n <= n_fft))]
+    strengths = _strengths(env, P, idx, n_fft, p.lag)
+    snr = _snr(P, background, idx, p) if len(idx) else np.zeros(0)
+    f = features(env, P, background, n_fft, idx, strengths, snr, p.lag) if len(idx) else None
+    return idx, strengths, snr, f
+
+
 def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background: np.ndarray,
              n_fft: int, hop: int, p: OnsetConfig) -> tuple[np.ndarray, np.ndarray]:
     """Every envelope peak over ``candidate_threshold`` is a candidate; the onset model keeps
     the strokes' and says when each began (``audio/onset_model.py``), the waveform's attack
     gives the exact sample where it is visible."""
-    from .onset_model import default_model, features, vote
+    from .onset_model import default_model, vote
 
-    idx = _peaks(env, 1, p.candidate_threshold)
-    # nor before the first sample: the reflected padding has the same kink there
-    idx = idx[_inside(idx, hop, n_fft, len(y)) & ((idx * hop >= n_fft // 2) | (len(y) <= n_fft))]
+    idx, strengths, snr, f = candidates(len(y), env, P, background, n_fft, hop, p)
     if len(idx) == 0:
         return np.zeros(0, dtype=int), np.zeros(0)
-    strengths = _strengths(env, P, idx, n_fft, p.lag)
-    snr = _snr(P, background, idx, p)
-    prob, offset = default_model().predict(features(env, P, background, n_fft, idx, strengths, snr, p.lag))
+    prob, offset = default_model().predict(f)
     # as in the rules: a stroke stands out of the stationary background (noise, hum)
     keep = (prob >= p.min_prob) & (snr >= p.min_snr)
     if not keep.any():
