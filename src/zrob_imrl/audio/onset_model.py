@@ -10,7 +10,7 @@ stroke's time; votes closer than ``GROUP`` are one onset.  So the several peaks 
 slowly building hit raises fall together into one onset, and a rebound 35 ms later
 keeps its own.
 
-The weights (``onset_model.npz``, 30 k numbers) were trained by
+The weights (``onset_model.npz``, 26 946 numbers) were trained by
 ``scripts/train_onset_model.py`` on scenes made from recorded snare hits that the
 benchmark does not use; ``docs/onsets.md`` gives the training set and the figures.
 Inference is plain numpy: no torch at import or run time.

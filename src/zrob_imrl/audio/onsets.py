@@ -280,6 +280,13 @@ def _attack(y_hp: np.ndarray, a: int, b: int, contrast: float) -> int | None:
     return a + (int(below[-1]) + 1 if len(below) else 0)
 
 
+def _visible_attack(w: Waveform, a: int, b: int, rise: float, p: OnsetConfig) -> int | None:
+    """The attack's sample in ``[a, b)`` if the waveform shows it (``attack_contrast``), or
+    wherever the fine flux rose by ``sharp_rise`` or more: a sharp rise is an attack even
+    where noise hides it in the waveform's contrast."""
+    return _attack(w.y_hp, a, b, 0.0 if rise >= p.sharp_rise else p.attack_contrast)
+
+
 def _refine(w: Waveform, centre: int, n_fft: int, hop: int, p: OnsetConfig) -> int:
     """Sample where the attack starts, for the envelope peak at the frame centred at ``centre``.
 
@@ -299,9 +306,7 @@ def _refine(w: Waveform, centre: int, n_fft: int, hop: int, p: OnsetConfig) -> i
         return centre if exact is None else exact
     fine, rise = found
     search = int(round(ATTACK_SEARCH * w.sr))
-    # a sharp rise is an attack even where noise hides it in the waveform's contrast
-    contrast = 0.0 if rise >= p.sharp_rise else p.attack_contrast
-    exact = _attack(w.y_hp, fine - search, fine + search, contrast)
+    exact = _visible_attack(w, fine - search, fine + search, rise, p)
     if exact is not None:
         return exact
     return max(0, fine - int(round(p.soft_lead * w.sr)))
@@ -401,10 +406,8 @@ def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background:
         search = int(round(LEARNED_SEARCH * sr))
         for k, c in enumerate(samples):
             a, b = int(c) - search, int(c) + search
-            # a sharp rise is an attack even where its contrast in the waveform is low
             found = _fine_peak(w, max(0, a), min(len(y), b), p)
-            sharp = found is not None and found[1] >= p.sharp_rise
-            exact = _attack(w.y_hp, a, b, 0.0 if sharp else p.attack_contrast)
+            exact = _visible_attack(w, a, b, 0.0 if found is None else found[1], p)
             if exact is not None:
                 samples[k] = exact
     keep = _dedupe(samples, votes, max(1, int(round(p.min_gap * sr))))
