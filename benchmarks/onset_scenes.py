@@ -13,7 +13,8 @@ not installed).
 ``make_training_scene`` builds the scenes the onset model learns from
 (``scripts/train_onset_model.py``) out of *other* recordings of the same package (rim
 shots, snares with the wires off, electronic snares and the kits the benchmark leaves
-out), so that the benchmark measures the model on drums it has never heard.
+out) and of the snares recorded into three soundfonts (``SOUNDFONT_HITS``, rendered by
+fluidsynth), so that the benchmark measures the model on drums it has never heard.
 """
 
 from __future__ import annotations
@@ -36,6 +37,15 @@ TRAIN_GLOBS = ["BJA_Pacific/SN*.aiff", "ColomboAcousticDrumkit/snare-opaque-norm
                "The Black Pearl 1.0/PearlSnareRimshot-*.wav", "VariBreaks/VP Snare *.flac",
                "ElectricEmpireKit/EE_Snare_*.flac"]
 CONDITIONS = ("clean", "noise20dB", "whine", "reverb")
+# more training hits: snares, rim shots and side sticks recorded into soundfonts, rendered
+# one at a time by fluidsynth (reverb and chorus off).  (soundfont, MIDI channel, drum
+# kit programs, notes); the avldrums Black Pearl kit is left out: it is the drum of the
+# benchmark's "The Black Pearl" kit
+SOUNDFONTS = Path("/usr/share/sounds/sf2")
+SOUNDFONT_HITS = [("Red_Zeppelin_4_LV2.sf2", 0, (None,), (38, 40, 37)),
+                  ("FluidR3_GM.sf2", 9, (0, 8, 16, 24, 25, 32, 40, 48), (38, 40)),
+                  ("TimGM6mb.sf2", 9, (0, 8, 16, 24, 25, 32, 40, 48), (38, 40))]
+SOUNDFONT_VELOCITIES = (40, 70, 100, 127)
 
 
 @dataclass(frozen=True)
@@ -43,6 +53,17 @@ class Sample:
     name: str
     audio: np.ndarray  # mono float32 at the scene rate, starting at its true onset - pre
     pre: int           # samples before the true onset (kept so the attack is intact)
+    kit: str = ""      # which drum (and stroke) it is, where the name does not say
+
+
+def _trim(y: np.ndarray, sr: int, max_len: float) -> tuple[np.ndarray, int]:
+    """``y`` from 2 ms before its true onset (10 % of its peak), ``max_len`` long, faded out, peak 1."""
+    onset = int(np.argmax(np.abs(y) >= 0.1 * np.abs(y).max()))
+    pre = min(onset, int(0.002 * sr))
+    y = np.array(y[onset - pre: onset - pre + int(max_len * sr)], dtype=np.float32)
+    fade = min(len(y), int(0.05 * sr))
+    y[-fade:] *= np.linspace(1.0, 0.0, fade, dtype=np.float32)
+    return (y / np.abs(y).max()).astype(np.float32), pre
 
 
 def available() -> bool:
@@ -69,13 +90,77 @@ def load_samples(sr: int = 44100, max_len: float = 0.6,
         y = y.mean(axis=1)
         if file_sr != sr:
             y = librosa.resample(y, orig_sr=file_sr, target_sr=sr)
-        onset = int(np.argmax(np.abs(y) >= 0.1 * np.abs(y).max()))
-        pre = min(onset, int(0.002 * sr))
-        y = y[onset - pre: onset - pre + int(max_len * sr)]
-        fade = min(len(y), int(0.05 * sr))
-        y[-fade:] *= np.linspace(1.0, 0.0, fade, dtype=np.float32)
-        out.append(Sample(path.name, (y / np.abs(y).max()).astype(np.float32), pre))
+        y, pre = _trim(y, sr, max_len)
+        out.append(Sample(path.name, y, pre))
     return tuple(out)
+
+
+def soundfonts_available() -> bool:
+    import shutil
+
+    return shutil.which("fluidsynth") is not None and all((SOUNDFONTS / f).is_file() for f, *_ in SOUNDFONT_HITS)
+
+
+@lru_cache(maxsize=2)
+def soundfont_samples(sr: int = 44100, max_len: float = 0.6) -> tuple[Sample, ...]:
+    """Every ``SOUNDFONT_HITS`` hit at every ``SOUNDFONT_VELOCITIES``, rendered by fluidsynth,
+    with the renders that differ only in gain (one recording at several velocities) once.
+
+    Empty if fluidsynth or a soundfont is missing.  Names: ``sf:<font>:<program>:<note>:v<velocity>``.
+    """
+    import subprocess
+    import tempfile
+
+    import mido
+    import soundfile as sf
+
+    if not soundfonts_available():
+        return ()
+    gap, tps = 1.5, 960  # s between hits; MIDI ticks per second at 480 per 0.5 s beat
+    out: list[Sample] = []
+    for font, channel, programs, notes in SOUNDFONT_HITS:
+        hits = [(prog, note, v) for prog in programs for note in notes for v in SOUNDFONT_VELOCITIES]
+        track = mido.MidiTrack([mido.MetaMessage("set_tempo", tempo=500000)])
+        current = None
+        for k, (prog, note, v) in enumerate(hits):
+            wait = int(0.5 * tps) if k == 0 else int((gap - 0.3) * tps)
+            if prog is not None and prog != current:
+                track.append(mido.Message("program_change", channel=channel, program=prog, time=wait))
+                wait, current = 0, prog
+            track.append(mido.Message("note_on", channel=channel, note=note, velocity=v, time=wait))
+            track.append(mido.Message("note_off", channel=channel, note=note, velocity=0, time=int(0.3 * tps)))
+        track.append(mido.MetaMessage("end_of_track", time=tps))
+        with tempfile.TemporaryDirectory() as tmp:
+            mid, wav = Path(tmp) / "hits.mid", Path(tmp) / "hits.wav"
+            mido.MidiFile(ticks_per_beat=480, tracks=[track]).save(mid)
+            subprocess.run(["fluidsynth", "-ni", "-q", "-R", "0", "-C", "0", "-g", "0.5", "-r", str(sr),
+                            "-F", str(wav), str(SOUNDFONTS / font), str(mid)], check=True, capture_output=True)
+            y, _ = sf.read(str(wav), dtype="float32", always_2d=True)
+        y = y.mean(axis=1)
+        for k, (prog, note, v) in enumerate(hits):
+            t = 0.5 + k * gap
+            seg = y[int((t - 0.05) * sr): int((t + 1.0) * sr)]
+            if np.abs(seg).max() < 1e-4:
+                continue
+            a, pre = _trim(seg, sr, max_len)
+            kit = f"sf:{font.split('.')[0]}:{prog}:{note}"
+            if any(s.kit == kit and _same_recording(a, s.audio) for s in out):
+                continue
+            out.append(Sample(f"{kit}:v{v}", a, pre, kit))
+    return tuple(out)
+
+
+def _same_recording(a: np.ndarray, b: np.ndarray, sr: int = 44100) -> bool:
+    """Whether two trimmed hits are one recording at two gains (first 0.1 s correlate > 0.98)."""
+    n = min(len(a), len(b), int(0.1 * sr))
+    x, y = a[:n], b[:n]
+    c = np.correlate(x, y, "full")[n - 100: n + 100]
+    return float(np.abs(c).max() / np.sqrt(float(x @ x) * float(y @ y) + 1e-12)) > 0.98
+
+
+def training_samples(sr: int = 44100) -> tuple[Sample, ...]:
+    """The onset model's training hits: ``TRAIN_GLOBS`` and the soundfonts' (none is a benchmark hit)."""
+    return load_samples(sr, globs=tuple(TRAIN_GLOBS)) + soundfont_samples(sr)
 
 
 @dataclass(frozen=True)
@@ -139,6 +224,8 @@ def make_scene(seed: int, condition: str = "clean", sr: int = 44100, duration: f
 
 def _kit(sample: Sample) -> str:
     """Which drum a training sample is (the file name's stem up to its take number)."""
+    if sample.kit:
+        return sample.kit
     return sample.name.split("-")[0].split("_")[0][:4]
 
 
@@ -158,14 +245,14 @@ def _vary(a: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
     """A scene for training the onset model: ``(audio, true onset times)``.
 
-    Like ``make_scene`` but from ``TRAIN_GLOBS``, with wider ranges (strokes 30-85 ms
-    apart, rebounds at 25-75 %), rebounds that are another take of the same drum or a
+    Like ``make_scene`` but from ``training_samples()``, with wider ranges (strokes
+    30-85 ms apart, rebounds at 30-70 %), rebounds that are another take of the same drum or a
     varied copy as often as an exact copy, one of clean / noise (12-35 dB SNR) / whine
     (100-600 Hz, any harmonic tilt) / reverb (RT60 0.2-0.9 s) / all three, and a random
     overall gain.
     """
     rng = np.random.default_rng(seed)
-    samples = load_samples(sr, globs=tuple(TRAIN_GLOBS))
+    samples = training_samples(sr)
     kits = [_kit(s) for s in samples]
     y = np.zeros(int(duration * sr) + sr, dtype=np.float32)
     times = []
@@ -180,7 +267,7 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0) -> tu
             a, pre = samples[i].audio, samples[i].pre
             if k:
                 tt += rng.uniform(0.030, 0.085)
-                lv = level * rng.uniform(0.25, 0.75)
+                lv = level * rng.uniform(0.30, 0.70)
                 u = rng.random()
                 if u < 0.4:
                     other = same[int(rng.integers(len(same)))]

@@ -1,15 +1,18 @@
 """Train the onset model (``src/zrob_imrl/audio/onset_model.npz``) from recorded snare hits.
 
 Scenes come from ``benchmarks/onset_scenes.make_training_scene``: hits of Debian's
-``hydrogen-drumkits`` that the onset benchmark does *not* use, placed as single, double
-and triple strokes under noise, whine and reverb.  Every envelope peak over
+``hydrogen-drumkits`` that the onset benchmark does *not* use and the snares of three
+soundfonts (Red Zeppelin from ``avldrums.lv2-soundfont``, FluidR3 GM, TimGM6mb; rendered
+by fluidsynth), placed as single, double and triple strokes under noise, whine and
+reverb.  The script refuses to run if a training hit is a benchmark hit, by name or by
+its waveform.  Every envelope peak over
 ``onsets.candidate_threshold`` in them is a candidate; a candidate is a stroke's if it
 lies from 12 ms before to 30 ms after a true onset (the nearest such onset to its
 window's centre, +8 ms), and it then also learns that onset's offset.  The network
 (3 temporal convolutions over the 16-band patch, then 64 units with the scalars) is
 trained with binary cross-entropy plus a smooth-L1 offset loss, Adam, cosine schedule.
 
-    apt-get install hydrogen-drumkits
+    apt-get install hydrogen-drumkits fluidsynth fluid-soundfont-gm timgm6mb-soundfont avldrums.lv2-soundfont
     python scripts/train_onset_model.py [--scenes 3200] [--epochs 15] [--out FILE]
 
 About 6 minutes on 2 cores.  Deterministic for a given seed and thread count.
@@ -160,13 +163,18 @@ def main(argv: list[str] | None = None) -> int:
     if not onset_scenes.KITS.is_dir():
         print("train_onset_model: the hydrogen-drumkits samples are not installed (apt-get install hydrogen-drumkits)")
         return 2
-    train_paths = onset_scenes.sample_paths(tuple(onset_scenes.TRAIN_GLOBS))
-    bench = {p.name for p in onset_scenes.sample_paths()}
-    if bench & {p.name for p in train_paths}:
-        print(f"train_onset_model: training hits overlap the benchmark's: {sorted(bench & {p.name for p in train_paths})}")
+    hits = onset_scenes.training_samples(SR)
+    if not onset_scenes.soundfonts_available():
+        print("train_onset_model: fluidsynth or a soundfont is missing; training on the hydrogen-drumkits hits only "
+              "(apt-get install fluidsynth fluid-soundfont-gm timgm6mb-soundfont avldrums.lv2-soundfont)")
+    bench = onset_scenes.load_samples(SR)
+    shared = sorted({s.name for s in hits} & {b.name for b in bench}
+                    | {f"{s.name} = {b.name}" for s in hits for b in bench if onset_scenes._same_recording(s.audio, b.audio)})
+    if shared:
+        print(f"train_onset_model: training hits overlap the benchmark's: {shared}")
         return 2
     t0 = time.time()
-    print(f"train_onset_model: {args.scenes} scenes of 3 s from {len(train_paths)} hits "
+    print(f"train_onset_model: {args.scenes} scenes of 3 s from {len(hits)} hits "
           f"(none of the benchmark's {len(bench)}), {args.workers} workers", flush=True)
     X, S, Y, D = build(args.scenes, args.workers)
     print(f"  {len(Y)} candidates, {int(Y.sum())} of them strokes' ({time.time() - t0:.0f} s)", flush=True)
@@ -175,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
              scalar_std=s_std.astype(np.float32), offset_scale=np.float32(OFFSET_SCALE),
              feature_version=M.FEATURE_VERSION, bands=M.BANDS, before=M.BEFORE, after=M.AFTER,
              n_scalars=M.N_SCALARS, scenes=args.scenes, epochs=args.epochs, seed=args.seed,
-             training_hits=np.array(sorted(p.name for p in train_paths)))
+             training_hits=np.array(sorted(s.name for s in hits)))
     n = sum(v.size for v in weights.values())
     print(f"train_onset_model: wrote {args.out} ({n} weights) in {time.time() - t0:.0f} s")
     return 0

@@ -179,12 +179,32 @@ def test_onset_model_never_heard_the_benchmark_drums():
 
     with resources.files("zrob_imrl.audio").joinpath("onset_model.npz").open("rb") as f:
         trained_on = set(np.load(f)["training_hits"].tolist())
-    assert len(trained_on) >= 40
-    assert not trained_on & set(onset_scenes.SNARE_GLOBS)
+    rendered = {h for h in trained_on if h.startswith("sf:")}
+    assert len(trained_on - rendered) >= 40 and len(rendered) >= 40
+    # every rendered hit is one the spec names: sf:<font>:<program>:<note>:v<velocity>
+    spec = {(font.split(".")[0], str(prog), str(note)) for font, _, progs, notes in onset_scenes.SOUNDFONT_HITS
+            for prog in progs for note in notes}
+    for h in rendered:
+        _, font, prog, note, v = h.split(":")
+        assert (font, prog, note) in spec and int(v[1:]) in onset_scenes.SOUNDFONT_VELOCITIES, h
+        assert "Black_Pearl" not in font  # the benchmark's Black Pearl kit
     if onset_scenes.available():
         assert not trained_on & {p.name for p in onset_scenes.sample_paths()}
-        assert trained_on == {p.name for p in onset_scenes.sample_paths(tuple(onset_scenes.TRAIN_GLOBS))}
+        assert trained_on - rendered == {p.name for p in onset_scenes.sample_paths(tuple(onset_scenes.TRAIN_GLOBS))}
+    if onset_scenes.soundfonts_available():
+        assert rendered == {s.name for s in onset_scenes.soundfont_samples()}
     assert isinstance(default_model(), OnsetModel)
+
+
+def test_same_recording_tells_a_copy_from_another_hit():
+    """The training script's guard against benchmark hits coming back through a soundfont."""
+    onset_scenes = pytest.importorskip("onset_scenes")
+    if not onset_scenes.available():
+        pytest.skip("hydrogen-drumkits is not installed")
+    a, b = onset_scenes.load_samples()[:2]
+    copy = np.concatenate([np.zeros(37, np.float32), 0.3 * a.audio])  # quieter, 0.8 ms later
+    assert onset_scenes._same_recording(copy, a.audio)
+    assert not onset_scenes._same_recording(b.audio, a.audio)
 
 
 def test_onset_model_refuses_another_feature_layout(tmp_path):
@@ -223,8 +243,9 @@ def test_training_script_makes_a_model_that_loads(tmp_path):
 
 def test_onset_model_on_held_out_scenes_beats_the_rules():
     """Seeds 7000+ were used for neither the rules' tuning (5000+) nor the benchmark (1000+);
-    the model has heard none of these drums.  Measured: learned 0.933 / 0.933 / 0.920 /
-    0.913 (clean, noise, whine, reverb), rules 0.920 / 0.922 / 0.854 / 0.868."""
+    the model has heard none of these drums.  Measured: learned 0.971 / 0.982 / 0.931 /
+    0.910 (clean, noise, whine, reverb; mean 0.949), rules 0.920 / 0.922 / 0.854 / 0.868
+    (0.891)."""
     onset_scenes = pytest.importorskip("onset_scenes")
     if not onset_scenes.available():
         pytest.skip("hydrogen-drumkits is not installed")
@@ -236,13 +257,13 @@ def test_onset_model_on_held_out_scenes_beats_the_rules():
                 est = detect_onsets(sc.audio, sc.sr, p).times
                 m = match_times(sc.onsets, est, 0.02)
                 f1[name].append(2 * len(m.pairs) / (len(sc.onsets) + len(est)))
-    assert np.mean(f1["learned"]) >= 0.91
-    assert np.mean(f1["learned"]) >= np.mean(f1["rules"]) + 0.01
+    assert np.mean(f1["learned"]) >= 0.935
+    assert np.mean(f1["learned"]) >= np.mean(f1["rules"]) + 0.03
 
 
 def test_onset_model_on_isolated_real_snare_strokes():
     """The model's known weakness (docs/onsets.md): on some long-sustain snares it hears a
-    rebound 30-40 ms after a single stroke (10 of 23 here).  Every hit is still found and
+    rebound 30-40 ms after a single stroke (8 of 23 here).  Every hit is still found and
     timed; the extra onsets are all later than 25 ms and quieter than the hit."""
     onset_scenes = pytest.importorskip("onset_scenes")
     if not onset_scenes.available():
@@ -252,7 +273,7 @@ def test_onset_model_on_isolated_real_snare_strokes():
     err = np.array([np.min(np.abs(o.times - t)) for t in truth])
     assert np.all(err < 0.006) and np.median(err) < 0.001
     extra = [(t, s) for t, s in zip(o.times, o.strengths) if np.min(np.abs(truth - t)) > 0.006]
-    assert len(extra) <= 12
+    assert len(extra) <= 10
     for t, s in extra:
         k = int(np.argmin(np.abs(o.times - truth[truth < t].max())))
         assert t - truth[truth < t].max() > 0.025 and s < o.strengths[k]
