@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
+from threadpoolctl import ThreadpoolController
 
 from ..errors import AudioError
 
@@ -114,6 +115,12 @@ class OnsetModel:
         return cls(data)
 
     def predict(self, f: Features) -> tuple[np.ndarray, np.ndarray]:
+        # a few small matrix products: BLAS threads only cost time here, and much more
+        # so with two training processes side by side (benchmarks/bench_onsets_sim.py)
+        with _blas().limit(limits=1, user_api="blas"):
+            return self._predict(f)
+
+    def _predict(self, f: Features) -> tuple[np.ndarray, np.ndarray]:
         w = self.w
         x = f.patch / w["patch_scale"]
         z = (f.scalars - w["scalar_mean"]) / w["scalar_std"]
@@ -125,6 +132,13 @@ class OnsetModel:
         out = h @ w["f2_weight"].T + w["f2_bias"]
         prob = 1.0 / (1.0 + np.exp(-np.clip(out[:, 0], -50.0, 50.0)))
         return prob, out[:, 1] * self.offset_scale
+
+
+@lru_cache(maxsize=1)
+def _blas() -> ThreadpoolController:
+    """The process's thread pools, found once (``threadpool_limits`` searches them on every
+    call: 2-3 ms with torch loaded, against 0.04 ms for a limit on the found ones)."""
+    return ThreadpoolController()
 
 
 @lru_cache(maxsize=1)
