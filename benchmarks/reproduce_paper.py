@@ -7,7 +7,7 @@ policy ``--takes`` times and measures how the played onsets relate to the MIDI:
 - episodic reward (sum of r over an episode) over the first and the last 10 episodes;
 - precision, recall and F1 of the onsets against the notes at +-20 ms (one-to-one);
 - extra strokes per take, and the share of notes followed by a double or triple stroke
-  (another onset 25-120 ms after the note's onset, before the next note).
+  (an extra onset, matched to no note, 25-120 ms after the note's onset, before the next note).
 
 It writes a Markdown table (into the README between the ``results`` markers, and to
 ``OUT/results.md``), the training figures (paper Figs. 12-13) and one Fig. 14 per
@@ -40,12 +40,18 @@ def _train(job: tuple[str, bool, int, int, int, str, tuple[str, ...]]) -> str:
     return str(run.path)
 
 
-def multi_strokes(onsets: np.ndarray, note_onsets: list[float], next_notes: list[float]) -> int:
-    """How many note onsets are followed by another onset 25-120 ms later (before the next note)."""
+def multi_strokes(onsets: np.ndarray, pairs: list[tuple[int, int]], notes: np.ndarray) -> int:
+    """How many played notes are followed by a double or triple stroke: an extra onset (one
+    matched to no note) 25-120 ms after the note's onset and 10 ms or more before the
+    next note.  ``pairs``: (note, onset) index pairs of the one-to-one match.  Only extra
+    onsets count: with notes 125 ms apart, the next note's own stroke played 10-20 ms
+    early would otherwise count as a rebound."""
+    matched = {o for _, o in pairs}
+    extra = np.array([t for i, t in enumerate(onsets) if i not in matched])
     count = 0
-    for t, nxt in zip(note_onsets, next_notes):
-        after = onsets[(onsets > t + 0.025) & (onsets < min(t + 0.120, nxt - 0.010))]
-        count += int(len(after) > 0)
+    for n, o in pairs:
+        t, nxt = onsets[o], notes[n + 1] if n + 1 < len(notes) else np.inf
+        count += int(np.any((extra > t + 0.025) & (extra < min(t + 0.120, nxt - 0.010))))
     return count
 
 
@@ -69,10 +75,7 @@ def evaluate(path: str, takes: int) -> dict:
         prec.append(hits / max(len(t.onsets), 1))
         rec.append(hits / len(notes))
         extra.append(len(t.onsets) - hits)
-        on = t.onsets.times
-        note_on = [on[o] for _, o in match.pairs]
-        nexts = [notes[n + 1] if n + 1 < len(notes) else np.inf for n, _ in match.pairs]
-        multi.append(multi_strokes(on, note_on, nexts) / len(notes))
+        multi.append(multi_strokes(t.onsets.times, match.pairs, notes) / len(notes))
     p, q = float(np.mean(prec)), float(np.mean(rec))
     return {"path": path, "midi": run.info["midi"], "intrinsic": run.info["intrinsic"],
             "r_first": float(r[:10].mean()), "r_last": float(r[-10:].mean()),
