@@ -5,9 +5,10 @@ single, double and triple strokes).  For each condition it reports F1 at +-20 ms
 +-50 ms (mir_eval), the median and 90th percentile absolute timing error of the
 matched onsets, and the compute time per second of 44.1 kHz audio, for
 
-- ``zrob``:  ``zrob_imrl.detect_onsets`` with the default config (``method: rules``);
-- ``learned``: the same with ``onsets.method: learned`` (the onset model, trained on
-  other recordings than these: ``scripts/train_onset_model.py``);
+- ``learned``: ``zrob_imrl.detect_onsets`` with the default config (``method:
+  learned``: the onset model, trained on other recordings than these,
+  ``scripts/train_onset_model.py``);
+- ``rules``: the same with ``onsets.method: rules`` (hand-set peak picking);
 - ``plain``: ``librosa.effects.percussive`` then ``librosa.onset.onset_detect``
   with default settings, times from ``frames_to_time``.
 
@@ -35,17 +36,17 @@ def plain(y: np.ndarray, sr: int) -> np.ndarray:
     return librosa.frames_to_time(librosa.onset.onset_detect(y=p, sr=sr), sr=sr)
 
 
-def ours(y: np.ndarray, sr: int) -> np.ndarray:
+def default(y: np.ndarray, sr: int) -> np.ndarray:
     from zrob_imrl.audio.onsets import detect_onsets
 
     return detect_onsets(y, sr).times
 
 
-def learned(y: np.ndarray, sr: int) -> np.ndarray:
+def rules(y: np.ndarray, sr: int) -> np.ndarray:
     from zrob_imrl.audio.onsets import detect_onsets
     from zrob_imrl.config import OnsetConfig
 
-    return detect_onsets(y, sr, OnsetConfig(method="learned")).times
+    return detect_onsets(y, sr, OnsetConfig(method="rules")).times
 
 
 def score(ref: np.ndarray, est: np.ndarray) -> tuple[float, float, list[float]]:
@@ -66,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
         print("bench_onsets: the hydrogen-drumkits samples are not installed "
               "(apt-get install hydrogen-drumkits)")
         return 2
-    methods = {"zrob": ours, "learned": learned, "plain": plain}
+    methods = {"learned": default, "rules": rules, "plain": plain}
     for f in methods.values():  # warm-up: imports, caches, numba
         f(make_scene(0, "clean", duration=1.0).audio, 44100)
     print(f"bench_onsets: {args.scenes} scenes x {args.duration:.0f} s per condition, 44.1 kHz; "
@@ -97,10 +98,10 @@ def main(argv: list[str] | None = None) -> int:
     for name in methods:
         print(f"  all        {name:7s} F1@20ms {np.mean(allf[name]):.3f}, median error {np.nanmedian(allerr[name]):.2f} ms, "
               f"{med[name]:.2f} ms per s of audio")
-    print(f"  speed-up vs plain: zrob {med['plain'] / med['zrob']:.1f}x, learned {med['plain'] / med['learned']:.1f}x "
+    print(f"  speed-up vs plain: learned {med['plain'] / med['learned']:.1f}x, rules {med['plain'] / med['rules']:.1f}x "
           "(median time per second of audio)")
-    ok = np.mean(allf["zrob"]) >= 0.95 and np.nanmedian(allerr["zrob"]) <= 3.0 and med["zrob"] <= 10.0 \
-        and med["plain"] / med["zrob"] >= 5.0
+    ok = np.mean(allf["learned"]) >= 0.95 and np.nanmedian(allerr["learned"]) <= 3.0 and med["learned"] <= 10.0 \
+        and med["plain"] / med["learned"] >= 5.0
     print(f"  targets for the default (F1 >= 0.95, median error <= 3 ms, <= 10 ms per s, >= 5x): {'PASS' if ok else 'FAIL'}")
     return 0 if ok else 1
 

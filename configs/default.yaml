@@ -101,7 +101,7 @@ audio:  # Recording and onset detection.
   bin: 0.02  # onset feature vector bin width [s]
 
 onsets:  # Onset detection tuned for robot drumming (see ``docs/onsets.md``).
-  method: rules  # rules: the thresholds below pick the envelope peaks; learned: the onset model does (docs/onsets.md)
+  method: learned  # learned: the onset model picks the envelope peaks that are strokes; rules: the thresholds below do (docs/onsets.md)
   candidate_threshold: 0.4  # learned: envelope peaks the model looks at [dB]
   min_prob: 0.5  # learned: probability a peak belongs to a stroke that keeps it
   frame: 0.0232  # analysis window (rounded to a power of two in samples) [s]

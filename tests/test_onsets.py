@@ -117,12 +117,13 @@ def isolated_strokes(onset_scenes, sr: int = 44100) -> tuple[np.ndarray, int, np
 
 
 def test_real_snare_recordings_single_strokes():
-    """Recorded snares (Debian's hydrogen-drumkits), one stroke at a time, 0.7 s apart."""
+    """Recorded snares (Debian's hydrogen-drumkits), one stroke at a time, 0.7 s apart, by
+    the rules (the default's own case is ``test_onset_model_on_isolated_real_snare_strokes``)."""
     onset_scenes = pytest.importorskip("onset_scenes")
     if not onset_scenes.available():
         pytest.skip("hydrogen-drumkits is not installed")
     y, sr, truth = isolated_strokes(onset_scenes)
-    o = detect_onsets(y, sr)
+    o = detect_onsets(y, sr, RULES)
     err = np.array([np.min(np.abs(o.times - t)) for t in truth])
     assert np.all(err < 0.006) and np.median(err) < 0.001 and np.mean(err < 0.003) >= 0.9
     # a few recordings hold a second burst of their own (snare wires) 20-70 ms later
@@ -132,15 +133,15 @@ def test_real_snare_recordings_single_strokes():
 def test_real_snare_rebounds_on_held_out_scenes():
     """Recorded snares as single, double and triple strokes (35-80 ms apart, rebounds at
     35-65 %), on scenes the detector was not tuned on (the benchmark uses seeds 1000+,
-    tuning used 5000+).  Pins the rebound timing of docs/onsets.md, step 5: the earlier
-    pipeline (12 ms frames, one-step refine) scored 0.88 here, this one 0.92."""
+    tuning used 5000+), by the rules.  Pins the rebound timing of docs/onsets.md, step 5:
+    the earlier pipeline (12 ms frames, one-step refine) scored 0.88 here, this one 0.92."""
     onset_scenes = pytest.importorskip("onset_scenes")
     if not onset_scenes.available():
         pytest.skip("hydrogen-drumkits is not installed")
     scores, errs = [], []
     for seed in range(7000, 7008):
         sc = onset_scenes.make_scene(seed, "clean", duration=3.0)
-        est = detect_onsets(sc.audio, sc.sr).times
+        est = detect_onsets(sc.audio, sc.sr, RULES).times
         m = match_times(sc.onsets, est, 0.02)
         scores.append(2 * len(m.pairs) / (len(sc.onsets) + len(est)))
         errs += list(np.abs(m.errors[np.isfinite(m.errors)]))

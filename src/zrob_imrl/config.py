@@ -258,7 +258,7 @@ class AudioConfig:
 class OnsetConfig:
     """Onset detection tuned for robot drumming (see ``docs/onsets.md``)."""
 
-    method: str = fld("rules", doc="rules: the thresholds below pick the envelope peaks; learned: the onset model does (docs/onsets.md)")
+    method: str = fld("learned", doc="learned: the onset model picks the envelope peaks that are strokes; rules: the thresholds below do (docs/onsets.md)")
     candidate_threshold: float = fld(0.4, 0.0, 60.0, "dB", "learned: envelope peaks the model looks at")
     min_prob: float = fld(0.5, 0.0, 1.0, "", "learned: probability a peak belongs to a stroke that keeps it")
 
