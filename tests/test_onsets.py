@@ -104,8 +104,12 @@ def test_bad_input():
     assert len(detect_onsets(np.zeros(0), 44100)) == 0
 
 
-def isolated_strokes(onset_scenes, sr: int = 44100) -> tuple[np.ndarray, int, np.ndarray]:
-    """Every benchmark snare hit once, 0.7 s apart, at 0.6 of full scale: (audio, sr, onset times)."""
+def isolated_strokes(p: OnsetConfig, sr: int = 44100):
+    """Every benchmark snare hit once, 0.7 s apart, at 0.6 of full scale, detected with ``p``:
+    (onsets, true onset times, each true onset's distance to the nearest detected one)."""
+    onset_scenes = pytest.importorskip("onset_scenes")
+    if not onset_scenes.available():
+        pytest.skip("hydrogen-drumkits is not installed")
     samples = onset_scenes.load_samples(sr)
     y = np.zeros(int(sr * (0.7 * len(samples) + 1)), np.float32)
     truth = []
@@ -113,18 +117,15 @@ def isolated_strokes(onset_scenes, sr: int = 44100) -> tuple[np.ndarray, int, np
         start = int((0.2 + 0.7 * i) * sr)
         y[start:start + len(s.audio)] += 0.6 * s.audio
         truth.append((start + s.pre) / sr)
-    return y, sr, np.array(truth)
+    truth = np.array(truth)
+    o = detect_onsets(y, sr, p)
+    return o, truth, np.array([np.min(np.abs(o.times - t)) for t in truth])
 
 
 def test_real_snare_recordings_single_strokes():
     """Recorded snares (Debian's hydrogen-drumkits), one stroke at a time, 0.7 s apart, by
     the rules (the default's own case is ``test_onset_model_on_isolated_real_snare_strokes``)."""
-    onset_scenes = pytest.importorskip("onset_scenes")
-    if not onset_scenes.available():
-        pytest.skip("hydrogen-drumkits is not installed")
-    y, sr, truth = isolated_strokes(onset_scenes)
-    o = detect_onsets(y, sr, RULES)
-    err = np.array([np.min(np.abs(o.times - t)) for t in truth])
+    o, truth, err = isolated_strokes(RULES)
     assert np.all(err < 0.006) and np.median(err) < 0.001 and np.mean(err < 0.003) >= 0.9
     # a few recordings hold a second burst of their own (snare wires) 20-70 ms later
     assert len(truth) <= len(o) <= len(truth) + 3
@@ -266,12 +267,7 @@ def test_onset_model_on_isolated_real_snare_strokes():
     """The model's known weakness (docs/onsets.md): on some long-sustain snares it hears a
     rebound 30-40 ms after a single stroke (8 of 23 here).  Every hit is still found and
     timed; the extra onsets are all later than 25 ms and quieter than the hit."""
-    onset_scenes = pytest.importorskip("onset_scenes")
-    if not onset_scenes.available():
-        pytest.skip("hydrogen-drumkits is not installed")
-    y, sr, truth = isolated_strokes(onset_scenes)
-    o = detect_onsets(y, sr, LEARNED)
-    err = np.array([np.min(np.abs(o.times - t)) for t in truth])
+    o, truth, err = isolated_strokes(LEARNED)
     assert np.all(err < 0.006) and np.median(err) < 0.001
     extra = [(t, s) for t, s in zip(o.times, o.strengths) if np.min(np.abs(truth - t)) > 0.006]
     assert len(extra) <= 10
