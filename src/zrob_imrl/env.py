@@ -108,6 +108,3 @@ class DrumEnv(gym.Env):
         if close is not None:
             close()
 
-
-if "ZRobDrum-v0" not in gym.registry:
-    gym.register(id="ZRobDrum-v0", entry_point="zrob_imrl.env:DrumEnv")

@@ -69,8 +69,33 @@ def params_to_action(params: dict[str, StrokeParams], cfg: Config) -> np.ndarray
     return np.array(out)
 
 
-def plan_from_params(pattern: Pattern, params: dict[str, StrokeParams], cfg: Config) -> Plan:
-    """Each note becomes one single stroke of its arm whose lowest point is on the note."""
+ParamsLike = StrokeParams | tuple[float, float] | dict
+
+
+def stroke_params(value: ParamsLike) -> StrokeParams:
+    """One arm's parameters from a StrokeParams, an ``(f, A)`` pair or ``{"f": .., "A": ..}``."""
+    if isinstance(value, StrokeParams):
+        return value
+    try:
+        if isinstance(value, dict):
+            return StrokeParams(float(value["f"]), float(value["A"]))
+        f, A = value
+        return StrokeParams(float(f), float(A))
+    except (KeyError, TypeError, ValueError):
+        raise TrajectoryError(f"stroke parameters must be StrokeParams(f, A), an (f, A) pair or "
+                              f"{{'f': .., 'A': ..}}, got {value!r}") from None
+
+
+def plan_from_params(pattern: Pattern, params: dict[str, ParamsLike], cfg: Config) -> Plan:
+    """Each note becomes one single stroke of its arm whose lowest point is on the note.
+
+    ``params``: for every arm, its frequency (Hz) and amplitude (rad), as
+    ``StrokeParams(f, A)``, an ``(f, A)`` pair or a dict ``{"f": .., "A": ..}``.
+    """
+    missing = [a for a in cfg.arm_names if a not in params]
+    if missing:
+        raise TrajectoryError(f"plan_from_params needs parameters for every arm; missing {missing}")
+    params = {a: stroke_params(v) for a, v in params.items()}
     strokes = []
     for n in pattern.notes:
         p = params[n.arm]

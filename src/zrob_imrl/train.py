@@ -26,6 +26,7 @@ import signal
 import sys
 import threading
 import time
+import types
 from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import datetime
@@ -386,3 +387,19 @@ def train(midi: str | Path | None = None, intrinsic: bool | None = None, episode
     trainer = Trainer(run, cfg, quiet=quiet, save_audio=save_audio, save_onsets=save_onsets)
     trainer.save_checkpoint()  # so that even a run killed in its first take can be resumed
     return trainer.train()
+
+
+class _TrainModule(types.ModuleType):
+    """This module, callable: ``zrob_imrl.train(...)`` is :func:`train`.
+
+    The package exposes ``train`` as a function for notebooks (``z.train(midi=...)``), but
+    ``zrob_imrl.train`` is also this submodule, and importing a submodule sets the
+    package attribute to the module.  Making the module callable keeps both spellings:
+    ``z.train(...)`` and ``from zrob_imrl.train import Run, train``.
+    """
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Run:
+        return train(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _TrainModule

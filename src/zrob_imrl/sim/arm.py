@@ -28,12 +28,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import numpy as np
 from numba import njit
 
-from ..config import ArmParams, Config, DrumParams, SimParams
+from ..config import ArmConfig, ArmParams, Config, DrumParams, SimParams
 from ..errors import SimError
 from ..trajectory import Plan
 
@@ -408,11 +408,29 @@ def simulate_arm(plan: Plan, arm: str, params: ArmParams, drum: DrumParams | Non
     return ArmTrace(arm, t, theta, theta_dot, phi, phi_dot, tip_y, hits)
 
 
-def simulate(plan: Plan, arms: Mapping[str, ArmParams] | None = None,
+def _arm_params(arms: Mapping[str, ArmParams] | Sequence[ArmConfig]) -> Mapping[str, ArmParams]:
+    """Arm physics by name, from a mapping of ArmParams or from a config's list of arms."""
+    if isinstance(arms, Mapping):
+        return arms
+    out = {}
+    for a in arms:
+        if not isinstance(a, ArmConfig):
+            raise SimError(f"arms must map arm names to ArmParams or be a config's arms (cfg.arms), "
+                           f"got an item of type {type(a).__name__}")
+        out[a.name] = a.physics
+    return out
+
+
+def simulate(plan: Plan, arms: Mapping[str, ArmParams] | Sequence[ArmConfig] | None = None,
              drum: DrumParams | None = None, sim: SimParams | None = None,
              t_start: float | None = None, t_end: float | None = None) -> SimResult:
-    """Simulate every arm of ``plan`` (parameters by arm name, default DEFAULT_ARMS)."""
-    arms = DEFAULT_ARMS if arms is None else arms
+    """Simulate every arm of ``plan``.
+
+    ``arms``: the arms' physics by name (``{"right": ArmParams(...)}``), or the config's
+    list of arms as it is (``cfg.arms``: each arm's ``physics`` is used), default
+    DEFAULT_ARMS.  So ``simulate(plan, cfg.arms, cfg.drum, cfg.sim)`` is the config's rig.
+    """
+    arms = DEFAULT_ARMS if arms is None else _arm_params(arms)
     missing = [a for a in plan.arms if a not in arms]
     if missing:
         raise SimError(f"no ArmParams for arm(s) {missing}; given {sorted(arms)}")
