@@ -51,6 +51,7 @@ def run_py(home, code: str) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+@pytest.mark.needs("portaudio")
 def test_records_exact_samples_with_adc_times(alsa_home):
     res = run_py(alsa_home, """
         import json, numpy as np
@@ -73,6 +74,7 @@ def test_records_exact_samples_with_adc_times(alsa_home):
     assert res["a_t0"] > 0 and res["b_t0"] >= res["a_t0"] and res["bad"] == [False, False]
 
 
+@pytest.mark.needs("portaudio")
 def test_missing_device_lists_inputs(alsa_home):
     res = run_py(alsa_home, """
         import json
@@ -88,6 +90,7 @@ def test_missing_device_lists_inputs(alsa_home):
     assert "zrobtest" in res["error"]
 
 
+@pytest.mark.needs("portaudio")
 def test_overflow_marks_the_take_bad(alsa_home):
     # PortAudio reports lost input with the paInputOverflow flag; ALSA's null device never
     # overruns, so the flag is handed to the recorder's real callback as PortAudio would.

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import require_system
 
 from zrob_imrl import detect_onsets
 from zrob_imrl.config import OnsetConfig, load_config
@@ -108,8 +109,7 @@ def isolated_strokes(p: OnsetConfig, sr: int = 44100):
     """Every benchmark snare hit once, 0.7 s apart, at 0.6 of full scale, detected with ``p``:
     (onsets, true onset times, each true onset's distance to the nearest detected one)."""
     onset_scenes = pytest.importorskip("onset_scenes")
-    if not onset_scenes.available():
-        pytest.skip("hydrogen-drumkits is not installed")
+    require_system("hydrogen")
     samples = onset_scenes.load_samples(sr)
     y = np.zeros(int(sr * (0.7 * len(samples) + 1)), np.float32)
     truth = []
@@ -137,8 +137,7 @@ def test_real_snare_rebounds_on_held_out_scenes():
     tuning used 5000+), by the rules.  Pins the rebound timing of docs/onsets.md, step 5:
     the earlier pipeline (12 ms frames, one-step refine) scored 0.88 here, this one 0.92."""
     onset_scenes = pytest.importorskip("onset_scenes")
-    if not onset_scenes.available():
-        pytest.skip("hydrogen-drumkits is not installed")
+    require_system("hydrogen")
     scores, errs = [], []
     for seed in range(7000, 7008):
         sc = onset_scenes.make_scene(seed, "clean", duration=3.0)
@@ -201,8 +200,7 @@ def test_onset_model_never_heard_the_benchmark_drums():
 def test_same_recording_tells_a_copy_from_another_hit():
     """The training script's guard against benchmark hits coming back through a soundfont."""
     onset_scenes = pytest.importorskip("onset_scenes")
-    if not onset_scenes.available():
-        pytest.skip("hydrogen-drumkits is not installed")
+    require_system("hydrogen")
     a, b = onset_scenes.load_samples()[:2]
     copy = np.concatenate([np.zeros(37, np.float32), 0.3 * a.audio])  # quieter, 0.8 ms later
     assert onset_scenes._same_recording(copy, a.audio)
@@ -223,8 +221,7 @@ def test_onset_model_refuses_another_feature_layout(tmp_path):
 def test_training_script_makes_a_model_that_loads(tmp_path):
     """scripts/train_onset_model.py end to end on a few scenes (the shipped model used 3200)."""
     onset_scenes = pytest.importorskip("onset_scenes")
-    if not onset_scenes.available():
-        pytest.skip("hydrogen-drumkits is not installed")
+    require_system("hydrogen")
     import runpy
 
     from zrob_imrl.audio.onset_model import OnsetModel
@@ -249,8 +246,7 @@ def test_onset_model_on_held_out_scenes_beats_the_rules():
     0.910 (clean, noise, whine, reverb; mean 0.949), rules 0.920 / 0.922 / 0.854 / 0.868
     (0.891)."""
     onset_scenes = pytest.importorskip("onset_scenes")
-    if not onset_scenes.available():
-        pytest.skip("hydrogen-drumkits is not installed")
+    require_system("hydrogen")
     f1 = {"rules": [], "learned": []}
     for cond in onset_scenes.CONDITIONS:
         for seed in range(7000, 7008):
