@@ -114,3 +114,22 @@ def test_sim_params_and_errors(root):
         bad = run("sim", "--midi", midi_file, *args)
         assert bad.returncode == 2 and words in bad.stderr
         assert len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_devices_without_portaudio_lists_the_rest(tmp_path):
+    """No PortAudio on the machine: `zrob devices` still lists serial ports and CAN
+    interfaces, says why audio is unavailable, and exits 0.  The stand-in module raises
+    what sounddevice raises when libportaudio2 is not installed."""
+    (tmp_path / "sounddevice.py").write_text("raise OSError('PortAudio library not found')\n")
+    env = {**__import__("os").environ, "PYTHONPATH": str(tmp_path)}
+    for json_flag in ([], ["--json"]):
+        out = subprocess.run([sys.executable, "-m", "zrob_imrl", "devices", *json_flag], capture_output=True,
+                             text=True, env=env, timeout=120)
+        assert out.returncode == 0, out.stderr
+        if json_flag:
+            doc = json.loads(out.stdout)
+            assert doc["audio_inputs"] == [] and "libportaudio2" in doc["audio_error"]
+            assert isinstance(doc["serial_ports"], list) and isinstance(doc["can_interfaces"], list)
+        else:
+            assert "audio inputs: unavailable: PortAudio is not available" in out.stdout
+            assert "serial ports" in out.stdout and "CAN interfaces" in out.stdout

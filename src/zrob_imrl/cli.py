@@ -316,14 +316,22 @@ def _can_interfaces() -> list[dict]:
 def cmd_devices(args: argparse.Namespace) -> int:
     """List audio input devices, serial ports and CAN interfaces."""
     from .audio.capture import input_devices
+    from .errors import AudioError
 
     _cfg(args)
-    doc = {"audio_inputs": input_devices(), "serial_ports": _serial_ports(),
+    try:
+        audio, audio_error = input_devices(), None
+    except AudioError as exc:  # no PortAudio: the ports and interfaces are still worth listing
+        audio, audio_error = [], str(exc)
+    doc = {"audio_inputs": audio, "audio_error": audio_error, "serial_ports": _serial_ports(),
            "can_interfaces": _can_interfaces()}
     if args.json:
         _print_json(doc)
         return 0
-    print("audio inputs:" if doc["audio_inputs"] else "audio inputs: none found")
+    if audio_error:
+        print(f"audio inputs: unavailable: {audio_error}")
+    else:
+        print("audio inputs:" if doc["audio_inputs"] else "audio inputs: none found")
     for d in doc["audio_inputs"]:
         print(f"  {d['index']:3d}  {d['name']}  ({d['channels']} ch, {d['default_samplerate']:.0f} Hz, {d['hostapi']})")
     print("serial ports:" if doc["serial_ports"] else "serial ports: none found")
