@@ -146,10 +146,11 @@ agent:  # DDPG (paper section 4.1 and Table 2).
   gradient_steps: 1  # updates per environment step
 
 curiosity:  # Internal model and intrinsic reward (Algorithm 2).
-  kind: progress  # progress (Algorithm 2) | surprise | none
+  kind: progress  # progress | progress_literal | progress_mean | iac | surprise | none (docs/intrinsic.md)
   lr: 0.0001  # internal model learning rate, Table 2
   beta: 1.0  # weight of the intrinsic reward
   normalize: false
+  window: 10  # iac: takes in each of the two windows whose mean errors are compared
 
 train:  # Algorithm 1.
   episodes: 200  # N

@@ -186,3 +186,71 @@ def test_bad_curiosity_checkpoints(tmp_path):
     good.write_bytes(raw[:-10])
     with pytest.raises(CheckpointError, match="corrupt"):
         Curiosity.load(good)
+
+
+# ------------------------------------------------------- the readings of Algorithm 2
+
+
+def _same_steps(kind: str, n: int = 4, **cfg):
+    """The rewards of ``kind`` and of ``progress`` on the same transitions and model."""
+    mem = transitions(n, seed=7)
+    ref = Curiosity(OBS, ACT, CuriosityConfig(lr=1e-3), seed=5)
+    cur = Curiosity(OBS, ACT, CuriosityConfig(kind=kind, lr=1e-3, **cfg), seed=5)
+    return [(cur.reward(*t), ref.reward(*t), cur.last) for t in mem]
+
+
+def test_progress_literal_is_the_listings_sign():
+    # E(p') - E(p): negative exactly where the prose's reading is positive
+    for r, progress, last in _same_steps("progress_literal"):
+        assert r == pytest.approx(last.error_after - last.error_before)
+        assert r == pytest.approx(-progress, rel=1e-9)
+    # one transition, one small step: the model improves, so the literal sign is negative
+    cur = Curiosity(OBS, ACT, CuriosityConfig(kind="progress_literal"), seed=0)
+    assert cur.reward(*transitions(1)[0]) < 0
+
+
+def test_progress_mean_divides_by_the_memory_and_has_no_step_trend():
+    rows = _same_steps("progress_mean", n=5)
+    for k, (r, progress, last) in enumerate(rows, 1):
+        assert last.memory == k
+        assert r == pytest.approx(progress / k, rel=1e-9)
+    # the same transition repeated: the summed progress grows with the memory, the mean does not
+    s, a, s2 = transitions(1, seed=3)[0]
+    summed = Curiosity(OBS, ACT, CuriosityConfig(lr=1e-4), seed=1)
+    mean = Curiosity(OBS, ACT, CuriosityConfig(kind="progress_mean", lr=1e-4), seed=1)
+    rs = [summed.reward(s, a, s2) for _ in range(12)]
+    rm = [mean.reward(s, a, s2) for _ in range(12)]
+    assert rs[-1] > 5 * rs[0]                  # summed over 12 identical rows
+    assert rm[-1] == pytest.approx(rm[0], rel=0.2)
+
+
+def test_windowed_progress_by_hand():
+    from zrob_imrl.agent.curiosity import windowed_progress
+
+    assert windowed_progress([], 3) == 0.0 and windowed_progress([5.0], 3) == 0.0
+    assert windowed_progress([4.0, 2.0], 3) == pytest.approx(2.0)            # w = 1
+    assert windowed_progress([9.0, 6.0, 6.0, 3.0, 3.0, 0.0], 3) == pytest.approx(7.0 - 2.0)
+    assert windowed_progress([1.0, 9.0, 6.0, 6.0, 3.0, 3.0, 0.0], 3) == pytest.approx(5.0)  # oldest dropped
+    assert windowed_progress([0.0, 1.0, 2.0, 3.0], 2) == pytest.approx(0.5 - 2.5)   # rising error: negative
+
+
+def test_iac_rewards_a_falling_error_across_episodes_and_survives_a_checkpoint(tmp_path):
+    # the same transition again and again: its error falls take after take, so iac > 0;
+    # the history is not cleared by reset() (it spans episodes) and is checkpointed
+    s, a, s2 = transitions(1, seed=4)[0]
+    cur = Curiosity(OBS, ACT, CuriosityConfig(kind="iac", window=3, lr=1e-2), seed=2)
+    errors = []
+    for step in range(8):
+        if step == 4:
+            cur.reset()
+        r = cur.reward(s, a, s2)
+        errors.append(cur.last.surprise)
+        w = min(3, len(errors) // 2)
+        expected = 0.0 if w == 0 else np.mean(errors[-2 * w:-w]) - np.mean(errors[-w:])
+        assert r == pytest.approx(expected, rel=1e-9, abs=1e-12)
+    assert r > 0 and len(cur.history) == 6
+    path = tmp_path / "c.pt"
+    cur.save(path)
+    back = Curiosity.load(path)
+    assert back.history == cur.history
+    assert back.reward(s, a, s2) == pytest.approx(cur.reward(s, a, s2), rel=1e-12)

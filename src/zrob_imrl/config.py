@@ -316,10 +316,12 @@ class AgentConfig:
 class CuriosityConfig:
     """Internal model and intrinsic reward (Algorithm 2)."""
 
-    kind: str = fld("progress", doc="progress (Algorithm 2) | surprise | none")
+    kind: str = fld("progress", doc="progress | progress_literal | progress_mean | iac | surprise | none "
+                                     "(docs/intrinsic.md)")
     lr: float = fld(0.0001, 0.0, 1.0, "", "internal model learning rate, Table 2")
     beta: float = fld(1.0, 0.0, 1000.0, "", "weight of the intrinsic reward")
     normalize: bool = False
+    window: int = fld(10, 1, 10**4, "", "iac: takes in each of the two windows whose mean errors are compared")
 
 
 @dataclass
@@ -464,7 +466,7 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "reward.kind": ("matched", "paper"),
     "onsets.method": ("learned", "rules"),
     "agent.noise": ("ou", "gaussian", "none"),
-    "curiosity.kind": ("progress", "surprise", "none"),
+    "curiosity.kind": ("progress", "progress_literal", "progress_mean", "iac", "surprise", "none"),
     "robot.can.interface": ("", "socketcan", "pcan", "slcan", "gs_usb", "kvaser", "virtual",
                             "ixxat", "vector", "canalystii", "usb2can", "seeedstudio", "serial"),
 }

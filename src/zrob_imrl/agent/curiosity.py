@@ -12,10 +12,21 @@ One call of :meth:`Curiosity.reward` with the newest transition ``(s, a, s')``:
 3. one Adam step (lr 0.0001, Table 2) on the newest transition only, loss
    ``sum_k (p(s, a)_k - s'_k)^2``;
 4. ``E(p')`` over the same memory with the updated model;
-5. ``r_int = E(p) - E(p')`` for ``kind='progress'``: positive when the update made the
-   model better on what it saw this episode (``docs/intrinsic.md`` explains this reading
-   of the listing's ``E(p') - E(p)``). ``kind='surprise'``: the newest transition's error
-   before the update (ICM-style prediction error). ``kind='none'``: 0.
+5. ``r_int`` by ``kind`` (``docs/intrinsic.md`` gives the listing's and the prose's words
+   for each reading):
+
+   ``progress``          ``E(p) - E(p')``: positive when the update made the model better
+                         on what it saw this episode (the prose's reading of the listing)
+   ``progress_literal``  ``E(p') - E(p)``: the listing's last line taken literally
+   ``progress_mean``     ``(E(p) - E(p')) / |M|``: the same on the *mean* error over the
+                         memory, so that it does not grow with the step index
+   ``iac``               windowed learning progress (Oudeyer, Kaplan and Hafner's
+                         Intelligent Adaptive Curiosity): the mean of the last ``window``
+                         newest-transition errors before their update, subtracted from
+                         the mean of the ``window`` before those; positive when the
+                         prediction error is falling.  Its history runs across episodes.
+   ``surprise``          the newest transition's error before the update (ICM-style)
+   ``none``              0
 
 The model learns in every ``kind`` (so :meth:`predict` and the logged errors exist in
 all modes); ``kind`` only picks the reward. With ``normalize=True`` the reward is divided
@@ -43,7 +54,7 @@ from .errors import AgentError, CheckpointError
 from .nets import TwoPathNet
 from .state import load_state, save_state
 
-KINDS = ("progress", "surprise", "none")
+KINDS = ("progress", "progress_literal", "progress_mean", "iac", "surprise", "none")
 _KIND = "curiosity"
 
 
@@ -65,6 +76,20 @@ class IntrinsicStep:
     error_after: float   #: E(p') over the same memory after the update
     surprise: float      #: the newest transition's error before the update
     memory: int          #: transitions in the memory
+
+
+def windowed_progress(errors: Sequence[float], window: int) -> float:
+    """Learning progress over a sliding window (IAC): ``mean(older) - mean(newer)``.
+
+    ``newer`` is the last ``w`` errors and ``older`` the ``w`` before them, with
+    ``w = min(window, len(errors) // 2)``; 0 until two errors exist.  Positive when the
+    prediction error is falling.
+    """
+    w = min(int(window), len(errors) // 2)
+    if w < 1:
+        return 0.0
+    e = np.asarray(errors[-2 * w:], np.float64)
+    return float(e[:w].mean() - e[w:].mean())
 
 
 class RunningStd:
@@ -116,6 +141,7 @@ class Curiosity:
             self.model = InternalModel(self.obs_dim, self.act_dim, **self.hidden)
         self.opt = torch.optim.Adam(self.model.parameters(), lr=cfg.lr)
         self.stats = RunningStd()
+        self.history: list[float] = []   # iac: the newest transitions' errors, the last 2 * window
         self._s: list[np.ndarray] = []
         self._a: list[np.ndarray] = []
         self._s2: list[np.ndarray] = []
@@ -200,7 +226,7 @@ class Curiosity:
 
         with torch.no_grad():
             error_after = float(self._row_errors(S, A, S2).sum())
-        raw = {"progress": error_before - error_after, "surprise": surprise, "none": 0.0}[self.cfg.kind]
+        raw = self._raw(error_before, error_after, surprise, len(self))
         r = raw
         if self.cfg.normalize and self.cfg.kind != "none":
             self.stats.update(raw)
@@ -210,6 +236,22 @@ class Curiosity:
         self.last = IntrinsicStep(r, raw, error_before, error_after, surprise, len(self))
         return r
 
+    def _raw(self, error_before: float, error_after: float, surprise: float, memory: int) -> float:
+        """The reward of ``self.kind`` before normalisation (see the module docstring)."""
+        kind = self.cfg.kind
+        if kind == "progress":
+            return error_before - error_after
+        if kind == "progress_literal":
+            return error_after - error_before
+        if kind == "progress_mean":
+            return (error_before - error_after) / memory
+        if kind == "iac":
+            self.history = (self.history + [surprise])[-2 * self.cfg.window:]
+            return windowed_progress(self.history, self.cfg.window)
+        if kind == "surprise":
+            return surprise
+        return 0.0
+
     # ------------------------------------------------------------- checkpoints
 
     def state_dict(self) -> dict[str, Any]:
@@ -218,6 +260,7 @@ class Curiosity:
             "obs_dim": self.obs_dim, "act_dim": self.act_dim, "seed": self.seed,
             "config": dataclasses.asdict(self.cfg), "hidden": dict(self.hidden),
             "model": self.model.state_dict(), "opt": self.opt.state_dict(), "stats": self.stats.state_dict(),
+            "history": list(self.history),
             "memory": {"s": torch.from_numpy(S), "a": torch.from_numpy(A), "s_next": torch.from_numpy(S2)},
         }
 
@@ -230,6 +273,7 @@ class Curiosity:
             cur.model.load_state_dict(state["model"])
             cur.opt.load_state_dict(copy.deepcopy(state["opt"]))  # never share moments
             cur.stats.load_state_dict(state["stats"])
+            cur.history = [float(x) for x in state.get("history", [])]  # absent before iac existed
             m = state["memory"]
             S, A, S2 = m["s"].numpy(), m["a"].numpy(), m["s_next"].numpy()
             if not (S.shape == S2.shape and S.shape[1:] == (cur.obs_dim,)
@@ -251,4 +295,4 @@ class Curiosity:
         return cls.from_state_dict(load_state(path, _KIND))
 
 
-__all__ = ["Curiosity", "InternalModel", "IntrinsicStep", "RunningStd", "KINDS"]
+__all__ = ["Curiosity", "InternalModel", "IntrinsicStep", "RunningStd", "KINDS", "windowed_progress"]
