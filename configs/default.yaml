@@ -143,6 +143,7 @@ agent:  # DDPG (paper section 4.1 and Table 2).
   batch_size: 64
   buffer_size: 100000
   warmup_steps: 0  # random actions before the policy acts [steps]
+  start_offset: 0.0  # per-seed random start: the initial policy's action for s = 0 is drawn uniformly from [-x, x]^D (0: the networks' own)
   gradient_steps: 1  # updates per environment step
 
 curiosity:  # Internal model and intrinsic reward (Algorithm 2).

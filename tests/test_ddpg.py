@@ -386,3 +386,20 @@ def test_in_memory_copy_shares_no_state():
     t1 = _continue(ag, obs)   # moves ag's networks, Adam moments, buffer, noise and RNG
     t2 = _continue(clone, obs)
     assert t1 == t2
+
+
+def test_start_offset_spreads_the_seeds_and_leaves_the_random_stream_alone():
+    from zrob_imrl.config import AgentConfig
+
+    plain = [DDPG(75, 4, seed=s).start_action for s in range(8)]
+    spread = [DDPG(75, 4, AgentConfig(start_offset=0.9), seed=s).start_action for s in range(8)]
+    assert max(np.abs(a).max() for a in plain) < 0.2            # the networks' own start: near 0
+    assert np.std(np.stack(spread), axis=0).min() > 0.2          # spread over [-0.9, 0.9]^4
+    assert all(np.abs(a).max() <= 0.9 + 1e-5 for a in spread)
+    again = DDPG(75, 4, AgentConfig(start_offset=0.9), seed=3).start_action
+    np.testing.assert_allclose(again, spread[3], atol=1e-6)       # drawn from the seed
+    a, b = DDPG(75, 4, AgentConfig(start_offset=0.9), seed=1), DDPG(75, 4, seed=1)
+    assert a.rng.bit_generator.state == b.rng.bit_generator.state
+    w = dict(a.actor.named_parameters())
+    for name, p in b.actor.named_parameters():
+        assert torch.equal(p, w[name]) == (name != "out.bias")    # only the output bias moved

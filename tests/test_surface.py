@@ -34,6 +34,19 @@ def test_z_train_runs_a_short_run(tmp_path, root):
     run = z.train(midi=root / "midi" / "triplets.mid", episodes=1, steps=2, seed=3, quiet=True,
                   overrides=[f"train.runs_dir={tmp_path}"])
     assert run.info["status"] == "done" and len(run.metrics()) == 2
+    assert len(run.info["start_action"]) == 4 and set(run.info["start_params"]) == {"right", "left"}
+
+
+def test_run_json_records_the_per_seed_start(tmp_path, root):
+    starts = []
+    for seed in (0, 1):
+        run = z.train(midi=root / "midi" / "triplets.mid", episodes=1, steps=1, seed=seed, quiet=True,
+                      overrides=[f"train.runs_dir={tmp_path}", "agent.start_offset=0.9"])
+        starts.append(run.info["start_action"])
+        for arm, p in run.info["start_params"].items():
+            lo, hi = run.cfg.arm(arm).f_range
+            assert lo <= p["f"] <= hi
+    assert np.abs(np.subtract(*starts)).max() > 0.1   # two seeds, two starting points
 
 
 def test_plan_from_params_takes_stroke_params_pairs_and_dicts(cfg, root):

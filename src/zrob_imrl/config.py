@@ -309,6 +309,8 @@ class AgentConfig:
     batch_size: int = fld(64, 1, 65536)
     buffer_size: int = fld(100000, 1, 10**8)
     warmup_steps: int = fld(0, 0, 10**8, "steps", "random actions before the policy acts")
+    start_offset: float = fld(0.0, 0.0, 0.95, "", "per-seed random start: the initial policy's action for "
+                              "s = 0 is drawn uniformly from [-x, x]^D (0: the networks' own)")
     gradient_steps: int = fld(1, 0, 1000, "", "updates per environment step")
 
 

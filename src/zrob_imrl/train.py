@@ -226,6 +226,18 @@ class Trainer:
         with open(metrics, "r+b") as f:  # drop what was logged after the checkpoint
             f.truncate(self.metrics_bytes)
 
+    def record_start(self) -> None:
+        """run.json: where the run starts, the untrained policy's action for s_0 = 0 and its
+        stroke parameters (before warm-up and noise), so that sweeps can show the spread."""
+        from .latent import action_to_params
+
+        a = self.agent.start_action
+        info = self.run.info
+        info["start_action"] = [round(float(x), 6) for x in a]
+        info["start_params"] = {arm: {"f": round(p.f, 4), "A": round(p.A, 4)}
+                                for arm, p in action_to_params(a, self.cfg).items()}
+        (self.run.path / "run.json").write_text(json.dumps(info, indent=2) + "\n")
+
     def _write_info(self, status: str | None = None) -> None:
         info = self.run.info
         total = self.cfg.train.episodes * self.cfg.train.steps
@@ -385,6 +397,7 @@ def train(midi: str | Path | None = None, intrinsic: bool | None = None, episode
     cfg = load_config(config, sets, base=cfg)
     run = start_run(midi, cfg, cfg.train.intrinsic)
     trainer = Trainer(run, cfg, quiet=quiet, save_audio=save_audio, save_onsets=save_onsets)
+    trainer.record_start()
     trainer.save_checkpoint()  # so that even a run killed in its first take can be resumed
     return trainer.train()
 

@@ -20,6 +20,9 @@ Conventions:
   more than ``warmup_steps`` transitions were stored (SB3's ``learning_starts``). With the
   default 0 the first update happens after the first :meth:`store`; batches are drawn
   uniformly *with replacement* from whatever the buffer holds.
+- ``start_offset``: with a value x > 0 the actor's output bias is shifted at creation so
+  that mu(0) is a per-seed point drawn uniformly from ``[-x, x]^act_dim``
+  (:meth:`_offset_start`), so that seeds do not all start in one basin.
 - ``terminated`` is a true terminal state (no bootstrap). A time-limit truncation is not:
   store ``terminated=False`` for it (as gymnasium's ``terminated`` flag already does).
 - Randomness: the networks are initialised from ``seed`` inside ``torch.random.fork_rng``
@@ -190,6 +193,8 @@ class DDPG:
             self.actor = Actor(self.obs_dim, self.act_dim, cfg.actor_hidden)
             self.critic = Critic(self.obs_dim, self.act_dim, cfg.critic_state_hidden,
                                  cfg.critic_action_hidden, self.critic_merged_hidden)
+        if cfg.start_offset > 0.0:
+            self._offset_start(cfg.start_offset)
         self.actor_target = copy.deepcopy(self.actor)
         self.critic_target = copy.deepcopy(self.critic)
         for p in (*self.actor_target.parameters(), *self.critic_target.parameters()):
@@ -205,6 +210,27 @@ class DDPG:
         self.noise = OUNoise(self.act_dim, cfg.sigma, cfg.ou_theta, self.ou_dt)
         self.steps = 0      # transitions stored
         self.n_updates = 0  # gradient steps done
+
+    def _offset_start(self, half_width: float) -> None:
+        """Shift the actor's output bias so that mu(0) is a point drawn from the seed.
+
+        A freshly initialised actor gives nearly the same action for every seed (its
+        output is small, so mu(s) is near 0 in [-1, 1]^D), and a run rarely leaves the
+        basin it starts in.  Drawing mu(0) uniformly from ``[-half_width, half_width]^D``
+        spreads the seeds over the action space; only the output bias changes, so the
+        networks stay as the paper has them.  The draw uses its own generator, so the
+        agent's random stream (noise, batches, warm-up) is the same as without it.
+        """
+        target = np.random.default_rng((self.seed, 0x57A27)).uniform(-half_width, half_width, self.act_dim)
+        with torch.no_grad():
+            zero = torch.zeros(1, self.obs_dim)
+            pre = torch.atanh(self.actor(zero).clamp(-0.999999, 0.999999))[0].double()
+            self.actor.out.bias += (torch.from_numpy(np.arctanh(target)) - pre).float()
+
+    @property
+    def start_action(self) -> np.ndarray:
+        """The deterministic policy's action for the zero state (``s_0``), environment range."""
+        return self.act(np.zeros(self.obs_dim, np.float32), explore=False)
 
     # ------------------------------------------------------------------ actions
 
