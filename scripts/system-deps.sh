@@ -34,6 +34,10 @@ if ! command -v apt-get >/dev/null; then
 fi
 sudo=()
 if [[ $(id -u) -ne 0 ]]; then
+    if ! command -v sudo >/dev/null; then
+        echo "system packages missing: ${missing[*]}; run this as root or install sudo" >&2
+        exit 1
+    fi
     sudo=(sudo)
 fi
 echo "system packages: installing ${missing[*]}"
