@@ -161,7 +161,7 @@ train:  # Algorithm 1.
   threads: 1  # torch CPU threads (the paper's small networks run fastest on one)
 
 robot:  # Hardware rigs (``rig: can`` or ``rig: serial``): drivers and safety limits.
-  min_angle: -0.5  # lowest arm angle any setpoint may command [rad]
+  min_angle: -0.6  # lowest arm angle any setpoint may command [rad]
   max_angle: 1.5  # highest arm angle any setpoint may command [rad]
   max_velocity: 60.0  # fastest arm velocity any setpoint may command (Table 1 peaks at 59.2) [rad/s]
   max_temperature: 70.0  # motor temperature that triggers a safe stop [degC]

@@ -11,8 +11,16 @@ audio:
   latency: 0.004      # calibrated command -> onset delay [s]; zrob calibrate --save writes it
 
 robot:
-  min_angle: -0.3     # [rad] setpoints outside are refused before anything is sent
-  max_angle: 1.4      # [rad]
+  # How the limits relate to the strokes (arm angle 0 = stick link horizontal, + = up):
+  # the stick at rest meets the drum head (drum.height -0.118 m below the motor axis)
+  # at about -0.13 rad; a stroke of amplitude A with vertical shift B is held at B + A
+  # and commanded down to B - A on the note, so the head stops the stick and the
+  # gripper's spring takes the rest. With B = pi/12 (0.262) and the exploration range
+  # A in [pi/8, pi/4], f in [5, 11] Hz (configs/default.yaml), strokes span
+  # -0.524 .. 1.047 rad and peak at 2 pi 11 pi/4 = 54.3 rad/s. Loading this file checks
+  # that every such plan fits these limits and names the largest A that would.
+  min_angle: -0.6     # [rad] B - A_max = -0.524, with margin; setpoints outside are refused before anything is sent
+  max_angle: 1.4      # [rad] B + A_max = 1.047
   max_velocity: 60.0  # [rad/s] Table 1 peaks at 59.2 (f = 12 Hz, A = pi/4)
   max_temperature: 70.0
   lead: 0.3           # [s] approach the start angle before each take

@@ -75,3 +75,31 @@ def test_bad_files(tmp_path):
     bad.write_text("- 1\n- 2\n")
     with pytest.raises(ConfigError, match="mapping"):
         load_config(bad)
+
+
+# --------------------------------------------- hardware limits against the exploration range
+
+
+@pytest.mark.parametrize("rig", ["can", "serial"])
+@pytest.mark.parametrize("sets, message", [
+    (["robot.min_angle=-0.3"], r"arms\[0\] \(right\): its lowest stroke angle B - A_range\[1\] = 0.2618 - 0.7854 "
+                               r"= -0.5236 rad is below robot.min_angle = -0.3 rad; the largest A that fits is 0.5618 rad"),
+    (["robot.max_angle=0.9"], r"hold angle B \+ A_range\[1\] = 1.0472 rad is above robot.max_angle = 0.9 rad; "
+                              r"the largest A that fits is 0.6382 rad"),
+    (["robot.max_velocity=40"], r"fastest stroke 2 pi f_range\[1\] A_range\[1\] = 54.28 rad/s exceeds "
+                                r"robot.max_velocity = 40 rad/s; at f = 11 Hz the largest A that fits is 0.5787 rad"),
+])
+def test_hardware_limits_must_hold_every_plan_of_the_exploration_range(rig, sets, message):
+    with pytest.raises(ConfigError, match=message):
+        load_config(None, [f"rig={rig}", *sets])
+    load_config(None, ["rig=sim", *sets])                     # the simulated rig has no such limits
+    if sets == ["robot.min_angle=-0.3"]:                      # narrowing A to what fits loads
+        load_config(None, [f"rig={rig}", *sets, "arms.right.A_range=[pi/8, 0.56]", "arms.left.A_range=[pi/8, 0.56]"])
+
+
+@pytest.mark.parametrize("name", ["zrob_can.yaml", "zrob_serial.yaml"])
+def test_shipped_hardware_configs_fit_the_exploration_range(root, name):
+    cfg = load_config(root / "configs" / name)
+    for arm in cfg.arms:
+        assert arm.B - arm.A_range[1] >= cfg.robot.min_angle
+        assert 2 * math.pi * arm.f_range[1] * arm.A_range[1] <= cfg.robot.max_velocity

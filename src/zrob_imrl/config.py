@@ -399,7 +399,7 @@ class SerialConfig:
 class RobotConfig:
     """Hardware rigs (``rig: can`` or ``rig: serial``): drivers and safety limits."""
 
-    min_angle: float = fld(-0.5, -PI, PI, "rad", "lowest arm angle any setpoint may command")
+    min_angle: float = fld(-0.6, -PI, PI, "rad", "lowest arm angle any setpoint may command")
     max_angle: float = fld(1.5, -PI, PI, "rad", "highest arm angle any setpoint may command")
     max_velocity: float = fld(60.0, 0.1, 1000.0, "rad/s", "fastest arm velocity any setpoint may command (Table 1 peaks at 59.2)")
     max_temperature: float = fld(70.0, 0.0, 150.0, "degC", "motor temperature that triggers a safe stop")
@@ -460,6 +460,37 @@ class Config:
         if u not in ("alternate", "ignore", "error") and u not in names:
             raise ConfigError(
                 f"pattern.unmapped = {u!r}; allowed: alternate, ignore, error or an arm name {names}")
+        if self.rig in ("can", "serial"):
+            self._check_limits()
+
+    def _check_limits(self) -> None:
+        """A hardware rig: every plan the exploration range can produce stays within the
+        robot's limits, so that no run dies mid-way on a limit known at its start.
+
+        A stroke of arm ``i`` spans ``[B - A, B + A]`` (lowest point on the note, held at
+        ``B + A`` between notes) and peaks at ``2 pi f A`` rad/s; the approach between takes
+        runs between hold angles at most half ``max_velocity`` (``robot/can.py``), so
+        the corners ``A = A_range[1]``, ``f = f_range[1]`` decide.
+        """
+        r = self.robot
+        for i, arm in enumerate(self.arms):
+            key = f"arms[{i}] ({arm.name})"
+            a_max, f_max, B = arm.A_range[1], arm.f_range[1], arm.B
+            if B - a_max < r.min_angle - 1e-12:
+                raise ConfigError(
+                    f"{key}: its lowest stroke angle B - A_range[1] = {B:.4f} - {a_max:.4f} = {B - a_max:.4f} rad "
+                    f"is below robot.min_angle = {r.min_angle:.4g} rad; the largest A that fits is "
+                    f"{B - r.min_angle:.4f} rad (lower robot.min_angle, or narrow A_range, or raise B)")
+            if B + a_max > r.max_angle + 1e-12:
+                raise ConfigError(
+                    f"{key}: its hold angle B + A_range[1] = {B + a_max:.4f} rad is above robot.max_angle = "
+                    f"{r.max_angle:.4g} rad; the largest A that fits is {r.max_angle - B:.4f} rad")
+            v = 2.0 * math.pi * f_max * a_max
+            if v > r.max_velocity + 1e-9:
+                raise ConfigError(
+                    f"{key}: its fastest stroke 2 pi f_range[1] A_range[1] = {v:.2f} rad/s exceeds "
+                    f"robot.max_velocity = {r.max_velocity:.4g} rad/s; at f = {f_max:g} Hz the largest A "
+                    f"that fits is {r.max_velocity / (2 * math.pi * f_max):.4f} rad")
 
 
 #: string fields with a fixed set of values
