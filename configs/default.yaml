@@ -14,6 +14,7 @@ pattern:  # How a MIDI file becomes a pattern for the arms (see ``docs/midi.md``
   note_map: {38: right, 40: left}  # note number -> arm
   unmapped: alternate  # notes not in note_map: alternate | ignore | error | an arm name
   merge: 0.001  # notes of one arm closer than this are one stroke [s]
+  strict: false  # notes of one arm closer than it can strike (1 / its f_range high): false = a warning, true = an error (docs/midi.md)
 
 arms:  # One arm: its name, its exploration range (paper Fig. 10) and its vertical shift.
   - name: right

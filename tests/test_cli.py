@@ -41,6 +41,24 @@ def test_midi_table_and_set_override(root):
     assert "right" not in out.stdout and out.stdout.count("left") == 6
 
 
+def test_midi_too_close_warns_on_one_line_or_fails_when_strict(tmp_path):
+    from zrob_imrl.score import write_midi
+
+    f = tmp_path / "flam.mid"
+    write_midi(f, [(0.0, 38, 100), (0.04, 38, 100), (0.5, 40, 100)], 1.0, note_length=0.01)
+    out = run("midi", str(f))
+    assert out.returncode == 0, out.stderr
+    assert out.stderr.startswith("zrob midi: warning: ") and len(out.stderr.strip().splitlines()) == 1
+    assert "0.000 s and 0.040 s" in out.stderr and "arm right" in out.stderr
+    assert out.stdout.count("right") == 2  # the notes are still listed
+    out = run("midi", str(f), "--json")
+    assert out.returncode == 0 and len(json.loads(out.stdout)["notes"]) == 3 and "warning" in out.stderr
+    out = run("midi", str(f), "--set", "pattern.strict=true")
+    assert out.returncode == 2 and out.stdout == ""
+    assert out.stderr.startswith("zrob midi: error: ") and len(out.stderr.strip().splitlines()) == 1
+    assert "closer than the arm can strike" in out.stderr
+
+
 @pytest.mark.parametrize("content, words", [
     (b"not midi at all" * 10, "not a MIDI file"),
     (midi(0, 96, [(0, b"\x99\x26\x64"), (96, END)])[:-5], "truncated"),

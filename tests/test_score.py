@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import math
+import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
 from midibytes import END, midi, tempo
 
-from zrob_imrl import MidiError, load_config, load_midi
+from zrob_imrl import ConfigError, MidiError, MidiWarning, load_config, load_midi
 from zrob_imrl.score import write_midi
 
 DATA = Path(__file__).parent / "data"
@@ -136,7 +139,88 @@ def test_shipped_patterns(root, cfg):
     files = sorted((root / "midi").glob("*.mid"))
     assert len(files) == 5
     for f in files:
-        p = load_midi(f, cfg)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", MidiWarning)  # every arm has time to strike
+            p = load_midi(f, cfg)
         assert p.duration == pytest.approx(1.0, abs=1e-6)
         assert {n.arm for n in p.notes} == {"right", "left"}
         assert p.times == sorted(p.times)
+
+
+def _kit_bar(tmp_path: Path) -> Path:
+    """One 4/4 bar at 240 qpm in GM kit style: hi-hat 42 on every eighth, kick 36 on 1
+    and 3, snare 38 on 2 and 4 (only 38 is in the default note_map)."""
+    ev, prev = [(0, tempo(250000))], 0
+    for k in range(8):
+        pitches = [42] + [36] * (k in (0, 4)) + [38] * (k in (2, 6))
+        for j, p in enumerate(pitches):
+            ev.append((48 * k - prev if j == 0 else 0, bytes([0x99, p, 100])))
+            prev = 48 * k
+    ev.append((48 * 8 - prev, END))
+    return _write(tmp_path, midi(0, 96, ev), "kit.mid")
+
+
+def test_kit_style_file_keeps_alternating_next_to_mapped_notes(tmp_path, cfg):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", MidiWarning)
+        p = load_midi(_kit_bar(tmp_path), cfg)
+    assert len(p.notes) == 12  # no note lost to a collision with the mapped snare
+    assert all(n.arm == "right" for n in p.notes if n.pitch == 38)
+    by_time: dict[float, list[str]] = {}
+    for n in p.notes:
+        by_time.setdefault(round(n.time, 6), []).append(n.arm)
+    assert all(sorted(a) == ["left", "right"] for a in by_time.values() if len(a) == 2)
+    singles = [a[0] for t, a in sorted(by_time.items()) if len(a) == 1]  # the hi-hats between
+    assert singles == ["left", "right", "left", "right"]
+    for arm in ("right", "left"):
+        times = [n.time for n in p.for_arm(arm)]
+        assert min(b - a for a, b in zip(times, times[1:])) == pytest.approx(0.125)
+
+
+def _two_snares(tmp_path: Path, gap: float) -> Path:
+    path = tmp_path / f"gap{gap}.mid"
+    write_midi(path, [(0.2, 38, 100), (0.2 + gap, 38, 100)], 0.6, note_length=0.01)
+    return path
+
+
+def test_notes_closer_than_the_arm_can_strike_warn(tmp_path, cfg):
+    with pytest.warns(MidiWarning) as rec:
+        p = load_midi(_two_snares(tmp_path, 0.04), cfg)
+    assert len(rec) == 1
+    text = str(rec[0].message)
+    assert "closer than the arm can strike" in text and "0.200 s and 0.240 s" in text and "right" in text
+    assert "90.9 ms" in text  # 1 / 11 Hz, the top of arms.right.f_range
+    assert [n.arm for n in p.notes] == ["right", "right"]  # both kept, reported
+    with pytest.raises(MidiError, match=r"closer than the arm can strike: 0\.200 s and 0\.240 s"):
+        load_midi(_two_snares(tmp_path, 0.04), load_config(overrides=["pattern.strict=true"]))
+
+
+def test_the_limit_is_one_period_at_the_top_of_f_range(tmp_path, cfg):
+    path = _two_snares(tmp_path, 0.0875)  # 87.5 ms: under 1/11 s, over 1/12 s
+    with pytest.warns(MidiWarning, match="87 ms|88 ms"):
+        load_midi(path, cfg)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", MidiWarning)
+        load_midi(path, load_config(overrides=["arms.right.f_range=[5, 12]"]))
+        load_midi(_two_snares(tmp_path, 0.1), cfg)
+        load_midi(_two_snares(tmp_path, 0.1), load_config(overrides=["pattern.strict=true"]))
+    with pytest.raises(ConfigError, match="pattern.strict"):
+        load_config(overrides=["pattern.strict=sometimes"])
+
+
+def test_closer_than_one_period_is_heard_once_on_the_simulated_arm(tmp_path, cfg):
+    """Why the limit matters: at the fastest f, 40 ms apart the second stroke does not sound."""
+    from zrob_imrl import detect_onsets, make_rig
+    from zrob_imrl.latent import StrokeParams, plan_from_params
+
+    rig = make_rig(cfg)
+    params = {a: StrokeParams(cfg.arm(a).f_range[1], 3 * math.pi / 16) for a in cfg.arm_names}
+    heard = []
+    for gap in (0.04, 0.1):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", MidiWarning)
+            pattern = load_midi(_two_snares(tmp_path, gap), cfg)
+        take = rig.perform(plan_from_params(pattern, params, cfg))
+        onsets = detect_onsets(take.audio, take.sr, cfg).shifted(take.t0)
+        heard.append(int(np.sum((onsets.times > 0.1) & (onsets.times < 0.45))))
+    assert heard == [1, 2]

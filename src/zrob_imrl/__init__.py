@@ -20,7 +20,8 @@ __version__ = "0.1.0"
 
 from .config import Config, load_config, save_config  # noqa: E402
 from .errors import (  # noqa: E402
-    AudioError, ConfigError, DriverError, MidiError, SimError, TrajectoryError, ZRobError,
+    AudioError, ConfigError, DriverError, MidiError, MidiWarning, SimError, TrajectoryError, ZRobError,
+    ZRobWarning,
 )
 from .audio.features import onset_vector  # noqa: E402
 from .audio.onsets import Onsets, detect_onsets  # noqa: E402
@@ -35,5 +36,5 @@ __all__ = [
     "Plan", "Stroke", "single_stroke", "roll", "plan_from_action", "plan_from_params",
     "action_to_params", "params_to_action", "make_rig", "SimRig", "Take", "detect_onsets",
     "Onsets", "onset_vector", "extrinsic_reward", "match_onsets", "ZRobError", "ConfigError", "MidiError",
-    "TrajectoryError", "SimError", "AudioError", "DriverError",
+    "TrajectoryError", "SimError", "AudioError", "DriverError", "ZRobWarning", "MidiWarning",
 ]

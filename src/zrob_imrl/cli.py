@@ -7,8 +7,10 @@ user can cause print one line on stderr and exit with status 2, without a traceb
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
+import warnings
 from pathlib import Path
 from typing import Sequence
 
@@ -16,7 +18,7 @@ import numpy as np
 
 from . import __version__
 from .config import Config, load_config
-from .errors import ZRobError
+from .errors import ZRobError, ZRobWarning
 
 
 class _Parser(argparse.ArgumentParser):
@@ -41,6 +43,24 @@ def _cfg(args: argparse.Namespace) -> Config:
 
 def _print_json(doc: object) -> None:
     sys.stdout.write(json.dumps(doc) + "\n")
+
+
+@contextlib.contextmanager
+def _one_line_warnings(command: str):
+    """Show the package's warnings as ``zrob CMD: warning: ...``, one line on stderr."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("default", ZRobWarning)
+        shown = warnings.showwarning
+
+        def show(message, category, filename, lineno, file=None, line=None):
+            if issubclass(category, ZRobWarning):
+                text = str(message).replace("\n", " ")
+                sys.stderr.write(f"zrob {command}: warning: {text}\n")
+            else:
+                shown(message, category, filename, lineno, file, line)
+
+        warnings.showwarning = show
+        yield
 
 
 # ---------------------------------------------------------------------------- commands
@@ -456,7 +476,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        with _one_line_warnings(args.command):
+            return int(args.func(args) or 0)
     except ZRobError as exc:
         msg = str(exc).replace("\n", " ")
         sys.stderr.write(f"zrob {args.command}: error: {msg}\n")

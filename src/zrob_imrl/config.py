@@ -51,6 +51,7 @@ class PatternConfig:
     note_map: dict[int, str] = fld({38: "right", 40: "left"}, doc="note number -> arm")
     unmapped: str = fld("alternate", doc="notes not in note_map: alternate | ignore | error | an arm name")
     merge: float = fld(0.001, 0.0, 0.02, "s", "notes of one arm closer than this are one stroke")
+    strict: bool = fld(False, doc="notes of one arm closer than it can strike (1 / its f_range high): false = a warning, true = an error (docs/midi.md)")
 
 
 @dataclass(frozen=True)

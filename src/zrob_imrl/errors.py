@@ -20,6 +20,14 @@ class MidiError(ZRobError, ValueError):
     """A MIDI file cannot be read or cannot be played by the arms."""
 
 
+class ZRobWarning(UserWarning):
+    """Base class of the package's warnings: something a user may want to fix, that still runs."""
+
+
+class MidiWarning(ZRobWarning):
+    """A MIDI file loads, but the arms may not play all of it (``docs/midi.md``)."""
+
+
 class TrajectoryError(ZRobError, ValueError):
     """A trajectory parameter is outside Table 1, or a plan is not playable."""
 

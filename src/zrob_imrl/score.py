@@ -8,13 +8,18 @@ configured channels are played (default: channel 10, General MIDI drums).
 Arm assignment (``docs/midi.md``): a note number in ``pattern.note_map`` goes to that
 arm (default 38 acoustic snare -> right, 40 electric snare -> left); other notes follow
 ``pattern.unmapped``, by default alternating between the arms in time order, as a
-drummer alternates sticking, with simultaneous notes going to different arms.  Notes of
-one arm closer than ``pattern.merge`` become one stroke (the loudest velocity).
+drummer alternates sticking: each goes to the arm with the most room around it (the
+longest time to that arm's nearest note, mapped notes included), on a tie to the arm
+that played least recently, so simultaneous notes go to different arms.  Notes of one
+arm closer than ``pattern.merge`` become one stroke (the loudest velocity); notes of one
+arm closer than one stroke at its fastest frequency are reported.
 """
 
 from __future__ import annotations
 
 import json
+import math
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable
@@ -22,7 +27,7 @@ from typing import Iterable
 import mido
 
 from .config import Config, load_config
-from .errors import MidiError
+from .errors import MidiError, MidiWarning
 
 
 @dataclass(frozen=True)
@@ -117,35 +122,70 @@ def _events(mid: mido.MidiFile) -> tuple[list[_RawNote], float]:
 
 
 def _assign(raw: list[_RawNote], cfg: Config, src: str) -> list[Note]:
-    """Give every note an arm (see the module docstring)."""
+    """Give every note an arm (see the module docstring and ``docs/midi.md``)."""
     arms = cfg.arm_names
     pc = cfg.pattern
-    out: list[Note] = []
-    turn = 0
-    group_time, group_used = None, set()
-    for n in sorted(raw, key=lambda r: (r.time, r.pitch)):
-        if n.pitch in pc.note_map:
-            out.append(Note(n.time, n.velocity, pc.note_map[n.pitch], n.pitch))
-            continue
-        if pc.unmapped == "ignore":
-            continue
-        if pc.unmapped == "error":
-            raise MidiError(f"{src}: note {n.pitch} at {n.time:.3f} s is not in pattern.note_map "
-                            f"({dict(pc.note_map)}) and pattern.unmapped is 'error'")
-        if pc.unmapped != "alternate":
-            out.append(Note(n.time, n.velocity, pc.unmapped, n.pitch))
-            continue
-        if group_time is None or n.time - group_time > pc.merge:
-            group_time, group_used = n.time, set()
-        arm = arms[turn % len(arms)]
-        if arm in group_used and len(group_used) < len(arms):
-            while arms[turn % len(arms)] in group_used:
-                turn += 1
-            arm = arms[turn % len(arms)]
-        group_used.add(arm)
-        turn += 1
+    mapped = [Note(n.time, n.velocity, pc.note_map[n.pitch], n.pitch) for n in raw if n.pitch in pc.note_map]
+    out = list(mapped)
+    rest = sorted((n for n in raw if n.pitch not in pc.note_map), key=lambda r: (r.time, r.pitch))
+    if rest and pc.unmapped == "error":
+        n = rest[0]
+        raise MidiError(f"{src}: note {n.pitch} at {n.time:.3f} s is not in pattern.note_map "
+                        f"({dict(pc.note_map)}) and pattern.unmapped is 'error'")
+    if pc.unmapped in arms:
+        return out + [Note(n.time, n.velocity, pc.unmapped, n.pitch) for n in rest]
+    if pc.unmapped != "alternate":  # ignore
+        return out
+    # alternate: every note an arm plays, mapped or not, counts for the sticking
+    placed: dict[str, list[float]] = {a: sorted(n.time for n in mapped if n.arm == a) for a in arms}
+    order = sorted(mapped, key=lambda n: (n.time, n.pitch))
+    last: dict[str, int] = {a: -1 for a in arms}  # when (in playing order) the arm last played
+    seq, i = 0, 0
+    for n in rest:
+        while i < len(order) and order[i].time <= n.time + pc.merge:  # mapped notes of this instant first
+            last[order[i].arm] = seq
+            seq, i = seq + 1, i + 1
+        arm = max(arms, key=lambda a: (_room(placed[a], n.time), -last[a]))
+        placed[arm].append(n.time)
+        placed[arm].sort()
+        last[arm] = seq
+        seq += 1
         out.append(Note(n.time, n.velocity, arm, n.pitch))
-    return _merge_close(out, pc.merge)
+    return out
+
+
+def _room(times: list[float], t: float) -> float:
+    """Time from ``t`` to the nearest of ``times`` (inf if there is none)."""
+    return min((abs(t - x) for x in times), default=math.inf)
+
+
+def _too_close(notes: list[Note], cfg: Config, src: str) -> None:
+    """Warn (or, with ``pattern.strict``, refuse) notes of one arm closer than it can strike.
+
+    A note is one stroke of period ``1/f`` whose lowest point is on the note; two strokes
+    of one arm closer than that overlap and the arm turns back before it is up again
+    (``docs/trajectory.md``).  The agent's fastest stroke is the top of the arm's
+    ``f_range``, so notes closer than ``1 / f_range[1]`` overlap whatever it chooses, and
+    the second one may not sound at all.
+    """
+    found = []
+    for arm in cfg.arms:
+        limit = 1.0 / arm.f_range[1]
+        times = [n.time for n in notes if n.arm == arm.name]
+        found += [(a, b, arm.name, limit) for a, b in zip(times, times[1:]) if b - a < limit - 1e-9]
+    if not found:
+        return
+    found.sort()
+    pairs = "; ".join(f"{a:.3f} s and {b:.3f} s ({1e3 * (b - a):.0f} ms) on arm {arm}"
+                      for a, b, arm, _ in found[:5])
+    more = f" and {len(found) - 5} more" if len(found) > 5 else ""
+    limits = ", ".join(sorted({f"{1e3 * lim:.1f} ms for {arm} (1 / arms.{arm}.f_range high)"
+                               for _, _, arm, lim in found}))
+    msg = (f"{src}: notes closer than the arm can strike: {pairs}{more}; one stroke needs {limits}, "
+           "so the second stroke starts before the arm is up again and may not sound")
+    if cfg.pattern.strict:
+        raise MidiError(msg + " (pattern.strict is true)")
+    warnings.warn(MidiWarning(msg + " (pattern.strict: true makes this an error)"), stacklevel=3)
 
 
 def _merge_close(notes: list[Note], merge: float) -> list[Note]:
@@ -170,7 +210,9 @@ def load_midi(path: str | Path, cfg: Config | None = None) -> Pattern:
 
     Raises :class:`MidiError` for a missing, truncated or non-MIDI file, a file with no
     playable notes on the configured channels, and a pattern longer than
-    ``pattern.window``.
+    ``pattern.window``.  Notes of one arm closer than it can strike (``1 / f`` at the
+    top of its ``f_range``) give a :class:`MidiWarning`, or with ``pattern.strict`` a
+    :class:`MidiError`.
     """
     cfg = cfg or load_config()
     path = Path(path)
@@ -188,7 +230,7 @@ def load_midi(path: str | Path, cfg: Config | None = None) -> Pattern:
                 if others else "")
         raise MidiError(f"{src!r} has no playable notes on channel(s) "
                         f"{', '.join(map(str, sorted(channels)))}{hint}")
-    notes = _assign(played, cfg, src)
+    notes = _merge_close(_assign(played, cfg, src), cfg.pattern.merge)
     if not notes:
         raise MidiError(f"{src!r} has no playable notes: every note is unmapped and "
                         "pattern.unmapped is 'ignore'")
@@ -196,6 +238,7 @@ def load_midi(path: str | Path, cfg: Config | None = None) -> Pattern:
     if duration > cfg.pattern.window + 1e-9:
         raise MidiError(f"{src!r} is {duration:.3f} s long, longer than the window of "
                         f"{cfg.pattern.window:g} s (pattern.window)")
+    _too_close(notes, cfg, src)
     return Pattern(duration=duration, notes=tuple(notes), source=src)
 
 
