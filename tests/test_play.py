@@ -1,4 +1,4 @@
-"""zrob play and zrob plot on a short trained run."""
+"""zrob play on a short trained run (zrob plot: test_plot_training.py)."""
 
 from __future__ import annotations
 
@@ -75,10 +75,3 @@ def test_play_errors(runs, tmp_path):
         assert out.returncode == 2 and words in out.stderr, out.stderr
         assert len(out.stderr.strip().splitlines()) == 1
 
-
-def test_plot_figures(runs, tmp_path):
-    out = zrob("plot", *(str(r.path) for r in runs), "--out", str(tmp_path))
-    assert out.returncode == 0, out.stderr
-    assert (tmp_path / "episodic_reward.png").exists() and (tmp_path / "intrinsic_reward.png").exists()
-    out = zrob("plot", str(runs[2].path), "--out", str(tmp_path / "ext"))
-    assert out.returncode == 0 and not (tmp_path / "ext" / "intrinsic_reward.png").exists()

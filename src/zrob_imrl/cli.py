@@ -162,13 +162,16 @@ def cmd_play(args: argparse.Namespace) -> int:
 
 def cmd_plot(args: argparse.Namespace) -> int:
     """The paper's Figs. 12 and 13 for any set of runs."""
-    from .plots import plot_training
+    from .plots import plot_training, training_plot_dir, training_plot_name
     from .train import Run, episodic_groups
 
-    groups = episodic_groups(Run.open(p) for p in args.runs)
+    runs = [Run.open(p) for p in args.runs]
+    groups = episodic_groups(runs)
     if not groups:
         raise ZRobError("none of the runs has a complete episode yet")
-    paths = plot_training(args.out, groups)
+    dirs = [r.path for r in runs]
+    out = args.out if args.out is not None else training_plot_dir(dirs)
+    paths = plot_training(out, groups, name=training_plot_name(dirs, groups))
     for p in paths:
         print(f"plot: {p}")
     return 0
@@ -425,7 +428,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("plot", parents=[common], help="the paper's Figs. 12 and 13 for runs")
     p.add_argument("runs", metavar="RUN", nargs="+", help="run directories")
-    p.add_argument("--out", metavar="DIR", default=".", help="where the PNGs go (default .)")
+    p.add_argument("--out", metavar="DIR", help=(
+        "where the PNGs go (default: the run's directory; for several runs their common parent "
+        "directory, e.g. runs/). Files are named after the run (RUN-episodic_reward.png) or, for "
+        "several, after their groups, count and a digest of their paths"))
     p.set_defaults(func=cmd_plot)
 
     p = sub.add_parser("midi", parents=[common], help="show how a MIDI file will be played")

@@ -6,8 +6,11 @@ predicted onsets purple.
 
 from __future__ import annotations
 
+import hashlib
+import os
+import re
 from pathlib import Path
-from typing import Sequence
+from typing import Iterable, Sequence
 
 import numpy as np
 
@@ -121,40 +124,67 @@ def plot_performance(path: str | Path, takes: Sequence, note_times: Sequence[flo
     return _save(fig, path)
 
 
-def _band(ax, x, rows: np.ndarray, colour, label: str) -> None:
+def _band(ax, x, rows: np.ndarray, colour, label: str, ls: str = "-") -> None:
+    """The mean of ``rows`` over runs, and a +- one SD band when there is more than one run."""
     mean = rows.mean(axis=0)
-    ax.plot(x, mean, color=colour, lw=1.4, label=f"{label} (n={len(rows)})",
-            marker="o" if len(x) < 20 else None, ms=3)
+    ax.plot(x, mean, color=colour, lw=1.4, ls=ls, label=label, marker="o" if len(x) < 20 else None, ms=3)
     if len(rows) > 1:
         sd = rows.std(axis=0)
-        ax.fill_between(x, mean - sd, mean + sd, color=colour, alpha=0.2, lw=0)
+        ax.fill_between(x, mean - sd, mean + sd, color=colour, alpha=0.15 if ls != "-" else 0.2, lw=0)
 
 
-def plot_training(out_dir: str | Path, groups: dict[str, dict[str, np.ndarray]]) -> list[Path]:
-    """Paper Figs. 12 and 13 from per-run episodic sums.
+def _runs_text(n: int) -> str:
+    """What a curve over ``n`` runs shows: "one run", or "mean and SD over n runs"."""
+    return "one run" if n == 1 else f"mean and SD over {n} runs"
 
-    ``groups``: label -> {"r": (runs, episodes), "r_ext": ..., "r_int": ...}; the band is
-    the mean +- one SD over the runs of a group.  Writes ``episodic_reward.png``
-    (Fig. 12 and Fig. 13A) and, for groups with an intrinsic reward, ``intrinsic_reward.png``
-    (Fig. 13B-F: the total and the intrinsic reward per group).
+
+def _summary(ns: list[int]) -> str:
+    """The runs behind a figure's curves, for its title (groups may differ in size)."""
+    if len(set(ns)) > 1:
+        return "mean and SD over the runs of each group"
+    if ns[0] == 1 and len(ns) > 1:
+        return "one run per group"
+    return _runs_text(ns[0])
+
+
+def training_figures(groups: dict[str, dict[str, np.ndarray]]) -> dict[str, object]:
+    """The matplotlib figures of :func:`plot_training`, by file stem, not yet saved.
+
+    ``episodic_reward`` (Figs. 12 and 13A): per group the episodic total reward r and,
+    dashed, its extrinsic part r_ext (one curve ``r = r_ext`` for a group without the
+    intrinsic reward, where they are equal).  ``intrinsic_reward`` (Figs. 13B-F), only
+    when a group has the intrinsic reward: per such group r and r_int.  A group of
+    several runs is drawn as mean +- one SD and says so; a single run is just its curve.
     """
     plt = _pyplot()
-    out_dir = Path(out_dir)
-    paths = []
+    from matplotlib.ticker import MaxNLocator
+
+    items = sorted(groups.items())
+    ns = [len(g["r"]) for _, g in items]
+    mixed = len(set(ns)) > 1
+    figs: dict[str, object] = {}
     cmap = plt.get_cmap("tab10")
     fig, ax = plt.subplots(figsize=(9, 4.5))
-    for i, (label, g) in enumerate(sorted(groups.items())):
-        _band(ax, np.arange(1, g["r"].shape[1] + 1), g["r"], cmap(i % 10), label)
+    for i, (label, g) in enumerate(items):
+        x = np.arange(1, g["r"].shape[1] + 1)
+        n = len(g["r"])
+        tail = f" ({_runs_text(n)})" if mixed else ""
+        if g.get("intrinsic"):
+            _band(ax, x, g["r"], cmap(i % 10), f"{label}: r{tail}")
+            _band(ax, x, g["r_ext"], cmap(i % 10), f"{label}: r_ext{tail}", ls="--")
+        else:
+            _band(ax, x, g["r"], cmap(i % 10), f"{label}: r = r_ext{tail}")
     ax.set_xlabel("episode")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel("episodic reward (sum over steps)")
-    ax.set_title("episodic reward, mean and SD over runs")
+    ax.set_title(f"episodic reward r and extrinsic r_ext, {_summary(ns)}")
     ax.legend(fontsize=8)
-    paths.append(_save(fig, out_dir / "episodic_reward.png"))
-    intrinsic = {k: g for k, g in sorted(groups.items()) if g.get("intrinsic")}
+    figs["episodic_reward"] = fig
+    intrinsic = [(label, g) for label, g in items if g.get("intrinsic")]
     if intrinsic:
-        n = len(intrinsic)
-        fig, axes = plt.subplots(n, 1, figsize=(9, 2.4 * n), sharex=True, squeeze=False)
-        for i, (label, g) in enumerate(intrinsic.items()):
+        n_ax = len(intrinsic)
+        fig, axes = plt.subplots(n_ax, 1, figsize=(9, 2.4 * n_ax), sharex=True, squeeze=False)
+        for i, (label, g) in enumerate(intrinsic):
             ax = axes[i, 0]
             x = np.arange(1, g["r"].shape[1] + 1)
             _band(ax, x, g["r"], "tab:blue", "total r")
@@ -162,10 +192,49 @@ def plot_training(out_dir: str | Path, groups: dict[str, dict[str, np.ndarray]])
             _band(ax2, x, g["r_int"], PREDICTED_PURPLE, "intrinsic r_int")
             ax.set_ylabel("total")
             ax2.set_ylabel("intrinsic", color=PREDICTED_PURPLE)
-            ax.set_title(label, loc="left", fontsize=9)
+            ax.set_title(f"{label}, {_runs_text(len(g['r']))}", loc="left", fontsize=9)
             lines = ax.get_legend_handles_labels()
             lines2 = ax2.get_legend_handles_labels()
             ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], fontsize=7, loc="lower right")
         axes[-1, 0].set_xlabel("episode")
-        paths.append(_save(fig, out_dir / "intrinsic_reward.png"))
-    return paths
+        axes[-1, 0].xaxis.set_major_locator(MaxNLocator(integer=True))
+        figs["intrinsic_reward"] = fig
+    return figs
+
+
+def plot_training(out_dir: str | Path, groups: dict[str, dict[str, np.ndarray]], name: str = "") -> list[Path]:
+    """Paper Figs. 12 and 13 from per-run episodic sums (see :func:`training_figures`).
+
+    ``groups``: label -> {"intrinsic": bool, "r": (runs, episodes), "r_ext": ..., "r_int": ...}
+    (``train.episodic_groups``).  Writes ``<name>-episodic_reward.png`` and, for groups
+    with an intrinsic reward, ``<name>-intrinsic_reward.png`` into ``out_dir`` (without
+    ``name``: ``episodic_reward.png``, ``intrinsic_reward.png``).
+    """
+    out_dir = Path(out_dir)
+    return [_save(fig, out_dir / (f"{name}-{stem}.png" if name else f"{stem}.png"))
+            for stem, fig in training_figures(groups).items()]
+
+
+def training_plot_dir(run_dirs: Sequence[str | Path]) -> Path:
+    """Where ``zrob plot`` writes by default: the run's directory for one run; for several,
+    their common parent (``runs/`` usually), or the first run's directory when they share
+    nothing but the filesystem root."""
+    dirs = [Path(p).resolve() for p in run_dirs]
+    if len(dirs) == 1:
+        return dirs[0]
+    common = Path(os.path.commonpath([str(d.parent) for d in dirs]))
+    return dirs[0] if common == Path(common.anchor) else common
+
+
+def training_plot_name(run_dirs: Sequence[str | Path], groups: Iterable[str]) -> str:
+    """The file name prefix of ``zrob plot``'s figures, so that one plot does not overwrite another.
+
+    One run: its directory name.  Several: the group labels joined by ``+``, the number of
+    runs and a digest of the run directories (the same runs give the same name, in any order).
+    """
+    dirs = sorted(str(Path(p).resolve()) for p in run_dirs)
+    if len(dirs) == 1:
+        return Path(dirs[0]).name
+    labels = "+".join(re.sub(r"[^A-Za-z0-9._-]+", "-", g).strip("-") for g in sorted(groups))
+    digest = hashlib.sha1("\n".join(dirs).encode()).hexdigest()[:6]
+    return f"{labels[:80]}-{len(dirs)}runs-{digest}"
