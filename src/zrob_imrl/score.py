@@ -17,6 +17,7 @@ arm closer than one stroke at its fastest frequency are reported.
 
 from __future__ import annotations
 
+import bisect
 import json
 import math
 import warnings
@@ -146,8 +147,7 @@ def _assign(raw: list[_RawNote], cfg: Config, src: str) -> list[Note]:
             last[order[i].arm] = seq
             seq, i = seq + 1, i + 1
         arm = max(arms, key=lambda a: (_room(placed[a], n.time), -last[a]))
-        placed[arm].append(n.time)
-        placed[arm].sort()
+        bisect.insort(placed[arm], n.time)
         last[arm] = seq
         seq += 1
         out.append(Note(n.time, n.velocity, arm, n.pitch))
