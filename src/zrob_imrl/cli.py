@@ -7,8 +7,10 @@ user can cause print one line on stderr and exit with status 2, without a traceb
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
+import warnings
 from pathlib import Path
 from typing import Sequence
 
@@ -16,7 +18,7 @@ import numpy as np
 
 from . import __version__
 from .config import Config, load_config
-from .errors import ZRobError
+from .errors import ZRobError, ZRobWarning
 
 
 class _Parser(argparse.ArgumentParser):
@@ -41,6 +43,24 @@ def _cfg(args: argparse.Namespace) -> Config:
 
 def _print_json(doc: object) -> None:
     sys.stdout.write(json.dumps(doc) + "\n")
+
+
+@contextlib.contextmanager
+def _one_line_warnings(command: str):
+    """Show the package's warnings as ``zrob CMD: warning: ...``, one line on stderr."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("default", ZRobWarning)
+        shown = warnings.showwarning
+
+        def show(message, category, filename, lineno, file=None, line=None):
+            if issubclass(category, ZRobWarning):
+                text = str(message).replace("\n", " ")
+                sys.stderr.write(f"zrob {command}: warning: {text}\n")
+            else:
+                shown(message, category, filename, lineno, file, line)
+
+        warnings.showwarning = show
+        yield
 
 
 # ---------------------------------------------------------------------------- commands
@@ -142,13 +162,16 @@ def cmd_play(args: argparse.Namespace) -> int:
 
 def cmd_plot(args: argparse.Namespace) -> int:
     """The paper's Figs. 12 and 13 for any set of runs."""
-    from .plots import plot_training
+    from .plots import plot_training, training_plot_dir, training_plot_name
     from .train import Run, episodic_groups
 
-    groups = episodic_groups(Run.open(p) for p in args.runs)
+    runs = [Run.open(p) for p in args.runs]
+    groups = episodic_groups(runs)
     if not groups:
         raise ZRobError("none of the runs has a complete episode yet")
-    paths = plot_training(args.out, groups)
+    dirs = [r.path for r in runs]
+    out = args.out if args.out is not None else training_plot_dir(dirs)
+    paths = plot_training(out, groups, name=training_plot_name(dirs, groups))
     for p in paths:
         print(f"plot: {p}")
     return 0
@@ -413,7 +436,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("plot", parents=[common], help="the paper's Figs. 12 and 13 for runs")
     p.add_argument("runs", metavar="RUN", nargs="+", help="run directories")
-    p.add_argument("--out", metavar="DIR", default=".", help="where the PNGs go (default .)")
+    p.add_argument("--out", metavar="DIR", help=(
+        "where the PNGs go (default: the run's directory; for several runs their common parent "
+        "directory, e.g. runs/). Files are named after the run (RUN-episodic_reward.png) or, for "
+        "several, after their groups, count and a digest of their paths"))
     p.set_defaults(func=cmd_plot)
 
     p = sub.add_parser("midi", parents=[common], help="show how a MIDI file will be played")
@@ -464,7 +490,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        with _one_line_warnings(args.command):
+            return int(args.func(args) or 0)
     except ZRobError as exc:
         msg = str(exc).replace("\n", " ")
         sys.stderr.write(f"zrob {args.command}: error: {msg}\n")
