@@ -1,0 +1,139 @@
+"""Recorded takes: Parquet rows and FLAC audio that survive a SIGKILL, read back as written."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+pa = pytest.importorskip("pyarrow")
+pq = pytest.importorskip("pyarrow.parquet")
+
+from zrob_imrl.data import (  # noqa: E402
+    INTERRUPTED, PENDING, TAKES, DataError, TakeRecorder, read_takes, read_telemetry, set_aside_after,
+    take_name,
+)
+
+ARMS = ("right", "left")
+
+
+def row(episode: int, step: int, take: int) -> dict:
+    return {"episode": episode, "step": step, "take": take, "rig": "sim", "action": [0.1, -0.2, 0.3, -0.4],
+            "f_right": 8.0 + step, "A_right": 0.5, "B_right": 0.26, "f_left": 7.0, "A_left": 0.6, "B_left": 0.26,
+            "strokes": [{"arm": "right", "time": 0.0, "f": 8.0, "A": 0.5, "B": 0.26, "velocity": 90}],
+            "onset_times": [0.001 * take, 0.125], "onset_strengths": [0.5, 0.25],
+            "r_ext": -0.1 * take, "r_int": 0.01, "r": -0.1 * take + 0.01, "extra": 0, "missed": 1,
+            "timing_error_ms": 1.5, "latency": 0.004, "t0": -0.3, "sr": 8000, "retakes": 0,
+            "hit_times": [0.002], "hit_arms": ["right"]}
+
+
+def test_rows_audio_and_telemetry_read_back_as_written(tmp_path):
+    rec = TakeRecorder(tmp_path, ARMS)
+    audio = (np.sin(np.arange(8000) / 10.0) * 0.5).astype(np.float32)
+    tel = {"t": np.linspace(0, 1, 5), "arms": {a: {"command": np.arange(5.0), "angle": np.arange(5.0) + 0.1,
+                                                   "velocity": np.zeros(5), "current": np.ones(5),
+                                                   "temperature": np.full(5, 30.0)} for a in ARMS}}
+    k = 0
+    for ep in (1, 2):
+        for st in (1, 2, 3):
+            rec.add(row(ep, st, k), audio * (k + 1) / 7, 8000, -0.3, telemetry=tel)
+            k += 1
+        rec.end_episode(ep)
+    rec.add(row(3, 1, k), audio, 8000, -0.3)   # the episode in progress
+    rec.flush()
+    rec.close()
+
+    t = read_takes(tmp_path).to_pandas()
+    assert list(zip(t.episode, t.step)) == [(1, 1), (1, 2), (1, 3), (2, 1), (2, 2), (2, 3), (3, 1)]
+    assert t.r_ext.tolist() == pytest.approx([-0.1 * i for i in range(7)])
+    assert t.onset_times[4].tolist() == pytest.approx([0.004, 0.125])
+    assert t.strokes[0][0]["velocity"] == 90 and t.f_right.tolist()[:3] == [9.0, 10.0, 11.0]
+    assert len(read_takes(tmp_path, pending=False)) == 6          # finished episodes only
+    import soundfile as sf
+
+    back, sr = sf.read(tmp_path / t.audio[4], dtype="float32")
+    assert sr == 8000 and np.allclose(back, audio * 5 / 7, atol=1e-4)  # FLAC, 16 bit
+    assert sorted(p.name for p in (tmp_path / TAKES).iterdir()) == [PENDING, "e0001.parquet", "e0002.parquet"]
+    # plain pyarrow (and so pandas, polars, DuckDB) reads the directory: the pending dir is skipped
+    import pyarrow.dataset as ds
+
+    assert ds.dataset(tmp_path / TAKES, format="parquet").count_rows() == 6
+    tel_t = read_telemetry(tmp_path).to_pandas()
+    assert len(tel_t) == 6 * 2 * 5 and set(tel_t.arm) == set(ARMS)
+    assert tel_t[(tel_t.episode == 2) & (tel_t.arm == "left")].angle.tolist() == pytest.approx(
+        [0.1, 1.1, 2.1, 3.1, 4.1] * 3)
+
+
+def test_a_failed_write_is_reported_to_the_loop(tmp_path):
+    rec = TakeRecorder(tmp_path, ARMS)
+    bad = row(1, 1, 0)
+    bad["r_ext"] = "not a number"
+    rec.add(bad)
+    with pytest.raises(DataError, match="recording a take failed"):
+        rec.flush()
+    rec.close()
+
+
+def test_resume_sets_the_takes_after_the_checkpoint_aside(tmp_path):
+    rec = TakeRecorder(tmp_path, ARMS, audio=False)
+    for st in (1, 2):
+        rec.add(row(1, st, st))
+    rec.end_episode(1)
+    for st in (1, 2):
+        rec.add(row(2, st, 10 + st))
+    rec.flush()
+    rec.close()
+    # the run's checkpoint is at the start of episode 2: its takes are redone after resume
+    assert set_aside_after(tmp_path, 2) == 2
+    assert len(read_takes(tmp_path)) == 2
+    assert sorted(p.name for p in (tmp_path / TAKES / INTERRUPTED).iterdir()) == [
+        take_name(2, 1) + ".parquet", take_name(2, 2) + ".parquet"]
+
+
+def test_a_run_without_takes_says_so(tmp_path):
+    with pytest.raises(DataError, match="has no recorded takes"):
+        read_takes(tmp_path)
+
+
+@pytest.mark.parametrize("delay", [0.3, 0.9])
+def test_sigkill_mid_write_leaves_every_earlier_take_readable(tmp_path, delay):
+    """A writer killed at an arbitrary moment (mid-file, mid-compaction): every take whose
+    file was completed reads back whole, and nothing half-written looks like a take."""
+    code = textwrap.dedent(f"""
+        import sys, numpy as np
+        sys.path.insert(0, {str(os.path.dirname(__file__))!r})
+        from test_data import row
+        from zrob_imrl.data import TakeRecorder
+        rec = TakeRecorder({str(tmp_path)!r}, ("right", "left"))
+        audio = np.zeros(44100, np.float32)
+        k = 0
+        for ep in range(1, 1000):
+            for st in range(1, 6):
+                rec.add(row(ep, st, k), audio, 44100, -0.3)
+                k += 1
+                rec.flush()
+                print(k, flush=True)
+            rec.end_episode(ep)
+    """)
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    done = 0
+    try:
+        while done < 7:   # wait for real progress, then kill after a further delay
+            line = p.stdout.readline()
+            assert line, "the writer stopped early"
+            done = int(line)
+        import time
+
+        time.sleep(delay)
+    finally:
+        p.send_signal(signal.SIGKILL)
+        p.wait()
+    t = read_takes(tmp_path).to_pandas()
+    assert len(t) >= done
+    assert list(t["take"]) == list(range(len(t)))               # a prefix, no gap, no duplicate
+    assert t.r_ext.tolist() == pytest.approx([-0.1 * i for i in range(len(t))])
