@@ -123,3 +123,19 @@ def test_save_rejects_other_formats(tmp_path):
 
     with pytest.raises(AudioError, match=".wav or .flac"):
         save_audio(tmp_path / "x.mp3", np.zeros(10), SR)
+
+
+@pytest.mark.parametrize("ext", [".wav", ".flac"])
+def test_save_stores_the_pattern_time_of_the_first_sample(tmp_path, ext):
+    import soundfile as sf
+
+    from zrob_imrl.audio.capture import audio_t0, save_audio
+
+    audio = np.zeros(441, np.float32)
+    path = save_audio(tmp_path / f"take{ext}", audio, SR, t0=-0.3)
+    assert audio_t0(path) == pytest.approx(-0.3, abs=1e-9)
+    assert len(sf.read(path)[0]) == len(audio)      # the samples are unchanged by the tag
+    plain = tmp_path / f"plain{ext}"
+    sf.write(plain, audio, SR)                       # written by another program: no offset
+    assert audio_t0(plain) is None
+    assert audio_t0(save_audio(tmp_path / f"no_t0{ext}", audio, SR)) is None

@@ -13,6 +13,7 @@ callers retake it instead of learning from it.
 
 from __future__ import annotations
 
+import re
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -97,22 +98,56 @@ class Recording:
         return save_audio(path, self.audio, self.sr)
 
 
-def save_audio(path: str | Path, audio: np.ndarray, sr: int) -> Path:
-    """Write ``audio`` to WAV or FLAC, chosen by the extension of ``path``."""
+#: how ``save_audio`` writes the pattern time of the first sample into the file's comment
+#: (RIFF LIST/INFO ICMT in a WAV, a Vorbis comment in a FLAC; libsndfile reads both back)
+T0_TAG = "zrob-imrl pattern time of the first sample"
+_T0_RE = re.compile(re.escape(T0_TAG) + r": t0=([-+0-9.eE]+) s")
+
+
+def save_audio(path: str | Path, audio: np.ndarray, sr: int, *, t0: float | None = None) -> Path:
+    """Write ``audio`` to WAV or FLAC, chosen by the extension of ``path``.
+
+    ``t0``: the pattern time (s) of the first sample (a take's ``Take.t0``).  It is
+    stored in the file's comment so that ``zrob onsets FILE --midi M`` can place the
+    onsets in pattern time without being told (:func:`audio_t0` reads it back).
+    """
     import soundfile as sf
 
     path = Path(path)
     fmt = {".wav": "WAV", ".flac": "FLAC"}.get(path.suffix.lower())
     if fmt is None:
         raise AudioError(f"cannot save {str(path)!r}: use a .wav or .flac file name")
-    data = np.asarray(audio, dtype=np.float32)
+    data = np.clip(np.asarray(audio, dtype=np.float32), -1.0, 1.0)
+    channels = 1 if data.ndim == 1 else data.shape[1]
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        sf.write(str(path), np.clip(data, -1.0, 1.0), int(sr), format=fmt,
-                 subtype="PCM_24" if fmt == "FLAC" else "FLOAT")
+        with sf.SoundFile(str(path), "w", int(sr), channels, format=fmt,
+                          subtype="PCM_24" if fmt == "FLAC" else "FLOAT") as f:
+            if t0 is not None:
+                f.comment = f"{T0_TAG}: t0={float(t0):.6f} s"
+            f.write(data)
     except (OSError, RuntimeError) as exc:  # LibsndfileError is a RuntimeError
         raise AudioError(f"cannot write {str(path)!r}: {exc}") from None
     return path
+
+
+def audio_t0(path: str | Path) -> float | None:
+    """The pattern time of the first sample that :func:`save_audio` stored in ``path``, or None."""
+    import soundfile as sf
+
+    try:
+        with sf.SoundFile(str(path)) as f:
+            comment = f.comment or ""
+    except (OSError, RuntimeError):
+        return None
+    m = _T0_RE.search(comment)
+    if m is None:
+        return None
+    try:
+        t0 = float(m.group(1))
+    except ValueError:
+        return None
+    return t0 if np.isfinite(t0) else None
 
 
 class _Take:
