@@ -7,6 +7,7 @@ import shutil
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from midibytes import END, midi
 
@@ -114,3 +115,70 @@ def test_sim_params_and_errors(root):
         bad = run("sim", "--midi", midi_file, *args)
         assert bad.returncode == 2 and words in bad.stderr
         assert len(bad.stderr.strip().splitlines()) == 1
+
+
+def _onsets_json(capsys, *args: str) -> dict:
+    from zrob_imrl import cli
+
+    capsys.readouterr()
+    assert cli.main(["onsets", *args, "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_onsets_reads_the_offset_that_sim_wrote_into_the_wav(root, tmp_path, capsys):
+    import soundfile as sf
+
+    from zrob_imrl import cli
+
+    midi_file = str(root / "midi" / "straight_eighths.mid")
+    wav = tmp_path / "take.wav"
+    assert cli.main(["sim", "--midi", midi_file, "--audio", str(wav)]) == 0
+    doc = _onsets_json(capsys, str(wav), "--midi", midi_file)
+    assert doc["offset_source"] == "file" and doc["offset"] == pytest.approx(-0.304)  # pre-roll + latency
+    assert doc["missed"] == 0 and doc["extra"] == 0
+    assert cli.main(["onsets", str(wav), "--midi", midi_file]) == 0
+    assert "pattern time of the first sample: -0.304 s (from the file)" in capsys.readouterr().out
+    # an explicit --offset wins
+    zero = _onsets_json(capsys, str(wav), "--midi", midi_file, "--offset", "0")
+    assert zero["offset_source"] == "option" and zero["offset"] == 0.0 and zero["missed"] > 0
+    assert [o["time"] for o in zero["onsets"]] == pytest.approx([o["time"] + 0.304 for o in doc["onsets"]])
+    # the same samples written by another program: no offset in the file, 0 as before
+    audio, sr = sf.read(wav)
+    sf.write(tmp_path / "plain.wav", audio, sr)
+    plain = _onsets_json(capsys, str(tmp_path / "plain.wav"), "--midi", midi_file)
+    assert plain["offset_source"] == "default" and plain["offset"] == 0.0
+    assert [o["time"] for o in plain["onsets"]] == pytest.approx([o["time"] for o in zero["onsets"]])
+    assert cli.main(["onsets", str(tmp_path / "plain.wav")]) == 0
+    assert "pattern time of the first sample: 0.000 s (the file does not say; default)" in capsys.readouterr().out
+
+
+def test_onsets_of_silence_say_n_a_not_nan(root, tmp_path, capsys):
+    import soundfile as sf
+
+    from zrob_imrl import cli
+
+    midi_file = str(root / "midi" / "straight_eighths.mid")
+    sf.write(tmp_path / "silence.wav", np.zeros(44100), 44100)
+    assert cli.main(["onsets", str(tmp_path / "silence.wav"), "--midi", midi_file]) == 0
+    out = capsys.readouterr().out
+    assert "mean timing error n/a" in out and "missed 8" in out
+    assert "nan" not in out.lower()
+    doc = _onsets_json(capsys, str(tmp_path / "silence.wav"), "--midi", midi_file)
+    assert doc["timing_error_ms"] is None and doc["onsets"] == []
+
+
+def test_onsets_print_strengths_with_their_unit(root, tmp_path, capsys):
+    from zrob_imrl import cli
+
+    wav, png = tmp_path / "take.wav", tmp_path / "take.png"
+    assert cli.main(["sim", "--midi", str(root / "midi" / "triplets.mid"), "--audio", str(wav)]) == 0
+    capsys.readouterr()
+    assert cli.main(["onsets", str(wav), "--plot", str(png)]) == 0
+    out = capsys.readouterr().out
+    assert "strength (amplitude, full scale 1)" in out
+    doc = _onsets_json(capsys, str(wav))
+    assert doc["strength_unit"] == "amplitude, full scale 1"
+    printed = [float(line.split()[1]) for line in out.splitlines()[3:] if line.startswith("  ") and "s" not in line]
+    assert printed == pytest.approx([o["strength"] for o in doc["onsets"]], abs=5e-4)
+    assert 0 < max(printed) <= 1.0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -95,7 +95,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     print(f"run: {run.path}")
     if best:
         params = ", ".join(f"{a}: f {p['f']:.2f} Hz, A {p['A']:.3f} rad" for a, p in best["params"].items())
-        print(f"best r_ext {best['r_ext']:.4f} at episode {best['episode'] + 1} step {best['step'] + 1} ({params})")
+        print(f"best r_ext {best['r_ext']:.4f} at episode {best['episode']} step {best['step']} ({params})")
     print(f"play it: zrob play --run {run.path}")
     return 0
 
@@ -117,7 +117,7 @@ def cmd_play(args: argparse.Namespace) -> int:
         from .audio.capture import save_audio
 
         for i, t in enumerate(takes, 1):
-            save_audio(Path(args.save_audio) / f"take_{i:02d}.wav", t.audio, t.sr)
+            save_audio(Path(args.save_audio) / f"take_{i:02d}.wav", t.audio, t.sr, t0=t.t0)
     if args.export_midi:
         export_midi(args.export_midi, takes[0], pattern.duration)
     if args.plot:
@@ -188,7 +188,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
     if args.audio:
         from .audio.capture import save_audio
 
-        save_audio(args.audio, take.audio, take.sr)
+        save_audio(args.audio, take.audio, take.sr, t0=take.t0)
     if args.plot:
         from .plots import plot_sim
 
@@ -228,6 +228,28 @@ def _read_audio(path: str):
     return audio, int(sr)
 
 
+#: what ``zrob onsets`` says about where the offset came from
+OFFSET_SOURCES = {"option": "from --offset", "file": "from the file",
+                  "default": "the file does not say; default"}
+
+#: the unit of Onsets.strengths, as printed and plotted
+STRENGTH_UNIT = "amplitude, full scale 1"
+
+
+def _onsets_offset(args: argparse.Namespace) -> tuple[float, str]:
+    """Pattern time of the first sample: --offset, else what save_audio stored, else 0."""
+    from .audio.capture import audio_t0
+
+    from .errors import ConfigError
+
+    if args.offset is not None:
+        if not np.isfinite(args.offset):
+            raise ConfigError(f"--offset must be a finite number of seconds, got {args.offset}")
+        return float(args.offset), "option"
+    t0 = audio_t0(args.audio)
+    return (t0, "file") if t0 is not None else (0.0, "default")
+
+
 def cmd_onsets(args: argparse.Namespace) -> int:
     """Detect onsets in a recording; with --midi, compare them with the pattern."""
     from .audio.onsets import detect_onsets, onset_envelope, to_mono
@@ -237,8 +259,10 @@ def cmd_onsets(args: argparse.Namespace) -> int:
     cfg = _cfg(args)
     audio, sr = _read_audio(args.audio)
     pattern = load_midi(args.midi, cfg) if args.midi else None
-    onsets = detect_onsets(audio, sr, cfg).shifted(args.offset)
-    doc: dict = {"sr": sr, "duration": len(audio) / sr, "onsets": onsets.to_list()}
+    offset, source = _onsets_offset(args)
+    onsets = detect_onsets(audio, sr, cfg).shifted(offset)
+    doc: dict = {"sr": sr, "duration": len(audio) / sr, "offset": offset, "offset_source": source,
+                 "strength_unit": STRENGTH_UNIT, "onsets": onsets.to_list()}
     if pattern is not None:
         m = match_onsets(onsets, pattern, cfg.reward.window)
         doc["notes"] = [{"time": n.time, "velocity": n.velocity, "arm": n.arm,
@@ -253,18 +277,22 @@ def cmd_onsets(args: argparse.Namespace) -> int:
 
         mono = to_mono(audio)
         e = onset_envelope(mono, sr, cfg.onsets)
-        env, hop = e.env, e.hop
-        plot_onsets(args.plot, mono, sr, onsets.times, env, hop,
-                    pattern.times if pattern else None, offset=args.offset, title=args.audio)
+        plot_onsets(args.plot, mono, sr, onsets.times, e.env, e.hop,
+                    pattern.times if pattern else None, offset=offset, title=args.audio,
+                    onset_strengths=onsets.strengths, strength_unit=STRENGTH_UNIT)
     if args.json:
         _print_json(doc)
         return 0
     print(f"{args.audio}: {doc['duration']:.3f} s at {sr} Hz, {len(onsets)} onsets")
+    print(f"pattern time of the first sample: {offset:.3f} s ({OFFSET_SOURCES[source]})")
+    if len(onsets):
+        print(f"  {'time (s)':>8}  strength ({STRENGTH_UNIT})")
     for o in doc["onsets"]:
-        print(f"  {o['time']:8.4f} s  strength {o['strength']:.3f}")
+        print(f"  {o['time']:8.4f}  {o['strength']:.3f}")
     if pattern is not None:
+        te = "n/a" if doc["timing_error_ms"] is None else f"{doc['timing_error_ms']:.1f} ms"
         print(f"notes {len(pattern.notes)}, missed {doc['missed']}, extra {doc['extra']}, "
-              f"mean timing error {m.timing_error_ms:.1f} ms")
+              f"mean timing error {te}")
         print(f"r_ext matched {doc['r_ext']['matched']:.4f}, paper (Eq. 6) {doc['r_ext']['paper']:.6f}")
     if args.plot:
         print(f"plot: {args.plot}")
@@ -427,8 +455,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("onsets", parents=[common], help="detect onsets in a recording")
     p.add_argument("audio", metavar="AUDIO", help="WAV, FLAC or any file libsndfile reads")
     p.add_argument("--midi", metavar="FILE", help="compare with this pattern: timing errors, rewards")
-    p.add_argument("--offset", type=float, default=0.0, metavar="S",
-                   help="pattern time of the first sample (default 0)")
+    p.add_argument("--offset", type=float, default=None, metavar="S",
+                   help="pattern time of the first sample (default: what the file says, as zrob "
+                        "writes it in every WAV and FLAC; else 0)")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.add_argument("--plot", metavar="PNG", help="write the paper's Fig. 9 for this recording")
     p.set_defaults(func=cmd_onsets)
