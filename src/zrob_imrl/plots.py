@@ -36,14 +36,19 @@ def _save(fig, path: str | Path) -> Path:
 def plot_onsets(path: str | Path, audio: np.ndarray, sr: int, onset_times: Sequence[float],
                 envelope: np.ndarray | None = None, envelope_hop: int | None = None,
                 note_times: Sequence[float] | None = None, offset: float = 0.0,
-                title: str = "") -> Path:
+                title: str = "", onset_strengths: Sequence[float] | None = None,
+                strength_unit: str = "amplitude, full scale 1") -> Path:
     """Paper Fig. 9: waveform with MIDI notes (green) and detected onsets (red), and the envelope.
 
-    Times are shown in pattern time: audio sample 0 is at ``offset`` seconds.
+    Times are shown in pattern time: audio sample 0 is at ``offset`` seconds.  With
+    ``onset_strengths`` (``Onsets.strengths``, the numbers ``zrob onsets`` prints) a panel
+    shows each onset's strength in ``strength_unit``; the envelope panel shows the detection
+    function the onsets were picked from (mean rise of the mel bands, dB), another quantity.
     """
     plt = _pyplot()
-    rows = 2 if envelope is not None else 1
-    fig, axes = plt.subplots(rows, 1, figsize=(10, 2.6 * rows), sharex=True, squeeze=False)
+    panels = ["wave"] + (["strength"] if onset_strengths is not None else []) \
+        + (["envelope"] if envelope is not None else [])
+    fig, axes = plt.subplots(len(panels), 1, figsize=(10, 2.6 * len(panels)), sharex=True, squeeze=False)
     ax = axes[0, 0]
     t = offset + np.arange(len(audio)) / sr
     ax.plot(t, audio, color="0.35", lw=0.6)
@@ -55,14 +60,20 @@ def plot_onsets(path: str | Path, audio: np.ndarray, sr: int, onset_times: Seque
     ax.set_title(title or "onsets")
     if note_times or len(onset_times):
         ax.legend(loc="upper right", fontsize=8)
+    if onset_strengths is not None:
+        ax_s = axes[panels.index("strength"), 0]
+        ax_s.vlines(onset_times, 0.0, onset_strengths, color=ONSET_RED, lw=1.6)
+        ax_s.plot(onset_times, onset_strengths, "o", color=ONSET_RED, ms=4)
+        ax_s.set_ylim(bottom=0.0)
+        ax_s.set_ylabel(f"onset strength\n({strength_unit})")
     if envelope is not None:
-        ax2 = axes[1, 0]
+        ax2 = axes[panels.index("envelope"), 0]
         te = offset + np.arange(len(envelope)) * (envelope_hop or 1) / sr
         ax2.plot(te, envelope, color="tab:blue", lw=0.8)
         for x in onset_times:
             ax2.axvline(x, color=ONSET_RED, lw=1.0, ls="--")
-        ax2.set_ylabel("onset strength (dB rise)")
-    axes[-1, 0].set_xlabel("time (s)")
+        ax2.set_ylabel("detection envelope\n(mean band rise, dB)")
+    axes[-1, 0].set_xlabel("pattern time (s)")
     return _save(fig, path)
 
 
