@@ -82,3 +82,37 @@ def test_plot_figures(runs, tmp_path):
     assert (tmp_path / "episodic_reward.png").exists() and (tmp_path / "intrinsic_reward.png").exists()
     out = zrob("plot", str(runs[2].path), "--out", str(tmp_path / "ext"))
     assert out.returncode == 0 and not (tmp_path / "ext" / "intrinsic_reward.png").exists()
+
+
+def _onsets(capsys, *args: str) -> dict:
+    from zrob_imrl import cli
+
+    capsys.readouterr()
+    assert cli.main(["onsets", *args, "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_saved_takes_carry_their_pattern_time(runs, tmp_path, capsys):
+    """zrob onsets on a take that play or train saved finds what they found, without --offset."""
+    from zrob_imrl import cli
+
+    run = runs[0]
+    capsys.readouterr()
+    assert cli.main(["play", "--run", str(run.path), "--action", "0,0,0,0", "--json",
+                     "--save-audio", str(tmp_path / "a")]) == 0
+    played = json.loads(capsys.readouterr().out)["takes"][0]
+    doc = _onsets(capsys, str(tmp_path / "a" / "take_01.wav"), "--midi", str(run.midi))
+    assert doc["offset_source"] == "file" and doc["offset"] == pytest.approx(-0.304)
+    assert doc["missed"] == played["missed"] == 0 and doc["extra"] == played["extra"]
+    assert [o["time"] for o in doc["onsets"]] == pytest.approx([o["time"] for o in played["onsets"]], abs=1e-6)
+
+    trained = train(midi=MIDI, episodes=1, steps=2, seed=3, quiet=True, save_audio=True,
+                    overrides=[f"train.runs_dir={tmp_path / 'runs'}"])
+    rows = trained.metrics()
+    names = sorted(p.name for p in (trained.path / "audio").iterdir())
+    assert names == [f"e{r['episode']:04d}_s{r['step']:03d}.wav" for r in rows] == ["e0001_s001.wav", "e0001_s002.wav"]
+    for name, row in zip(names, rows):
+        doc = _onsets(capsys, str(trained.path / "audio" / name), "--midi", str(trained.midi))
+        assert doc["offset_source"] == "file"
+        assert (len(doc["onsets"]), doc["missed"], doc["extra"]) == (row["onsets"], row["missed"], row["extra"])
+        assert doc["r_ext"]["matched"] == pytest.approx(row["r_ext"])

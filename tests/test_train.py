@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from zrob_imrl.errors import DriverError
+from zrob_imrl.trajectory import Stroke, make_plan
 from zrob_imrl.train import Run, RunError, train
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -38,12 +39,15 @@ def test_run_directory_holds_everything(tmp_path, reference):
     assert run.cfg.train.episodes == 3 and run.cfg.seed == 7 and run.cfg.train.intrinsic
     assert (run.path / "pattern.mid").read_bytes() == MIDI.read_bytes()
     m = run.metrics()
-    assert [(x["episode"], x["step"]) for x in m] == [(e, s) for e in range(3) for s in range(4)]
+    # counted from 1, as the progress bar and the audio file names count
+    assert [(x["episode"], x["step"]) for x in m] == [(e, s) for e in range(1, 4) for s in range(1, 5)]
     for key in ("action", "params", "r_ext", "r_int", "r", "onsets", "timing_error_ms", "extra", "missed"):
         assert key in m[0]
     assert all(x["r"] == pytest.approx(x["r_ext"] + x["r_int"]) for x in m)  # beta = 1
     best = run.best
     assert best["r_ext"] == max(x["r_ext"] for x in m)
+    (row,) = [x for x in m if (x["episode"], x["step"]) == (best["episode"], best["step"])]
+    assert row["r_ext"] == best["r_ext"] and row["action"] == best["action"]
     assert run.info["status"] == "done" and run.info["steps_done"] == 12
     assert m == reference  # a fixed seed reproduces a run exactly
 
@@ -140,3 +144,34 @@ def test_progress_bar_unless_quiet(tmp_path):
     quiet = subprocess.run([*args, "--quiet"], capture_output=True, text=True, timeout=120)
     assert quiet.returncode == 0 and quiet.stderr == ""
     assert "run: " in quiet.stdout and "play it: zrob play --run" in quiet.stdout
+
+
+
+def test_needs_compile_until_the_cache_holds_the_simulator(tmp_path):
+    """numba compiles the simulator once per install (cache=True), not once per process."""
+    import os
+
+    from zrob_imrl.rig import SimRig
+    from zrob_imrl.sim.arm import needs_compile
+
+    check = [sys.executable, "-c", "from zrob_imrl.sim.arm import needs_compile; print(needs_compile())"]
+    empty = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}  # a fresh install's cache
+    assert subprocess.run(check, env=empty, capture_output=True, text=True).stdout.strip() == "True"
+    rig = SimRig()
+    rig.perform(make_plan(0.5, ["right"], [Stroke("right", 0.2, 8.0, 0.6, 0.26)]))  # compiles or loads
+    assert not needs_compile()
+    assert subprocess.run(check, capture_output=True, text=True).stdout.strip() == "False"  # a new process
+
+
+def test_the_compile_is_announced_before_the_bar_and_changes_no_take(tmp_path, reference, monkeypatch, capsys):
+    """A cold start (a fresh install's full compile takes 20-60 s, too long for a test, so
+    needs_compile says so here) is announced, done with a take of its own before the
+    progress bar starts, and leaves the run's takes as they are."""
+    import zrob_imrl.sim.arm as arm
+
+    monkeypatch.setattr(arm, "needs_compile", lambda: True)
+    run = train(midi=MIDI, intrinsic=True, overrides=[f"train.runs_dir={tmp_path}"], **ARGS)
+    err = capsys.readouterr().err
+    assert err.startswith("compiling the simulator, once per install (about 30 s)\n")
+    assert "episode 3/3" in err and "r(mean 4)=" in err
+    assert run.metrics() == reference

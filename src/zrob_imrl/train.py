@@ -9,6 +9,12 @@ A run directory ``runs/<date-time>-<midi>-<ext|int>/`` holds:
 ``policy.pt``      the final agent              ``best.json``    the best action found
 ``run.json``       what was asked for and how far it got; ``audio/`` optional takes
 
+Episodes and steps are counted from 1 wherever a person reads them: the progress bar's
+"episode 8/200 step 7/25", the ``episode`` and ``step`` of every ``metrics.jsonl`` row and
+of ``best.json``, and the take's file name ``audio/e0008_s007.wav`` all name the same
+take, the 7th of the 8th episode (``Trainer.episode`` and ``Trainer.step`` count from 0).
+Every saved take carries the pattern time of its first sample (``save_audio(t0=...)``).
+
 The checkpoint (agent, internal model, rig position, best action, metrics length) is
 written atomically after every episode and when the run is interrupted, so
 ``zrob train --resume RUN`` continues where it stopped; in the simulated rig with a fixed
@@ -245,7 +251,8 @@ class Trainer:
         r = self.curiosity.combine(r_ext, r_int) if self.intrinsic else r_ext
         self.agent.store(s, a, r, s2, False)
         losses = self.agent.update()
-        row = {"episode": self.episode, "step": self.step, "action": [float(x) for x in a],
+        # counted from 1 in the files, as in the console (see the module docstring)
+        row = {"episode": self.episode + 1, "step": self.step + 1, "action": [float(x) for x in a],
                "params": info["params"], "r_ext": r_ext, "r_int": r_int, "r": r,
                "onsets": len(info["onsets"]), "timing_error_ms": info["timing_error_ms"],
                "extra": info["extra"], "missed": info["missed"]}
@@ -257,10 +264,11 @@ class Trainer:
             from .audio.capture import save_audio
 
             take = info["take"]
-            save_audio(self.run.path / "audio" / f"e{self.episode:04d}_s{self.step:03d}.wav", take.audio, take.sr)
+            save_audio(self.run.path / "audio" / f"e{row['episode']:04d}_s{row['step']:03d}.wav",
+                       take.audio, take.sr, t0=take.t0)
         if self.best is None or r_ext > self.best["r_ext"]:
             self.best = {"action": row["action"], "params": info["params"], "r_ext": r_ext,
-                         "episode": self.episode, "step": self.step}
+                         "episode": row["episode"], "step": row["step"]}
         line = (json.dumps({k: _json_value(v) for k, v in row.items()}) + "\n").encode()
         log.write(line)
         log.flush()
@@ -275,6 +283,7 @@ class Trainer:
         N, T = self.cfg.train.episodes, self.cfg.train.steps
         total = N * T
         done = self.episode * T + self.step
+        self._compile_first()  # before the bar, so that its time-left estimate leaves it out
         tty = sys.stderr.isatty()  # in a log file, a line every half minute is enough
         bar = tqdm(total=total, initial=done, disable=self.quiet, file=sys.stderr, unit="take",
                    dynamic_ncols=True, desc=f"episode {self.episode + 1}/{N}",
@@ -297,8 +306,11 @@ class Trainer:
                         bar.update(1)
                         bar.set_description(f"episode {self.episode + 1}/{N} step {self.step}/{T}",
                                             refresh=False)
-                        bar.set_postfix(r=f"{np.mean(recent):.3f}", r_ext=f"{row['r_ext']:.3f}",
-                                        r_int=f"{row['r_int']:.2g}", refresh=False)
+                        # the last take's rewards, then r's mean over the last T takes
+                        bar.set_postfix({"r_ext": f"{row['r_ext']:.3f}", "r_int": f"{row['r_int']:.2g}",
+                                         "r": f"{row['r']:.3f}",
+                                         f"r(mean {len(recent)})": f"{np.mean(recent):.3f}"},
+                                        refresh=False)
                         if stop.is_set():
                             raise KeyboardInterrupt
                     self.episode, self.step = self.episode + 1, 0
@@ -315,10 +327,34 @@ class Trainer:
         if interrupted:
             self.save_checkpoint()
             self._write_info("interrupted")
-            sys.stderr.write(f"interrupted at episode {self.episode + 1}, step {self.step}: checkpoint "
-                             f"written; resume with: zrob train --resume {self.run.path}\n")
+            where = (f"after episode {self.episode + 1} step {self.step}" if self.step
+                     else f"after episode {self.episode}" if self.episode else "before the first take")
+            sys.stderr.write(f"interrupted {where}: checkpoint written; "
+                             f"resume with: zrob train --resume {self.run.path}\n")
             raise KeyboardInterrupt
         return self.run
+
+    def _compile_first(self) -> None:
+        """Compile the simulator (numba, once per install) with a take of its own, announced.
+
+        The take is played on a rig of its own, so the run's takes stay as they would be.
+        """
+        if self.cfg.rig != "sim":
+            return
+        from .sim.arm import needs_compile
+
+        if not needs_compile():
+            return
+        if not self.quiet:
+            sys.stderr.write("compiling the simulator, once per install (about 30 s)\n")
+            sys.stderr.flush()
+        from .env import DrumEnv
+
+        env = DrumEnv(self.cfg, pattern=self.env.pattern)
+        try:
+            env.evaluate(np.zeros(env.action_space.shape, np.float32))
+        finally:
+            env.close()
 
     def _mark_failed(self) -> None:
         """A fault mid-step: the last checkpoint stays as it is (consistent); say the run failed."""

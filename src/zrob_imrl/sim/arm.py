@@ -420,3 +420,21 @@ def simulate(plan: Plan, arms: Mapping[str, ArmParams] | None = None,
     hits = sorted((Hit(float(t), a, float(v)) for a, tr in traces.items() for t, v in tr.hits),
                   key=lambda h: (h.time, h.arm))
     return SimResult(traces, hits)
+
+
+def needs_compile() -> bool:
+    """True when the next simulation will compile the integrator first (20-40 s on a small box).
+
+    The numba functions above are compiled with ``cache=True``: the machine code is kept in
+    ``__pycache__`` beside this file (or in ``NUMBA_CACHE_DIR``), so the compile happens once
+    per install, per CPU and per change of this file, not once per process.  False when
+    this process already has it or the on-disk cache holds it for this CPU.
+    """
+    if _integrate.signatures:
+        return False
+    try:  # numba internals; if they change, assume the compile
+        magic = _integrate.targetctx.codegen().magic_tuple()
+        index = _integrate._cache._cache_file._load_index()
+        return not any(key[1] == magic for key in index)
+    except Exception:  # noqa: BLE001 - a wrong guess only costs an announcement
+        return True
