@@ -182,6 +182,22 @@ def test_cli_calibrate_on_the_simulated_rig_saves_the_latency(tmp_path):
     assert bad.returncode == 2 and "give --config" in bad.stderr
 
 
+def test_cli_calibrate_one_stroke_has_no_jitter_and_no_nan(capsys):
+    import json
+
+    from zrob_imrl import cli
+
+    assert cli.main(["calibrate", "--strokes", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "jitter (SD) n/a" in out and "nan" not in out.lower()
+    assert cli.main(["calibrate", "--strokes", "1", "--json"]) == 0
+
+    def no_nan(name):
+        raise AssertionError(f"{name} in the JSON")
+
+    assert json.loads(capsys.readouterr().out, parse_constant=no_nan)["sd"] is None
+
+
 def test_board_vanishing_during_training_keeps_the_last_checkpoint(tmp_path, monkeypatch, root):
     import json
 

@@ -47,7 +47,8 @@ class Calibration:
 
     def to_dict(self) -> dict:
         d = asdict(self)
-        d.update(mean=self.mean, sd=self.sd, latency=self.latency)
+        # JSON has no NaN: the jitter of a single heard stroke is unknown (null)
+        d.update(mean=self.mean, sd=None if math.isnan(self.sd) else self.sd, latency=self.latency)
         return d
 
 
