@@ -283,7 +283,15 @@ class Trainer:
         N, T = self.cfg.train.episodes, self.cfg.train.steps
         total = N * T
         done = self.episode * T + self.step
-        self._compile_first()  # before the bar, so that its time-left estimate leaves it out
+        try:
+            self._compile_first()  # before the bar, so that its time-left estimate leaves it out
+        except KeyboardInterrupt:
+            self.env.close()
+            self._interrupted()
+        except BaseException:
+            self.env.close()
+            self._mark_failed()
+            raise
         tty = sys.stderr.isatty()  # in a log file, a line every half minute is enough
         bar = tqdm(total=total, initial=done, disable=self.quiet, file=sys.stderr, unit="take",
                    dynamic_ncols=True, desc=f"episode {self.episode + 1}/{N}",
@@ -325,14 +333,18 @@ class Trainer:
             bar.close()
             self.env.close()  # motors commanded safe on a hardware rig
         if interrupted:
-            self.save_checkpoint()
-            self._write_info("interrupted")
-            where = (f"after episode {self.episode + 1} step {self.step}" if self.step
-                     else f"after episode {self.episode}" if self.episode else "before the first take")
-            sys.stderr.write(f"interrupted {where}: checkpoint written; "
-                             f"resume with: zrob train --resume {self.run.path}\n")
-            raise KeyboardInterrupt
+            self._interrupted()
         return self.run
+
+    def _interrupted(self) -> None:
+        """Checkpoint, say where the run stopped and how to resume, and raise KeyboardInterrupt."""
+        self.save_checkpoint()
+        self._write_info("interrupted")
+        where = (f"after episode {self.episode + 1} step {self.step}" if self.step
+                 else f"after episode {self.episode}" if self.episode else "before the first take")
+        sys.stderr.write(f"interrupted {where}: checkpoint written; "
+                         f"resume with: zrob train --resume {self.run.path}\n")
+        raise KeyboardInterrupt
 
     def _compile_first(self) -> None:
         """Compile the simulator (numba, once per install) with a take of its own, announced.
