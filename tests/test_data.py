@@ -58,6 +58,9 @@ def test_rows_audio_and_telemetry_read_back_as_written(tmp_path):
 
     back, sr = sf.read(tmp_path / t.audio[4], dtype="float32")
     assert sr == 8000 and np.allclose(back, audio * 5 / 7, atol=1e-4)  # FLAC, 16 bit
+    from zrob_imrl.audio.capture import audio_t0
+
+    assert audio_t0(tmp_path / t.audio[4]) == pytest.approx(-0.3)      # its pattern time inside
     assert sorted(p.name for p in (tmp_path / TAKES).iterdir()) == [PENDING, "e0001.parquet", "e0002.parquet"]
     # plain pyarrow (and so pandas, polars, DuckDB) reads the directory: the pending dir is skipped
     import pyarrow.dataset as ds

@@ -196,7 +196,7 @@ class TakeRecorder:
         if self.audio and item.audio is not None:
             from .audio.capture import save_audio
 
-            save_audio(self.path / item.row["audio"], item.audio, item.sr)
+            save_audio(self.path / item.row["audio"], item.audio, item.sr, t0=item.t0)
         row = {f.name: [item.row.get(f.name)] for f in self.schema}
         _write_table(pa.Table.from_pydict(row, schema=self.schema),
                      self.path / TAKES / PENDING / f"{item.name}.parquet")
