@@ -102,8 +102,10 @@ _LATENCY = re.compile(r"^(\s+)latency:\s*[^#\n]*(#.*)?$")
 def save_latency(path: str | Path, latency: float) -> Path:
     """Set ``audio.latency`` in the YAML file ``path`` in place (keeping comments); add an
     ``audio:`` section when the file has none."""
+    from .fsio import atomic_write_text, read_text
+
     path = Path(path)
-    text = path.read_text() if path.exists() else ""
+    text = read_text(path) if path.exists() else ""
     lines = text.splitlines()
     value = f"{latency:.6f}"
     out, in_audio, done = [], False, False
@@ -126,7 +128,7 @@ def save_latency(path: str | Path, latency: float) -> Path:
         if re.search(r"^audio:\s*\{", text, re.M):
             raise ConfigError(f"{path}: write audio.latency = {value} by hand (flow-style audio section)")
         out += ["", "audio:", f"  latency: {value}  # written by zrob calibrate"]
-    path.write_text("\n".join(out).rstrip("\n") + "\n")
+    atomic_write_text(path, "\n".join(out).rstrip("\n") + "\n")  # comments kept, never half a file
     return path
 
 

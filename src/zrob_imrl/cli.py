@@ -97,10 +97,16 @@ def cmd_train(args: argparse.Namespace) -> int:
     from .train import train
 
     if args.resume:
-        if args.midi or args.config or args.overrides:
+        if args.steps is not None:
+            raise ConfigError("--steps cannot change with --resume: the run's episodes have "
+                              "train.steps steps each (--episodes N may extend the run)")
+        given = [flag for flag, value in (("--midi", args.midi), ("--config", args.config),
+                                          ("--set", args.overrides), ("--seed", args.seed is not None),
+                                          ("--intrinsic", args.intrinsic), ("--runs-dir", args.runs_dir)) if value]
+        if given:
             raise ConfigError("--resume continues a run with its own config and MIDI file; "
-                              "drop --midi, --config and --set")
-        run = train(resume=args.resume, quiet=args.quiet, save_audio=args.save_audio,
+                              f"drop {', '.join(given)}")
+        run = train(resume=args.resume, episodes=args.episodes, quiet=args.quiet, save_audio=args.save_audio,
                     save_onsets=args.save_onsets)
     else:
         if not args.midi:
@@ -445,7 +451,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, metavar="T", help="steps per episode (default train.steps, 25)")
     p.add_argument("--seed", type=int, help="seed of every random source (default: config seed)")
     p.add_argument("--runs-dir", metavar="DIR", help="where run directories go (default train.runs_dir)")
-    p.add_argument("--resume", metavar="RUN", help="continue a run directory from its last checkpoint")
+    p.add_argument("--resume", metavar="RUN", help="continue a run directory from its last checkpoint "
+                   "(with --episodes N: extend it to N episodes, a finished run too)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--save-audio", action="store_true", help="keep every take as WAV in RUN/audio/")
     p.add_argument("--save-onsets", action="store_true", help="log every take's onsets in metrics.jsonl")
@@ -531,6 +538,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return 0
+    except OSError as exc:  # last resort: a file-system error no write site turned into FileError
+        if exc.filename is None:  # not about a file (e.g. a device): a bug, keep the traceback
+            raise
+        from .fsio import reason
+
+        sys.stderr.write(f"zrob {args.command}: error: cannot access {str(exc.filename)!r}: {reason(exc)}\n")
+        return 2
 
 
 if __name__ == "__main__":  # pragma: no cover

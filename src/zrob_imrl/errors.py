@@ -46,3 +46,10 @@ class DriverError(ZRobError):
 
 class NotAvailableError(ZRobError):
     """A command or feature that this version does not provide yet."""
+
+
+class FileError(ZRobError, OSError):
+    """A file or directory cannot be read, written or created (read-only, full, not a directory).
+
+    Also an ``OSError``, so code that caught the raw error keeps working.
+    """

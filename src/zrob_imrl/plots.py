@@ -29,10 +29,20 @@ def _pyplot():
 
 
 def _save(fig, path: str | Path) -> Path:
+    """Write ``fig`` to ``path`` atomically in the format its extension names (PNG without one)."""
+    from .errors import FileError
+    from .fsio import atomic_file
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120, bbox_inches="tight")
-    _pyplot().close(fig)
+    fmt = path.suffix[1:].lower() or "png"
+    try:
+        if fmt not in fig.canvas.get_supported_filetypes():
+            raise FileError(f"cannot write {str(path)!r}: plots are written as "
+                            f"{', '.join(sorted(fig.canvas.get_supported_filetypes()))} (by extension)")
+        with atomic_file(path) as f:
+            fig.savefig(f, format=fmt, dpi=120, bbox_inches="tight")
+    finally:
+        _pyplot().close(fig)
     return path
 
 

@@ -275,4 +275,7 @@ def write_midi(path: str | Path, notes: Iterable[tuple[float, int, int]], durati
         now = tick
     track.append(mido.MetaMessage("end_of_track", time=max(0, ticks(duration) - now)))
     mid.tracks.extend([meta, track])
-    mid.save(str(path))
+    from .fsio import atomic_file
+
+    with atomic_file(path) as f:  # whole or absent; FileError if it cannot be written
+        mid.save(file=f)

@@ -8,6 +8,7 @@ A run directory ``runs/<date-time>-<midi>-<ext|int>/`` holds:
 ``metrics.jsonl``  one line per step            ``checkpoint.pt`` the complete state
 ``policy.pt``      the final agent              ``best.json``    the best action found
 ``run.json``       what was asked for and how far it got; ``audio/`` optional takes
+``lock``           the PID of the process training in it (see :class:`RunLock`)
 
 Episodes and steps are counted from 1 wherever a person reads them: the progress bar's
 "episode 8/200 step 7/25", the ``episode`` and ``step`` of every ``metrics.jsonl`` row and
@@ -21,12 +22,20 @@ written atomically after every episode and when the run is interrupted, so
 seed a resumed run ends with the same metrics as an uninterrupted one.  Ctrl-C lets the
 current take finish, writes the checkpoint and says how to resume; a second Ctrl-C
 stops at once.  Whatever happens, the rig is closed (motors safe).
+
+Every file a reader picks up is written atomically (:mod:`zrob_imrl.fsio`), so a crash
+or a full disk leaves the last whole checkpoint, config and ``run.json``; ``metrics.jsonl``
+is append-only and a resume cuts it back to the checkpoint.  One process at a time trains
+in a run directory: a second one gets :class:`RunBusyError` naming the holder's PID.
+``train(resume=RUN, episodes=N)`` extends (or shortens, down to the episodes already
+done) a run, a finished one included.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
 import signal
 import sys
@@ -41,15 +50,87 @@ from typing import Any, Iterable, Iterator
 
 import numpy as np
 
-from .config import Config, config_from_dict, load_config, save_config
+from .config import Config, config_from_dict, load_config, save_config, with_overrides
 from .errors import ZRobError
+from .fsio import atomic_write_bytes, atomic_write_text, file_error, make_dir, read_text
 from .score import load_midi
 
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - Windows: no advisory lock, the run is not guarded
+    fcntl = None  # type: ignore[assignment]
+
 RUN_FILES = ("config.yaml", "pattern.mid", "metrics.jsonl", "checkpoint.pt", "run.json")
+LOCK_FILE = "lock"
 
 
 class RunError(ZRobError):
     """A run directory is missing, incomplete or does not fit the request."""
+
+
+class RunBusyError(RunError):
+    """Another process is training in the run directory."""
+
+
+class RunLock:
+    """An exclusive ``flock`` on ``RUN/lock`` while a process trains in the run.
+
+    The holder's PID is written into the file for the message another process gets.
+    The kernel drops the lock when its holder dies (even by SIGKILL), so a stale lock
+    file from a killed run is simply taken over.
+    """
+
+    def __init__(self, run_dir: str | Path) -> None:
+        self.run_dir = Path(run_dir)
+        self.path = self.run_dir / LOCK_FILE
+        self.fd: int | None = None
+
+    def acquire(self) -> "RunLock":
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise file_error(exc, "write", self.path) from None
+        try:
+            if fcntl is not None:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        except BlockingIOError:
+            pid = self._holder(fd)
+            os.close(fd)
+            raise RunBusyError(f"run {str(self.run_dir)!r} is in use by process {pid} (it is training "
+                               "there); wait for it to end or stop it, then resume") from None
+        except OSError as exc:
+            os.close(fd)
+            raise file_error(exc, "lock", self.path) from None
+        self.fd = fd
+        return self
+
+    @staticmethod
+    def _holder(fd: int) -> str:
+        """The PID in the lock file; the holder writes it right after locking, so wait a moment."""
+        for _ in range(200):
+            text = os.pread(fd, 32, 0).decode(errors="replace").strip()
+            if text:
+                return text
+            time.sleep(0.01)
+        return "(unknown PID)"
+
+    def release(self) -> None:
+        if self.fd is None:
+            return
+        try:
+            os.ftruncate(self.fd, 0)  # no PID left behind for a reader to take as the holder
+        except OSError:
+            pass
+        os.close(self.fd)  # drops the flock
+        self.fd = None
+
+    def __enter__(self) -> "RunLock":
+        return self if self.fd is not None else self.acquire()
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
 
 
 @dataclass
@@ -62,11 +143,16 @@ class Run:
     def cfg(self) -> Config:
         import yaml
 
-        return config_from_dict(yaml.safe_load((self.path / "config.yaml").read_text()))
+        path = self.path / "config.yaml"
+        try:
+            data = yaml.safe_load(read_text(path))
+        except yaml.YAMLError:
+            raise RunError(f"{str(path)!r} is not valid YAML") from None
+        return config_from_dict(data)
 
     @property
     def info(self) -> dict:
-        return json.loads((self.path / "run.json").read_text())
+        return _read_json(self.path / "run.json")
 
     @property
     def midi(self) -> Path:
@@ -77,7 +163,7 @@ class Run:
         out = []
         path = self.path / "metrics.jsonl"
         if path.exists():
-            for line in path.read_text().splitlines():
+            for line in read_text(path).splitlines():
                 if line.strip():
                     try:
                         out.append(json.loads(line))
@@ -88,7 +174,7 @@ class Run:
     @property
     def best(self) -> dict | None:
         p = self.path / "best.json"
-        return json.loads(p.read_text()) if p.exists() else None
+        return _read_json(p) if p.exists() else None
 
     @classmethod
     def open(cls, path: str | Path) -> "Run":
@@ -99,6 +185,13 @@ class Run:
         if missing:
             raise RunError(f"{str(p)!r} is not a zrob run directory (missing {', '.join(missing)})")
         return cls(p)
+
+
+def _read_json(path: Path) -> Any:
+    try:
+        return json.loads(read_text(path))
+    except json.JSONDecodeError:
+        raise RunError(f"{str(path)!r} is not valid JSON") from None
 
 
 def episodic_groups(runs: Iterable[Run]) -> dict[str, dict]:
@@ -137,14 +230,19 @@ def _json_value(x: Any) -> Any:
 
 
 def _new_run_dir(cfg: Config, midi: Path, intrinsic: bool) -> Path:
-    root = Path(cfg.train.runs_dir)
+    """A new, empty run directory under ``train.runs_dir`` (mkdir claims the name, no race)."""
+    root = make_dir(cfg.train.runs_dir)
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     base = f"{stamp}-{midi.stem}-{'int' if intrinsic else 'ext'}"
     path, n = root / base, 2
-    while path.exists():
-        path, n = root / f"{base}-{n}", n + 1
-    path.mkdir(parents=True)
-    return path
+    while True:
+        try:
+            path.mkdir()
+            return path
+        except FileExistsError:
+            path, n = root / f"{base}-{n}", n + 1
+        except OSError as exc:
+            raise file_error(exc, "create a run directory in", root) from None
 
 
 @contextmanager
@@ -214,10 +312,17 @@ class Trainer:
         })
         self._write_info()
 
-    def load_checkpoint(self) -> None:
+    def load_checkpoint(self, episodes: int | None = None) -> None:
+        """Restore the state of the checkpoint; with ``episodes``, make the run that long.
+
+        The run cannot be made shorter than the episodes it has done (or started): that is
+        refused before anything in the run directory changes.
+        """
         from .agent import DDPG, Curiosity, load_state
 
         state = load_state(self.checkpoint_path, "zrob-run")
+        if episodes is not None:
+            self._check_length(episodes, int(state["episode"]), int(state["step"]))
         self.agent = DDPG.from_state_dict(state["agent"])
         self.curiosity = Curiosity.from_state_dict(state["curiosity"])
         self.episode, self.step = int(state["episode"]), int(state["step"])
@@ -229,8 +334,30 @@ class Trainer:
         self.best = json.loads(state["best"])
         self.elapsed = float(state["elapsed"])
         metrics = self.run.path / "metrics.jsonl"
-        with open(metrics, "r+b") as f:  # drop what was logged after the checkpoint
-            f.truncate(self.metrics_bytes)
+        try:
+            with open(metrics, "r+b") as f:  # drop what was logged after the checkpoint
+                f.truncate(self.metrics_bytes)
+        except OSError as exc:
+            raise file_error(exc, "write", metrics) from None
+        if episodes is not None:
+            self._set_episodes(episodes)
+
+    def _check_length(self, episodes: int, done: int, step: int) -> None:
+        least = done + (1 if step else 0)
+        if episodes < least:
+            started = f" and started episode {done + 1}" if step else ""
+            raise RunError(f"{str(self.run.path)!r} has done {done} episode{'s' * (done != 1)}{started}; "
+                           f"it cannot be cut to {episodes} (give at least {least})")
+        with_overrides(self.cfg, [f"train.episodes={episodes}"])  # a ConfigError if out of range
+
+    def _set_episodes(self, episodes: int) -> None:
+        """Make the run ``episodes`` long: config.yaml, run.json and a line on stderr say so."""
+        old = self.cfg.train.episodes
+        self.cfg = with_overrides(self.cfg, [f"train.episodes={episodes}"])
+        save_config(self.cfg, self.run.path / "config.yaml")
+        self._write_info()
+        sys.stderr.write(f"{'extending' if episodes > old else 'shortening'} run {self.run.path} "
+                         f"from {old} to {episodes} episodes\n")
 
     def record_start(self) -> None:
         """run.json: where the run starts, the untrained policy's action for s_0 = 0 and its
@@ -242,17 +369,18 @@ class Trainer:
         info["start_action"] = [round(float(x), 6) for x in a]
         info["start_params"] = {arm: {"f": round(p.f, 4), "A": round(p.A, 4)}
                                 for arm, p in action_to_params(a, self.cfg).items()}
-        (self.run.path / "run.json").write_text(json.dumps(info, indent=2) + "\n")
+        atomic_write_text(self.run.path / "run.json", json.dumps(info, indent=2) + "\n")
 
     def _write_info(self, status: str | None = None) -> None:
         info = self.run.info
         total = self.cfg.train.episodes * self.cfg.train.steps
         done = self.episode * self.cfg.train.steps + self.step
-        info.update({"steps_done": done, "steps_total": total, "episode": self.episode,
+        info.update({"episodes": self.cfg.train.episodes, "steps_done": done, "steps_total": total,
+                     "episode": self.episode,
                      "elapsed_s": round(self.elapsed, 3)})
         if status:
             info["status"] = status
-        (self.run.path / "run.json").write_text(json.dumps(info, indent=2) + "\n")
+        atomic_write_text(self.run.path / "run.json", json.dumps(info, indent=2) + "\n")
 
     # ---------------------------------------------------------------- the loop
 
@@ -283,8 +411,11 @@ class Trainer:
             self.best = {"action": row["action"], "params": info["params"], "r_ext": r_ext,
                          "episode": row["episode"], "step": row["step"]}
         line = (json.dumps({k: _json_value(v) for k, v in row.items()}) + "\n").encode()
-        log.write(line)
-        log.flush()
+        try:
+            log.write(line)
+            log.flush()
+        except OSError as exc:  # a cut line is dropped on resume (the checkpoint ends before it)
+            raise file_error(exc, "write", self.run.path / "metrics.jsonl") from None
         self.metrics_bytes += len(line)
         self.obs = s2
         self.step += 1
@@ -312,7 +443,8 @@ class Trainer:
         recent: list[float] = []
         interrupted = False
         try:
-            with _deferred_interrupt() as stop, open(self.run.path / "metrics.jsonl", "ab") as log:
+            self._write_info("running")
+            with _deferred_interrupt() as stop, self._open_log() as log:
                 while self.episode < N:
                     if self.step == 0:
                         self.curiosity.reset()          # Algorithm 1: reset memory per episode
@@ -381,6 +513,13 @@ class Trainer:
         finally:
             env.close()
 
+    def _open_log(self):
+        path = self.run.path / "metrics.jsonl"
+        try:
+            return open(path, "ab")
+        except OSError as exc:
+            raise file_error(exc, "write", path) from None
+
     def _mark_failed(self) -> None:
         """A fault mid-step: the last checkpoint stays as it is (consistent); say the run failed."""
         try:
@@ -390,7 +529,7 @@ class Trainer:
 
     def _finish(self) -> None:
         self.agent.save(self.run.path / "policy.pt")
-        (self.run.path / "best.json").write_text(json.dumps(_clean(self.best), indent=2) + "\n")
+        atomic_write_text(self.run.path / "best.json", json.dumps(_clean(self.best), indent=2) + "\n")
         self._write_info("done")
 
 
@@ -404,16 +543,40 @@ def _clean(x: Any) -> Any:
 
 def start_run(midi: str | Path, cfg: Config, intrinsic: bool) -> Run:
     """Create a run directory for ``midi`` with the resolved config and the pattern."""
+    run, lock = _create_run(midi, cfg, intrinsic)
+    lock.release()
+    return run
+
+
+def _create_run(midi: str | Path, cfg: Config, intrinsic: bool) -> tuple[Run, RunLock]:
+    """:func:`start_run`, holding the run's lock from the moment the directory exists.
+
+    ``run.json`` is written last, so a directory is only a run (:meth:`Run.open`) once it is
+    whole; if a file cannot be written the directory is removed again.
+    """
     midi = Path(midi)
     load_midi(midi, cfg)  # refuse a bad file before making anything
     path = _new_run_dir(cfg, midi, intrinsic)
-    save_config(cfg, path / "config.yaml")
-    shutil.copyfile(midi, path / "pattern.mid")
-    (path / "metrics.jsonl").write_bytes(b"")
-    (path / "run.json").write_text(json.dumps({
-        "midi": midi.name, "intrinsic": intrinsic, "seed": cfg.seed, "created": datetime.now().isoformat(timespec="seconds"),
-        "episodes": cfg.train.episodes, "steps": cfg.train.steps, "status": "started"}, indent=2) + "\n")
-    return Run(path)
+    lock = None
+    try:
+        lock = RunLock(path).acquire()
+        save_config(cfg, path / "config.yaml")
+        try:
+            pattern = midi.read_bytes()
+        except OSError as exc:
+            raise file_error(exc, "read", midi) from None
+        atomic_write_bytes(path / "pattern.mid", pattern)
+        atomic_write_bytes(path / "metrics.jsonl", b"")
+        atomic_write_text(path / "run.json", json.dumps({
+            "midi": midi.name, "intrinsic": intrinsic, "seed": cfg.seed,
+            "created": datetime.now().isoformat(timespec="seconds"),
+            "episodes": cfg.train.episodes, "steps": cfg.train.steps, "status": "started"}, indent=2) + "\n")
+    except BaseException:
+        if lock is not None:
+            lock.release()
+        shutil.rmtree(path, ignore_errors=True)
+        raise
+    return Run(path), lock
 
 
 def train(midi: str | Path | None = None, intrinsic: bool | None = None, episodes: int | None = None,
@@ -423,18 +586,18 @@ def train(midi: str | Path | None = None, intrinsic: bool | None = None, episode
     """Run Algorithm 1 and return the :class:`Run`; ``resume`` continues a run directory.
 
     ``episodes``, ``steps``, ``seed`` and ``intrinsic`` override the config's
-    ``train.episodes``, ``train.steps``, ``seed`` and ``train.intrinsic``.
+    ``train.episodes``, ``train.steps``, ``seed`` and ``train.intrinsic``.  With ``resume``
+    only ``episodes`` may be given: it extends the run (a finished one too) to that many
+    episodes, or shortens it down to the episodes already done.  While a process trains
+    in a run directory it holds the run's lock; a second one raises :class:`RunBusyError`.
     """
     if resume is not None:
-        run = Run.open(resume)
-        if not (run.path / "checkpoint.pt").exists():
-            raise RunError(f"{str(run.path)!r} has no checkpoint (it stopped before its first take); "
-                           "start it again")
-        if run.info.get("status") == "done":
-            raise RunError(f"{str(run.path)!r} is already complete")
-        trainer = Trainer(run, run.cfg, quiet=quiet, save_audio=save_audio, save_onsets=save_onsets)
-        trainer.load_checkpoint()
-        return trainer.train()
+        given = [name for name, value in (("midi", midi), ("intrinsic", intrinsic), ("steps", steps),
+                                          ("seed", seed), ("cfg", cfg), ("config", config)) if value is not None]
+        if given or list(overrides):
+            raise RunError(f"a resumed run keeps its own config and MIDI file; only episodes=N may change "
+                           f"(got {', '.join(given + (['overrides'] if list(overrides) else []))})")
+        return _resume(Run.open(resume), episodes, quiet=quiet, save_audio=save_audio, save_onsets=save_onsets)
     if midi is None:
         raise RunError("train needs a MIDI file (midi=...) or a run to resume")
     sets = list(overrides)
@@ -443,11 +606,30 @@ def train(midi: str | Path | None = None, intrinsic: bool | None = None, episode
         if value is not None:
             sets.append(f"{key}={json.dumps(value)}")
     cfg = load_config(config, sets, base=cfg)
-    run = start_run(midi, cfg, cfg.train.intrinsic)
-    trainer = Trainer(run, cfg, quiet=quiet, save_audio=save_audio, save_onsets=save_onsets)
-    trainer.record_start()
-    trainer.save_checkpoint()  # so that even a run killed in its first take can be resumed
-    return trainer.train()
+    run, lock = _create_run(midi, cfg, cfg.train.intrinsic)
+    with lock:
+        trainer = Trainer(run, cfg, quiet=quiet, save_audio=save_audio, save_onsets=save_onsets)
+        trainer.record_start()
+        trainer.save_checkpoint()  # so that even a run killed in its first take can be resumed
+        return trainer.train()
+
+
+def _resume(run: Run, episodes: int | None, **kw: Any) -> Run:
+    """Continue ``run`` from its checkpoint (holding its lock), extended to ``episodes`` if given."""
+    with RunLock(run.path):
+        if not (run.path / "checkpoint.pt").exists():
+            raise RunError(f"{str(run.path)!r} has no checkpoint (it stopped before its first take); "
+                           "start it again")
+        cfg = run.cfg
+        if episodes is None or episodes == cfg.train.episodes:
+            if run.info.get("status") == "done":
+                n = cfg.train.episodes
+                raise RunError(f"{str(run.path)!r} is already complete ({n} episode{'s' * (n != 1)}); "
+                               f"--episodes N with N > {n} extends it")
+            episodes = None
+        trainer = Trainer(run, cfg, **kw)
+        trainer.load_checkpoint(episodes=episodes)
+        return trainer.train()
 
 
 class _TrainModule(types.ModuleType):

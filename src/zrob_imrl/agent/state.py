@@ -6,10 +6,11 @@ dicts). Loading checks the magic and the checksum *before* unpickling anything a
 with ``weights_only=True`` (no arbitrary code runs on load), so a truncated or corrupt
 file raises :class:`CheckpointError` and never yields a half-loaded object.
 
-Writing is atomic: the bytes go to a temporary file in the target's directory, which is
-flushed and ``fsync``-ed, then ``os.replace``-d over the target (atomic on POSIX and
-Windows), then the directory is ``fsync``-ed. A crash at any point leaves either the old
-checkpoint or the new one, never a mix.
+Writing is atomic (:func:`zrob_imrl.fsio.atomic_write_bytes`): the bytes go to a temporary
+file in the target's directory, which is flushed and ``fsync``-ed, then ``os.replace``-d
+over the target, then the directory is ``fsync``-ed. A crash or a full disk at any point
+leaves either the old checkpoint or the new one, never a mix (a failed write raises
+:class:`~zrob_imrl.errors.FileError`).
 """
 
 from __future__ import annotations
@@ -17,50 +18,16 @@ from __future__ import annotations
 import hashlib
 import io
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from ..fsio import atomic_write_bytes
 from .errors import CheckpointError
 
 MAGIC = b"ZROBCKP1"
 _HEADER = len(MAGIC) + 32
-
-
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temp file in the same directory + replace)."""
-    path = Path(path)
-    directory = path.parent if str(path.parent) else Path(".")
-    directory.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    _fsync_dir(directory)
-
-
-def _fsync_dir(directory: Path) -> None:
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:  # e.g. Windows: directories cannot be opened; replace is durable there
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 def save_state(path: str | os.PathLike, kind: str, state: dict[str, Any]) -> None:

@@ -117,16 +117,18 @@ def save_audio(path: str | Path, audio: np.ndarray, sr: int, *, t0: float | None
     fmt = {".wav": "WAV", ".flac": "FLAC"}.get(path.suffix.lower())
     if fmt is None:
         raise AudioError(f"cannot save {str(path)!r}: use a .wav or .flac file name")
+    from ..fsio import atomic_file
+
     data = np.clip(np.asarray(audio, dtype=np.float32), -1.0, 1.0)
     channels = 1 if data.ndim == 1 else data.shape[1]
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with sf.SoundFile(str(path), "w", int(sr), channels, format=fmt,
-                          subtype="PCM_24" if fmt == "FLAC" else "FLOAT") as f:
-            if t0 is not None:
-                f.comment = f"{T0_TAG}: t0={float(t0):.6f} s"
-            f.write(data)
-    except (OSError, RuntimeError) as exc:  # LibsndfileError is a RuntimeError
+        with atomic_file(path) as out:  # whole or absent; FileError if it cannot be written
+            with sf.SoundFile(out, "w", int(sr), channels, format=fmt,
+                              subtype="PCM_24" if fmt == "FLAC" else "FLOAT") as f:
+                if t0 is not None:
+                    f.comment = f"{T0_TAG}: t0={float(t0):.6f} s"
+                f.write(data)
+    except RuntimeError as exc:  # LibsndfileError is a RuntimeError
         raise AudioError(f"cannot write {str(path)!r}: {exc}") from None
     return path
 
