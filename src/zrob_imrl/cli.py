@@ -119,6 +119,8 @@ def cmd_train(args: argparse.Namespace) -> int:
                     quiet=args.quiet, save_audio=args.save_audio, save_onsets=args.save_onsets)
     best = run.best or {}
     print(f"run: {run.path}")
+    if args.resume and args.episodes is not None:
+        print(f"episodes: {run.cfg.train.episodes} (train.episodes in its config.yaml and run.json)")
     if best:
         params = ", ".join(f"{a}: f {p['f']:.2f} Hz, A {p['A']:.3f} rad" for a, p in best["params"].items())
         print(f"best r_ext {best['r_ext']:.4f} at episode {best['episode']} step {best['step']} ({params})")

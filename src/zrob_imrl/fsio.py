@@ -40,7 +40,8 @@ def make_dir(path: str | os.PathLike) -> Path:
         path.mkdir(parents=True, exist_ok=True)
     except (FileExistsError, NotADirectoryError):
         blocker = next((p for p in (path, *path.parents) if p.exists() and not p.is_dir()), path)
-        raise FileError(f"cannot create directory {str(path)!r}: {str(blocker)!r} is a file") from None
+        why = "it exists as a file" if blocker == path else f"{str(blocker)!r} is a file"
+        raise FileError(f"cannot create directory {str(path)!r}: {why}") from None
     except OSError as exc:
         raise file_error(exc, "create directory", path) from None
     return path

@@ -351,13 +351,14 @@ class Trainer:
         with_overrides(self.cfg, [f"train.episodes={episodes}"])  # a ConfigError if out of range
 
     def _set_episodes(self, episodes: int) -> None:
-        """Make the run ``episodes`` long: config.yaml, run.json and a line on stderr say so."""
+        """Make the run ``episodes`` long: config.yaml, run.json and (unless quiet) stderr say so."""
         old = self.cfg.train.episodes
         self.cfg = with_overrides(self.cfg, [f"train.episodes={episodes}"])
         save_config(self.cfg, self.run.path / "config.yaml")
         self._write_info()
-        sys.stderr.write(f"{'extending' if episodes > old else 'shortening'} run {self.run.path} "
-                         f"from {old} to {episodes} episodes\n")
+        if not self.quiet:
+            sys.stderr.write(f"{'extending' if episodes > old else 'shortening'} run {self.run.path} "
+                             f"from {old} to {episodes} episodes\n")
 
     def record_start(self) -> None:
         """run.json: where the run starts, the untrained policy's action for s_0 = 0 and its
