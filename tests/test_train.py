@@ -175,3 +175,74 @@ def test_the_compile_is_announced_before_the_bar_and_changes_no_take(tmp_path, r
     assert err.startswith("compiling the simulator, once per install (about 30 s)\n")
     assert "episode 3/3" in err and "r(mean 4)=" in err
     assert run.metrics() == reference
+
+
+def _wait_locked(runs: Path, proc: subprocess.Popen, timeout: float = 120.0) -> Path:
+    """The run directory once ``proc`` holds its lock and has written its first checkpoint."""
+    t = time.time()
+    while time.time() - t < timeout:
+        for d in runs.glob("*"):
+            lock = d / "lock"
+            if lock.exists() and lock.read_text().strip() == str(proc.pid) and (d / "checkpoint.pt").exists():
+                return d
+        if proc.poll() is not None:
+            pytest.fail(f"training ended early: {proc.stderr.read().decode()}")
+        time.sleep(0.01)
+    pytest.fail("training did not take the lock")
+
+
+def test_one_trainer_per_run_and_a_killed_ones_lock_is_taken_over(tmp_path, reference):
+    proc = subprocess.Popen([*ZROB, "train", "--midi", str(MIDI), "--intrinsic", "--episodes", "3", "--steps", "4",
+                             "--seed", "7", "--runs-dir", str(tmp_path), "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        path = _wait_locked(tmp_path, proc)
+        proc.send_signal(signal.SIGSTOP)  # holds the lock, and cannot finish while the second one tries
+        second = subprocess.run([*ZROB, "train", "--resume", str(path), "--quiet"], capture_output=True, text=True,
+                                timeout=120)
+        assert second.returncode == 2
+        assert second.stderr.count("\n") == 1 and "Traceback" not in second.stderr
+        assert f"zrob train: error: run '{path}' is in use by process {proc.pid}" in second.stderr
+    finally:
+        proc.kill()  # SIGKILL: no chance to release the lock
+        proc.wait()
+    assert (path / "lock").read_text().strip() == str(proc.pid)  # a stale lock file, no lock
+    resumed = subprocess.run([*ZROB, "train", "--resume", str(path), "--quiet"], capture_output=True, text=True,
+                             timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    m = Run(path).metrics()
+    assert [(x["episode"], x["step"]) for x in m] == [(e, s) for e in range(3) for s in range(4)]  # no duplicates
+    assert m == reference
+    assert (path / "lock").read_text() == ""  # released at the end
+
+
+def test_resume_with_more_episodes_extends_a_finished_run(tmp_path, reference, capsys):
+    short = run_train(tmp_path, episodes=1)
+    assert short.info["status"] == "done" and len(short.metrics()) == 4
+    run = train(resume=short.path, episodes=3)
+    err = capsys.readouterr().err
+    assert f"extending run {short.path} from 1 to 3 episodes" in err
+    assert run.metrics() == reference  # the same as an uninterrupted run of 3 episodes
+    assert run.cfg.train.episodes == 3
+    info = run.info
+    assert (info["episodes"], info["steps_total"], info["steps_done"], info["status"]) == (3, 12, 12, "done")
+    assert run.best["r_ext"] == max(x["r_ext"] for x in reference)
+
+
+def test_resume_refuses_to_cut_a_run_or_change_its_steps(tmp_path, capsys):
+    from zrob_imrl.cli import main
+
+    run = run_train(tmp_path, episodes=2, steps=2)
+    before = {p.name: p.read_bytes() for p in run.path.iterdir()}
+    for args, words in ((["--episodes", "1"], "has done 2 episodes; it cannot be cut to 1 (give at least 2)"),
+                        (["--episodes", "2"], "is already complete (2 episodes); --episodes N with N > 2 extends it"),
+                        ([], "is already complete"),
+                        (["--steps", "3"], "--steps cannot change with --resume"),
+                        (["--episodes", "3", "--seed", "1"], "drop --seed")):
+        code = main(["train", "--resume", str(run.path), "--quiet", *args])
+        out = capsys.readouterr()
+        assert code == 2, out.err
+        assert out.err.count("\n") == 1 and words in out.err and out.out == ""
+    assert {p.name: p.read_bytes() for p in run.path.iterdir()} == before
+    with pytest.raises(RunError, match="only episodes=N may change"):
+        train(resume=run.path, steps=3)
