@@ -221,3 +221,36 @@ def test_calibrate_save_keeps_the_file_mode_and_a_symlink(tmp_path):
     assert link.is_symlink() and (real.stat().st_mode & 0o777) == 0o640
     assert "latency: 0.020000" in real.read_text()
     assert sorted(os.listdir(tmp_path)) == ["real.yaml", "rig.yaml"]
+
+
+def test_train_save_audio_where_the_audio_directory_cannot_be(tmp_path, capsys):
+    code, _, err = zrob(capsys, "train", "--midi", MIDI, "--episodes", 1, "--steps", 2, "--runs-dir", tmp_path,
+                        "--quiet")
+    assert code == 0, err
+    (path,) = tmp_path.glob("*")
+    (path / "audio").write_text("not a directory")
+    before = (path / "checkpoint.pt").read_bytes()
+    code, _, err = zrob(capsys, "train", "--resume", path, "--episodes", 2, "--save-audio", "--quiet")
+    assert code == 2
+    one_error_line(err, f"cannot create directory '{path / 'audio'}': it exists as a file")
+    assert (path / "checkpoint.pt").read_bytes() == before and Run(path).info["status"] == "failed"
+
+
+def test_main_maps_a_stray_file_system_error_and_keeps_other_os_errors(monkeypatch, capsys):
+    """The last resort in main(): an OSError naming a file is one line; one naming none is a bug."""
+    import zrob_imrl.cli as cli
+
+    def stray(args):
+        raise IsADirectoryError(errno.EISDIR, os.strerror(errno.EISDIR), "some/dir")
+
+    monkeypatch.setattr(cli, "cmd_config", stray)
+    code, _, err = zrob(capsys, "config")
+    assert code == 2
+    one_error_line(err, "zrob config: error: cannot access 'some/dir': Is a directory")
+
+    def device(args):
+        raise OSError(errno.EIO, "input/output error on the bus")
+
+    monkeypatch.setattr(cli, "cmd_config", device)
+    with pytest.raises(OSError, match="bus"):
+        main(["config"])

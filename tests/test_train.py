@@ -246,3 +246,42 @@ def test_resume_refuses_to_cut_a_run_or_change_its_steps(tmp_path, capsys):
     assert {p.name: p.read_bytes() for p in run.path.iterdir()} == before
     with pytest.raises(RunError, match="only episodes=N may change"):
         train(resume=run.path, steps=3)
+
+
+def _interrupt_in_take(monkeypatch, take: int, hard: bool) -> None:
+    """Ctrl-C during take ``take``: the first one (SIGINT, the take finishes) or a second (at once)."""
+    from zrob_imrl.rig import SimRig
+
+    real = SimRig.perform
+
+    def perform(self, plan):
+        if self.takes == take:
+            if hard:
+                raise KeyboardInterrupt
+            signal.raise_signal(signal.SIGINT)
+        return real(self, plan)
+
+    monkeypatch.setattr(SimRig, "perform", perform)
+
+
+def test_a_second_ctrl_c_inside_a_take_keeps_the_last_consistent_checkpoint(tmp_path, reference, monkeypatch):
+    _interrupt_in_take(monkeypatch, 6, hard=True)
+    with pytest.raises(KeyboardInterrupt):
+        run_train(tmp_path)
+    monkeypatch.undo()
+    (path,) = tmp_path.glob("*")
+    assert Run(path).info["status"] == "interrupted"
+    assert train(resume=path, quiet=True).metrics() == reference
+
+
+def test_a_run_stopped_mid_episode_can_be_shortened_to_the_episode_it_started(tmp_path, reference, monkeypatch):
+    _interrupt_in_take(monkeypatch, 6, hard=False)
+    with pytest.raises(KeyboardInterrupt):
+        run_train(tmp_path)
+    monkeypatch.undo()
+    (path,) = tmp_path.glob("*")
+    with pytest.raises(RunError, match="has done 1 episode and started episode 2; it cannot be cut to 1 "
+                                       r"\(give at least 2\)"):
+        train(resume=path, episodes=1, quiet=True)
+    run = train(resume=path, episodes=2, quiet=True)
+    assert run.metrics() == reference[:8] and run.info["status"] == "done" and run.cfg.train.episodes == 2

@@ -294,6 +294,7 @@ class Trainer:
         self.best: dict | None = None
         self.metrics_bytes = 0
         self.elapsed = 0.0
+        self.in_step = False
 
     # ------------------------------------------------------------- checkpoints
 
@@ -386,6 +387,7 @@ class Trainer:
     # ---------------------------------------------------------------- the loop
 
     def _one_step(self, log) -> dict:
+        self.in_step = True  # until the step is complete (agent, rig and log moved on together)
         s = self.obs
         a = self.agent.act(s, explore=True)
         s2, r_ext, _, _, info = self.env.step(a)
@@ -420,6 +422,7 @@ class Trainer:
         self.metrics_bytes += len(line)
         self.obs = s2
         self.step += 1
+        self.in_step = False
         return row
 
     def train(self) -> Run:
@@ -483,12 +486,18 @@ class Trainer:
         return self.run
 
     def _interrupted(self) -> None:
-        """Checkpoint, say where the run stopped and how to resume, and raise KeyboardInterrupt."""
-        self.save_checkpoint()
+        """Checkpoint, say where the run stopped and how to resume, and raise KeyboardInterrupt.
+
+        A second Ctrl-C inside a take leaves the agent, rig and log half-moved-on: then the
+        last checkpoint stays (the resumed run redoes that take and ends as an uninterrupted one).
+        """
+        saved = "the last checkpoint stays" if self.in_step else "checkpoint written"
+        if not self.in_step:
+            self.save_checkpoint()
         self._write_info("interrupted")
         where = (f"after episode {self.episode + 1} step {self.step}" if self.step
                  else f"after episode {self.episode}" if self.episode else "before the first take")
-        sys.stderr.write(f"interrupted {where}: checkpoint written; "
+        sys.stderr.write(f"interrupted {where}: {saved}; "
                          f"resume with: zrob train --resume {self.run.path}\n")
         raise KeyboardInterrupt
 
