@@ -94,7 +94,8 @@ class RunLock:
             if fcntl is not None:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             os.ftruncate(fd, 0)
-            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+            os.lseek(fd, 0, os.SEEK_SET)
+            os.write(fd, f"{os.getpid()}\n".encode())
         except BlockingIOError:
             pid = self._holder(fd)
             os.close(fd)
@@ -110,7 +111,8 @@ class RunLock:
     def _holder(fd: int) -> str:
         """The PID in the lock file; the holder writes it right after locking, so wait a moment."""
         for _ in range(200):
-            text = os.pread(fd, 32, 0).decode(errors="replace").strip()
+            os.lseek(fd, 0, os.SEEK_SET)
+            text = os.read(fd, 32).decode(errors="replace").strip()
             if text:
                 return text
             time.sleep(0.01)
