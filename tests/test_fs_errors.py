@@ -162,7 +162,7 @@ def test_a_full_disk_during_training_keeps_the_checkpoint(tmp_path, monkeypatch,
     code, _, err = zrob(capsys, "train", "--resume", path, "--quiet")
     assert code == 0, err
     m = Run(path).metrics()
-    assert [(x["episode"], x["step"]) for x in m] == [(e, s) for e in range(2) for s in range(3)]
+    assert [(x["episode"], x["step"]) for x in m] == [(e, s) for e in range(1, 3) for s in range(1, 4)]
 
 
 def test_a_real_full_tmpfs(tmp_path, mounts, capsys):
@@ -193,7 +193,8 @@ def test_a_real_full_tmpfs(tmp_path, mounts, capsys):
     filler.unlink()
     code, _, err = zrob(capsys, "train", "--resume", path, "--quiet")
     assert code == 0, err
-    assert [(x["episode"], x["step"]) for x in Run(path).metrics()] == [(e, s) for e in range(2) for s in range(3)]
+    m = Run(path).metrics()
+    assert [(x["episode"], x["step"]) for x in m] == [(e, s) for e in range(1, 3) for s in range(1, 4)]
 
 
 def test_calibrate_save_into_a_config_on_a_read_only_disk(tmp_path, mounts, capsys):

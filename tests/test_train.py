@@ -211,7 +211,7 @@ def test_one_trainer_per_run_and_a_killed_ones_lock_is_taken_over(tmp_path, refe
                              timeout=300)
     assert resumed.returncode == 0, resumed.stderr
     m = Run(path).metrics()
-    assert [(x["episode"], x["step"]) for x in m] == [(e, s) for e in range(3) for s in range(4)]  # no duplicates
+    assert [(x["episode"], x["step"]) for x in m] == [(e, s) for e in range(1, 4) for s in range(1, 5)]  # no duplicates
     assert m == reference
     assert (path / "lock").read_text() == ""  # released at the end
 
