@@ -109,16 +109,12 @@ def telemetry_table(episode: int, step: int, tel: dict[str, Any]):
 
 
 def _write_table(table, path: Path) -> None:
-    """Atomically: a temporary file beside ``path``, fsynced, then renamed."""
-    import os
+    """Atomically (``fsio.atomic_file``): whole or absent, an OSError as FileError."""
+    from .fsio import atomic_file
 
     _, pq = _pa()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    pq.write_table(table, tmp)
-    with open(tmp, "rb") as f:
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    with atomic_file(path) as f:   # creates the directory
+        pq.write_table(table, f)
 
 
 @dataclass
