@@ -159,6 +159,7 @@ train:  # Algorithm 1.
   steps: 25  # T
   intrinsic: false
   runs_dir: runs
+  record: true  # keep every take as a dataset in the run: RUN/takes (Parquet), RUN/audio (FLAC), RUN/telemetry (hardware); docs/data.md
   threads: 1  # torch CPU threads (the paper's small networks run fastest on one)
 
 robot:  # Hardware rigs (``rig: can`` or ``rig: serial``): drivers and safety limits.

@@ -140,3 +140,69 @@ def test_sigkill_mid_write_leaves_every_earlier_take_readable(tmp_path, delay):
     assert len(t) >= done
     assert list(t["take"]) == list(range(len(t)))               # a prefix, no gap, no duplicate
     assert t.r_ext.tolist() == pytest.approx([-0.1 * i for i in range(len(t))])
+
+
+# -------------------------------------------------------- recorded by training, rescored
+
+
+@pytest.fixture(scope="module")
+def recorded_run(tmp_path_factory):
+    from zrob_imrl.train import train
+
+    root = tmp_path_factory.mktemp("rec")
+    midi = os.path.join(os.path.dirname(__file__), "..", "midi", "triplets.mid")
+    return train(midi=midi, intrinsic=True, episodes=2, steps=3, seed=2, quiet=True,
+                 overrides=[f"train.runs_dir={root}"])
+
+
+def test_training_records_every_take_as_logged(recorded_run):
+    run = recorded_run
+    t = read_takes(run.path).to_pylist()
+    m = run.metrics()
+    assert [(r["episode"], r["step"]) for r in t] == [(x["episode"], x["step"]) for x in m]
+    for r, x in zip(t, m):
+        assert r["r_ext"] == pytest.approx(x["r_ext"]) and r["r_int"] == pytest.approx(x["r_int"])
+        assert r["action"] == pytest.approx(x["action"]) and len(r["onset_times"]) == x["onsets"]
+        assert r["f_right"] == pytest.approx(x["params"]["right"]["f"])
+        assert r["retakes"] == 0 and r["rig"] == "sim" and r["hit_times"]   # the simulator's own hits
+        assert len(r["strokes"]) == 6 and (run.path / r["audio"]).is_file()
+    assert len(read_telemetry(run.path)) == 0                                # no hardware telemetry
+
+
+def test_rescore_with_the_same_config_reproduces_the_takes(recorded_run, capsys):
+    from zrob_imrl import cli
+
+    capsys.readouterr()
+    assert cli.main(["rescore", str(recorded_run.path), "--name", "same", "--json"]) == 0
+    doc = __import__("json").loads(capsys.readouterr().out)
+    assert doc["takes"] == 6 and doc["added"] == doc["removed"] == 0
+    new = pq.read_table(recorded_run.path / "rescored" / "same.parquet").to_pylist()
+    for r, x in zip(new, recorded_run.metrics()):
+        assert r["r_ext"] == pytest.approx(x["r_ext"], abs=1e-4)   # the FLAC holds 24-bit samples
+        assert r["r_int"] == pytest.approx(x["r_int"], rel=1e-3, abs=1e-6)  # Algorithm 2 replayed
+    assert len(read_takes(recorded_run.path)) == 6                    # the old table is untouched
+
+
+def test_rescore_with_another_detector_reports_what_changed(recorded_run, capsys):
+    from zrob_imrl import cli
+
+    capsys.readouterr()
+    assert cli.main(["rescore", str(recorded_run.path), "--name", "rules", "--set", "onsets.method=rules"]) == 0
+    out = capsys.readouterr().out
+    assert "6 takes rescored" in out and "episode" in out and "rescored/rules.parquet" in out
+    assert cli.main(["rescore", str(recorded_run.path), "--set", "audio.latency=0.02", "--json"]) == 0
+    moved = __import__("json").loads(capsys.readouterr().out)
+    assert moved["changed_takes"] == 6          # every onset moves by the latency's change
+
+
+def test_rescore_refuses_a_run_without_takes(tmp_path, capsys):
+    from zrob_imrl import cli
+    from zrob_imrl.train import train
+
+    midi = os.path.join(os.path.dirname(__file__), "..", "midi", "triplets.mid")
+    run = train(midi=midi, episodes=1, steps=1, seed=0, quiet=True,
+                overrides=[f"train.runs_dir={tmp_path}", "train.record=false"])
+    assert not (run.path / TAKES).exists()
+    assert cli.main(["rescore", str(run.path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "has no recorded takes" in err[0]

@@ -434,6 +434,24 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_rescore(args: argparse.Namespace) -> int:
+    """Score a run's recorded takes again with the current detector and config."""
+    from .rescore import rescore
+
+    res = rescore(args.run, config=args.config, overrides=args.overrides, name=args.name)
+    if args.json:
+        _print_json(res.to_dict())
+        return 0
+    print(f"{res.takes} takes rescored: {res.added} onsets added, {res.removed} removed, "
+          f"{res.changed_takes} takes changed")
+    print(f"{'episode':>7}  {'r_ext before':>12}  {'after':>9}  {'shift':>8}  {'r_int before':>12}  {'after':>9}")
+    for e in res.episodes:
+        print(f"{e['episode']:7d}  {e['r_ext_before']:12.4f}  {e['r_ext_after']:9.4f}  "
+              f"{e['r_ext_after'] - e['r_ext_before']:+8.4f}  {e['r_int_before']:12.4g}  {e['r_int_after']:9.4g}")
+    print(f"table: {res.path}")
+    return 0
+
+
 # ------------------------------------------------------------------------------ parser
 
 
@@ -518,6 +536,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--save", action="store_true", help="write audio.latency into the --config file")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.set_defaults(func=cmd_calibrate)
+
+    p = sub.add_parser("rescore", parents=[common],
+                       help="score a run's recorded takes again with the current detector and config")
+    p.add_argument("run", metavar="RUN", help="a run directory with recorded takes (train.record)")
+    p.add_argument("--name", metavar="NAME", help="the new table's name (default: date and time)")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.set_defaults(func=cmd_rescore)
 
     p = sub.add_parser("config", parents=[common], help="print the resolved config")
     p.set_defaults(func=cmd_config)

@@ -335,6 +335,8 @@ class TrainConfig:
     steps: int = fld(25, 1, 10**6, "", "T")
     intrinsic: bool = False
     runs_dir: str = "runs"
+    record: bool = fld(True, doc="keep every take as a dataset in the run: RUN/takes (Parquet), RUN/audio "
+                                 "(FLAC), RUN/telemetry (hardware); docs/data.md")
     threads: int = fld(1, 1, 256, "", "torch CPU threads (the paper's small networks run fastest on one)")
 
 

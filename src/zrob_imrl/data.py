@@ -221,28 +221,34 @@ def compact_episode(root: Path, episode: int) -> Path | None:
     return out
 
 
-def set_aside_after(run_path: str | Path, episode: int) -> int:
-    """On resume from a checkpoint at the start of ``episode`` (from 1): the takes recorded
-    after it are redone, so move their files into ``_interrupted/`` (kept, not read by
-    default).  Finish any compaction a crash cut short.  Returns how many takes moved."""
+def set_aside_after(run_path: str | Path, episode: int, step: int = 0) -> int:
+    """On resume from a checkpoint taken after ``step`` takes of ``episode`` (both from 1;
+    ``step`` 0 at an episode's start): the takes recorded after it are redone, so move
+    their files into ``_interrupted/`` (kept, not read by default) and finish any
+    compaction a crash cut short.  Returns how many takes were set aside."""
     run = Path(run_path)
+
+    def covered(ep: int, st: int) -> bool:
+        return ep < episode or (ep == episode and st <= step)
+
+    def aside(p: Path, sub: str) -> None:
+        dest = run / sub / INTERRUPTED / p.name
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        p.replace(dest)
+
     moved = 0
     for sub in (TAKES, TELEMETRY):
-        pending = run / sub / PENDING
-        for p in sorted(pending.glob("e*_s*.parquet")):
-            ep = int(p.name[1:5])
-            if ep < episode:                 # the checkpoint covers it: finish its compaction
-                compact_episode(run / sub, ep)
-                continue
-            dest = run / sub / INTERRUPTED / p.name
-            dest.parent.mkdir(parents=True, exist_ok=True)
-            p.replace(dest)
-            moved += sub == TAKES
         for p in sorted((run / sub).glob("e*.parquet")):
-            if int(p.name[1:5]) >= episode:  # an episode file beyond the checkpoint
-                dest = run / sub / INTERRUPTED / p.name
-                dest.parent.mkdir(parents=True, exist_ok=True)
-                p.replace(dest)
+            if int(p.name[1:5]) >= episode:  # compacted, but the checkpoint after it was not written
+                aside(p, sub)
+        for p in sorted((run / sub / PENDING).glob("e*_s*.parquet")):
+            ep, st = int(p.name[1:5]), int(p.name[7:10])
+            if not covered(ep, st):
+                aside(p, sub)
+                moved += sub == TAKES
+        finished = {int(p.name[1:5]) for p in (run / sub / PENDING).glob("e*_s*.parquet")} - {episode}
+        for ep in sorted(finished):         # episodes the checkpoint covers whose compaction was cut short
+            compact_episode(run / sub, ep)
     return moved
 
 

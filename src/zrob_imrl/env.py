@@ -24,6 +24,7 @@ from .latent import action_dim, action_to_params, plan_from_action
 from .reward import Match, extrinsic_reward, match_onsets
 from .rig import Take, make_rig
 from .score import Pattern, load_midi
+from .trajectory import Plan
 
 
 class BadTakeError(ZRobError):
@@ -39,6 +40,8 @@ class StepResult:
     r_ext: float
     take: Take
     action: np.ndarray  # the action played, clipped to [-1, 1]
+    plan: Plan | None = None  # what the arms were commanded
+    retakes: int = 0          # bad takes performed again before this one
 
 
 class DrumEnv(gym.Env):
@@ -68,23 +71,23 @@ class DrumEnv(gym.Env):
         self.t = 0
         return np.zeros(self.observation_space.shape, np.float32), {}
 
-    def _perform(self, action: np.ndarray) -> Take:
+    def _perform(self, action: np.ndarray) -> tuple[Take, Plan, int]:
         plan = plan_from_action(self.pattern, action, self.cfg)
-        for _ in range(self.max_retakes + 1):
+        for retakes in range(self.max_retakes + 1):
             take = self.rig.perform(plan)
             if not take.bad:
-                return take
+                return take, plan, retakes
         raise BadTakeError(f"{self.max_retakes + 1} takes in a row came back bad "
                            "(lost audio or a rig fault); check the audio device and the rig")
 
     def evaluate(self, action) -> StepResult:
         """Perform one take with ``action`` and score it, without advancing the episode."""
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(-1), -1.0, 1.0)
-        take = self._perform(a)
+        take, plan, retakes = self._perform(a)
         onsets = detect_onsets(take.audio, take.sr, self.cfg).shifted(take.t0)
         match = match_onsets(onsets, self.pattern, self.cfg.reward.window)
         r_ext = extrinsic_reward(onsets, self.pattern, self.cfg, match)
-        return StepResult(onsets, match, r_ext, take, a)
+        return StepResult(onsets, match, r_ext, take, a, plan, retakes)
 
     def step(self, action):
         res = self.evaluate(action)
@@ -100,6 +103,8 @@ class DrumEnv(gym.Env):
             "missed": res.match.missed,
             "params": {arm: {"f": p.f, "A": p.A} for arm, p in params.items()},
             "take": res.take,
+            "plan": res.plan,
+            "retakes": res.retakes,
         }
         return obs, float(res.r_ext), False, self.t >= self.max_steps, info
 

@@ -297,6 +297,11 @@ class Trainer:
         self.metrics_bytes = 0
         self.elapsed = 0.0
         self.in_step = False
+        self.recorder = None
+        if cfg.train.record:  # every take as a dataset (zrob_imrl.data), written off the loop's thread
+            from .data import TakeRecorder
+
+            self.recorder = TakeRecorder(run.path, cfg.arm_names)
 
     # ------------------------------------------------------------- checkpoints
 
@@ -306,6 +311,12 @@ class Trainer:
 
     def save_checkpoint(self) -> None:
         from .agent import save_state
+
+        if self.recorder is not None:  # a checkpoint never covers a take that is not on disk
+            if self.step == 0 and self.episode > 0:
+                self.recorder.end_episode(self.episode)   # the episode just finished (from 1)
+            else:
+                self.recorder.flush()
 
         save_state(self.checkpoint_path, "zrob-run", {
             "agent": self.agent.state_dict(), "curiosity": self.curiosity.state_dict(),
@@ -344,6 +355,10 @@ class Trainer:
             raise file_error(exc, "write", metrics) from None
         if episodes is not None:
             self._set_episodes(episodes)
+        if self.recorder is not None:  # takes after the checkpoint are redone: keep them aside
+            from .data import set_aside_after
+
+            set_aside_after(self.run.path, self.episode + 1, self.step)
 
     def _check_length(self, episodes: int, done: int, step: int) -> None:
         least = done + (1 if step else 0)
@@ -412,6 +427,8 @@ class Trainer:
             take = info["take"]
             save_audio(self.run.path / "audio" / f"e{row['episode']:04d}_s{row['step']:03d}.wav",
                        take.audio, take.sr, t0=take.t0)
+        if self.recorder is not None:
+            self._record(row, info)
         if self.best is None or r_ext > self.best["r_ext"]:
             self.best = {"action": row["action"], "params": info["params"], "r_ext": r_ext,
                          "episode": row["episode"], "step": row["step"]}
@@ -426,6 +443,31 @@ class Trainer:
         self.step += 1
         self.in_step = False
         return row
+
+    def _record(self, row: dict, info: dict) -> None:
+        """Hand the take to the recorder (``docs/data.md``): returns at once."""
+        take, plan = info["take"], info["plan"]
+        data = {"episode": row["episode"], "step": row["step"], "take": int(getattr(take, "telemetry", {})
+                .get("take", self.episode * self.cfg.train.steps + self.step)), "rig": self.cfg.rig,
+                "action": row["action"], "onset_times": [float(t) for t in info["onsets"].times],
+                "onset_strengths": [float(x) for x in info["onsets"].strengths],
+                "r_ext": row["r_ext"], "r_int": row["r_int"], "r": row["r"], "extra": row["extra"],
+                "missed": row["missed"], "timing_error_ms": _json_value(row["timing_error_ms"]),
+                "latency": self.cfg.audio.latency, "t0": float(take.t0), "sr": int(take.sr),
+                "retakes": int(info.get("retakes", 0)),
+                "hit_times": [float(h.time) for h in take.hits], "hit_arms": [h.arm for h in take.hits]}
+        for arm, p in info["params"].items():
+            data.update({f"f_{arm}": p["f"], f"A_{arm}": p["A"], f"B_{arm}": self.cfg.arm(arm).B})
+        if plan is not None:
+            data["strokes"] = [{"arm": st.arm, "time": st.time, "f": st.f, "A": st.A, "B": st.B,
+                                "velocity": int(st.velocity)} for st in plan.strokes]
+        hardware = self.cfg.rig != "sim"
+        self.recorder.add(data, take.audio, take.sr, take.t0, telemetry=take.telemetry if hardware else None)
+
+    def _close_recorder(self) -> None:
+        if self.recorder is not None:
+            recorder, self.recorder = self.recorder, None
+            recorder.close()
 
     def train(self) -> Run:
         from tqdm import tqdm
@@ -483,6 +525,7 @@ class Trainer:
         finally:
             bar.close()
             self.env.close()  # motors commanded safe on a hardware rig
+            self._close_recorder()  # every take handed over is on disk
         if interrupted:
             self._interrupted()
         return self.run
