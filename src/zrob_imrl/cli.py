@@ -367,6 +367,35 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """A grid of runs on Ray (resumable), then its report; --report DIR re-makes the report."""
+    from .errors import ConfigError
+    from .sweep import load_grid, report, run_sweep
+
+    if args.report:
+        if args.grid:
+            raise ConfigError("give a grid file to run a sweep, or --report DIR, not both")
+        for p in report(args.report, replay=args.replay):
+            print(f"report: {p}")
+        return 0
+    if not args.grid:
+        raise ConfigError("zrob sweep needs a grid file (GRID.yaml) or --report DIR")
+    res = run_sweep(load_grid(args.grid), out=args.out, address=args.address, cpus_per_run=args.cpus_per_run,
+                    max_concurrent=args.max_concurrent, quiet=args.quiet, config=args.config,
+                    overrides=args.overrides)
+    print(f"sweep: {res.out} ({res.runs} runs: {len(res.skipped)} already finished, "
+          f"{len(res.finished)} run now, {len(res.failed)} failed)")
+    for p in res.report:
+        print(f"report: {p}")
+    for key, reason in res.failed:
+        print(f"failed: {key}: {reason}", file=sys.stderr)
+    if res.failed:
+        print(f"zrob sweep: {len(res.failed)} run(s) failed; run the same command again to retry them",
+              file=sys.stderr)
+        return 1
+    return 0
+
+
 # ------------------------------------------------------------------------------ parser
 
 
@@ -446,6 +475,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--save", action="store_true", help="write audio.latency into the --config file")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.set_defaults(func=cmd_calibrate)
+
+    p = sub.add_parser("sweep", parents=[common], help="a grid of runs on Ray (resumable) and its report")
+    p.add_argument("grid", metavar="GRID.yaml", nargs="?", help="patterns x settings x seeds (docs/sweep.md)")
+    p.add_argument("--out", metavar="DIR", help="the sweep directory (default sweeps/<grid name>)")
+    p.add_argument("--address", metavar="ADDR", help="an existing Ray cluster (default: a local one)")
+    p.add_argument("--cpus-per-run", type=float, default=1, metavar="N", help="CPUs each run reserves (default 1)")
+    p.add_argument("--max-concurrent", type=int, metavar="N", help="at most N runs at once")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--report", metavar="DIR", help="only re-make the report of the sweep in DIR")
+    p.add_argument("--replay", action="store_true", help="with --report: play every final policy again")
+    p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("config", parents=[common], help="print the resolved config")
     p.set_defaults(func=cmd_config)

@@ -341,11 +341,22 @@ def _clean(x: Any) -> Any:
     return _json_value(x)
 
 
-def start_run(midi: str | Path, cfg: Config, intrinsic: bool) -> Run:
-    """Create a run directory for ``midi`` with the resolved config and the pattern."""
+def start_run(midi: str | Path, cfg: Config, intrinsic: bool, run_dir: str | Path | None = None) -> Run:
+    """Create a run directory for ``midi`` with the resolved config and the pattern.
+
+    ``run_dir``: make the run there (a new directory) instead of a date-stamped one under
+    ``train.runs_dir`` (a sweep names its runs by pattern, setting and seed).
+    """
     midi = Path(midi)
     load_midi(midi, cfg)  # refuse a bad file before making anything
-    path = _new_run_dir(cfg, midi, intrinsic)
+    if run_dir is None:
+        path = _new_run_dir(cfg, midi, intrinsic)
+    else:
+        path = Path(run_dir)
+        try:
+            path.mkdir(parents=True)
+        except FileExistsError:
+            raise RunError(f"run directory {str(path)!r} already exists") from None
     save_config(cfg, path / "config.yaml")
     shutil.copyfile(midi, path / "pattern.mid")
     (path / "metrics.jsonl").write_bytes(b"")
@@ -358,9 +369,11 @@ def start_run(midi: str | Path, cfg: Config, intrinsic: bool) -> Run:
 def train(midi: str | Path | None = None, intrinsic: bool | None = None, episodes: int | None = None,
           steps: int | None = None, seed: int | None = None, cfg: Config | None = None,
           config: str | Path | None = None, overrides: Iterable[str] = (), resume: str | Path | None = None,
-          quiet: bool = False, save_audio: bool = False, save_onsets: bool = False) -> Run:
+          quiet: bool = False, save_audio: bool = False, save_onsets: bool = False,
+          run_dir: str | Path | None = None) -> Run:
     """Run Algorithm 1 and return the :class:`Run`; ``resume`` continues a run directory.
 
+    ``run_dir`` names the new run's directory (default: date-stamped under ``train.runs_dir``).
     ``episodes``, ``steps``, ``seed`` and ``intrinsic`` override the config's
     ``train.episodes``, ``train.steps``, ``seed`` and ``train.intrinsic``.
     """
@@ -382,7 +395,7 @@ def train(midi: str | Path | None = None, intrinsic: bool | None = None, episode
         if value is not None:
             sets.append(f"{key}={json.dumps(value)}")
     cfg = load_config(config, sets, base=cfg)
-    run = start_run(midi, cfg, cfg.train.intrinsic)
+    run = start_run(midi, cfg, cfg.train.intrinsic, run_dir=run_dir)
     trainer = Trainer(run, cfg, quiet=quiet, save_audio=save_audio, save_onsets=save_onsets)
     trainer.save_checkpoint()  # so that even a run killed in its first take can be resumed
     return trainer.train()

@@ -1,0 +1,553 @@
+"""Sweeps: a grid of ordinary runs (patterns x named settings x seeds) on Ray, resumable.
+
+    zrob sweep configs/sweeps/paper.yaml --out sweeps/paper
+    zrob sweep --report sweeps/paper
+
+A grid file (YAML; pattern paths are relative to the grid file's directory)::
+
+    name: paper
+    patterns: [../../midi/straight_eighths.mid, ../../midi/triplets.mid]
+    seeds: [0, 1]                 # or {from: 0, count: 10}
+    episodes: 200                 # optional: the config's train.episodes otherwise
+    steps: 25                     # optional: train.steps
+    set: []                       # optional: overrides for every run
+    settings:
+      ext: {intrinsic: false}
+      int: {intrinsic: true, set: ["curiosity.beta=1"]}
+    evaluate: {takes: 10}         # plays of each final policy for the report
+
+Every run is a run directory ``OUT/runs/<pattern>/<setting>/seed-<n>``; a sweep started
+again skips the finished runs (and their files), resumes the others from their
+checkpoints and starts afresh those that had none.  The whole grid is checked before
+anything starts.  The report (``OUT/runs.csv``, ``OUT/summary.csv``, ``OUT/results.md``
+and the training figures) is made from the run directories alone; each run's outcome
+(``outcome.evaluate``) is kept in ``RUN/eval.json``.
+"""
+
+from __future__ import annotations
+
+import csv
+import difflib
+import io
+import json
+import logging
+import os
+import re
+import shutil
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+import yaml
+
+from .config import load_config, to_dict
+from .errors import ZRobError
+from .score import load_midi
+from .train import Run, train
+
+GRID_KEYS = ("name", "patterns", "seeds", "episodes", "steps", "set", "settings", "evaluate")
+SETTING_KEYS = ("intrinsic", "set")
+SEED_KEYS = ("from", "count")
+EVALUATE_KEYS = ("takes",)
+#: the numbers of ``outcome.evaluate`` that the report tables hold
+METRICS = ("r_first", "r_last", "r_ext_first", "r_ext_last", "f1", "precision", "recall", "extra", "multi")
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
+INSTALL_HINT = 'zrob sweep needs Ray: pip install -e ".[sweep]"'
+
+
+class SweepError(ZRobError):
+    """A grid file, a sweep directory or the Ray cluster does not fit the request."""
+
+
+# ----------------------------------------------------------------------- the grid
+
+
+@dataclass(frozen=True)
+class Setting:
+    """A named variant of the training: the reward and config overrides."""
+
+    name: str
+    intrinsic: bool = False
+    sets: tuple[str, ...] = ()
+
+
+@dataclass
+class Grid:
+    """Patterns x settings x seeds, with the run length and the report's evaluation."""
+
+    name: str
+    patterns: list[Path]
+    seeds: list[int]
+    settings: list[Setting]
+    episodes: int | None = None
+    steps: int | None = None
+    sets: tuple[str, ...] = ()
+    takes: int = 10
+    source: str = "grid"
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a sweep: where it lives and exactly how it is trained."""
+
+    pattern: str
+    setting: str
+    seed: int
+    midi: Path
+    path: Path
+    sets: tuple[str, ...]          # every override, the run length and seed included
+    config: str | None = None      # a config file under the overrides
+    takes: int = 10
+
+    @property
+    def key(self) -> str:
+        return f"{self.pattern}/{self.setting}/seed-{self.seed}"
+
+
+def _check_keys(data: Any, allowed: Sequence[str], where: str) -> dict:
+    if not isinstance(data, dict):
+        raise SweepError(f"{where} must be a mapping, got {data!r}")
+    for key in data:
+        if key not in allowed:
+            near = difflib.get_close_matches(str(key), list(allowed), n=1, cutoff=0.5)
+            hint = f"did you mean {near[0]!r}?" if near else f"valid keys: {', '.join(allowed)}"
+            raise SweepError(f"{where}: unknown key {key!r}; {hint}")
+    return data
+
+
+def _int(value: Any, where: str, lo: int = 0) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+        raise SweepError(f"{where} must be an integer >= {lo}, got {value!r}")
+    return value
+
+
+def _sets(value: Any, where: str) -> tuple[str, ...]:
+    if value is None:
+        return ()
+    if not isinstance(value, list) or not all(isinstance(x, str) for x in value):
+        raise SweepError(f"{where} must be a list of 'dotted.key=value' strings, got {value!r}")
+    return tuple(value)
+
+
+def _seeds(value: Any, where: str) -> list[int]:
+    if isinstance(value, dict):
+        _check_keys(value, SEED_KEYS, where)
+        start, count = _int(value.get("from", 0), f"{where}.from"), _int(value.get("count"), f"{where}.count")
+        return list(range(start, start + count))
+    if isinstance(value, list):
+        seeds = [_int(s, f"{where} entry") for s in value]
+        if len(set(seeds)) != len(seeds):
+            raise SweepError(f"{where} names a seed twice: {seeds}")
+        return seeds
+    raise SweepError(f"{where} must be a list of integers or {{from: N, count: M}}, got {value!r}")
+
+
+def grid_from_dict(data: Any, base: str | Path = ".", source: str = "grid", default_name: str = "sweep") -> Grid:
+    """A :class:`Grid` from plain data; pattern paths are taken relative to ``base``."""
+    where = source
+    data = _check_keys(data if data is not None else {}, GRID_KEYS, where)
+    name = str(data.get("name") or default_name)
+    if not _NAME.match(name):
+        raise SweepError(f"{where}: name {name!r} must be letters, digits and _.+- (it names the sweep directory)")
+    patterns = data.get("patterns") or []
+    if not isinstance(patterns, list) or not all(isinstance(p, str) for p in patterns):
+        raise SweepError(f"{where}: patterns must be a list of MIDI file paths, got {patterns!r}")
+    paths = [Path(base) / p for p in patterns]
+    stems = [p.stem for p in paths]
+    if len(set(stems)) != len(stems):
+        raise SweepError(f"{where}: two patterns share a file name ({', '.join(stems)}); runs are named by it")
+    settings_data = data.get("settings") or {}
+    if not isinstance(settings_data, dict):
+        raise SweepError(f"{where}: settings must map names to {{intrinsic: ..., set: [...]}}, got {settings_data!r}")
+    settings = []
+    for sname, body in settings_data.items():
+        swhere = f"{where}: setting {sname!r}"
+        if not _NAME.match(str(sname)):
+            raise SweepError(f"{swhere}: a setting name must be letters, digits and _.+-")
+        body = _check_keys(body if body is not None else {}, SETTING_KEYS, swhere)
+        intrinsic = body.get("intrinsic", False)
+        if not isinstance(intrinsic, bool):
+            raise SweepError(f"{swhere}: intrinsic must be true or false, got {intrinsic!r}")
+        settings.append(Setting(str(sname), intrinsic, _sets(body.get("set"), f"{swhere}: set")))
+    evaluate = _check_keys(data.get("evaluate") or {}, EVALUATE_KEYS, f"{where}: evaluate")
+    grid = Grid(name=name, patterns=paths, seeds=_seeds(data.get("seeds", []), f"{where}: seeds"),
+                settings=settings, sets=_sets(data.get("set"), f"{where}: set"),
+                takes=_int(evaluate.get("takes", 10), f"{where}: evaluate.takes", 1), source=source)
+    for key in ("episodes", "steps"):
+        if data.get(key) is not None:
+            setattr(grid, key, _int(data[key], f"{where}: {key}", 1))
+    empty = [what for what, xs in (("patterns", grid.patterns), ("settings", grid.settings), ("seeds", grid.seeds))
+             if not xs]
+    if empty:
+        raise SweepError(f"{where} is an empty grid: no {' and no '.join(empty)}")
+    return grid
+
+
+def load_grid(path: str | Path) -> Grid:
+    """Read a grid file (patterns relative to the file's directory)."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise SweepError(f"grid file {str(path)!r} not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SweepError(f"cannot read grid file {str(path)!r}: {exc}") from None
+    except yaml.YAMLError:
+        raise SweepError(f"grid file {str(path)!r} is not valid YAML") from None
+    return grid_from_dict(data, path.parent, source=f"grid {str(path)!r}", default_name=path.stem)
+
+
+def plan(grid: Grid, out: str | Path, config: str | Path | None = None,
+         overrides: Iterable[str] = ()) -> list[RunSpec]:
+    """Every run of the grid, each checked: its config loads, its pattern plays, and a run
+    already in ``out`` was made with the same config and pattern.  Nothing is created."""
+    out = Path(out).resolve()
+    extra = tuple(overrides)
+    specs = []
+    for setting in grid.settings:
+        length = tuple(f"train.{k}={v}" for k, v in (("episodes", grid.episodes), ("steps", grid.steps)) if v is not None)
+        common = (*grid.sets, *setting.sets, *extra, *length, f"train.intrinsic={json.dumps(setting.intrinsic)}")
+        try:
+            cfg = load_config(config, common)
+        except ZRobError as exc:
+            raise SweepError(f"{grid.source}: setting {setting.name!r}: {exc}") from None
+        for midi in grid.patterns:
+            if not midi.is_file():
+                raise SweepError(f"{grid.source}: pattern {str(midi)!r} not found")
+            load_midi(midi, cfg)
+            for seed in grid.seeds:
+                path = out / "runs" / midi.stem / setting.name / f"seed-{seed}"
+                spec = RunSpec(midi.stem, setting.name, seed, midi.resolve(), path, (*common, f"seed={seed}"),
+                               None if config is None else str(Path(config).resolve()), grid.takes)
+                _check_existing(spec)
+                specs.append(spec)
+    return specs
+
+
+def _flat(tree: Any, prefix: str = "") -> dict[str, Any]:
+    if isinstance(tree, dict):
+        out: dict[str, Any] = {}
+        for k, v in tree.items():
+            out.update(_flat(v, f"{prefix}{k}."))
+        return out
+    return {prefix.rstrip("."): tree}
+
+
+def _check_existing(spec: RunSpec) -> None:
+    """A run directory already there must hold this very run (same config, same pattern)."""
+    if run_state(spec.path) not in ("done", "resume"):
+        return  # nothing there, or a half-made directory that is started afresh
+    run = Run(spec.path)
+    want = _flat(to_dict(load_config(spec.config, spec.sets)))
+    have = _flat(to_dict(run.cfg))
+    diff = [k for k in want if want.get(k) != have.get(k)]
+    if diff:
+        k = diff[0]
+        raise SweepError(f"{spec.key} in {str(spec.path.parents[3])!r} was made with {k}={have.get(k)!r}, "
+                         f"the grid asks for {want[k]!r}; use another --out or remove that run")
+    if run.midi.read_bytes() != spec.midi.read_bytes():
+        raise SweepError(f"{spec.key} was made with another {spec.midi.name}; use another --out or remove that run")
+
+
+# ------------------------------------------------------------------- one run
+
+
+def run_state(path: Path) -> str:
+    """``done``, ``resume`` (a checkpoint to continue from), ``fresh`` (start, removing what is there)."""
+    try:
+        info = json.loads((path / "run.json").read_text())
+    except (OSError, ValueError):
+        return "fresh"  # not there, or cut off by a kill while it was made
+    if not all((path / f).exists() for f in ("config.yaml", "pattern.mid")):
+        return "fresh"
+    if info.get("status") == "done" and (path / "policy.pt").exists():
+        return "done"
+    return "resume" if (path / "checkpoint.pt").exists() else "fresh"
+
+
+def _write_json(path: Path, doc: Any) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(doc, indent=1) + "\n")
+    os.replace(tmp, path)
+
+
+def run_outcome(path: Path, takes: int, replay: bool = False) -> dict:
+    """The run's ``eval.json``, made (by playing its final policy) if missing or ``replay``."""
+    from .outcome import evaluate
+
+    cache = path / "eval.json"
+    if cache.exists() and not replay:
+        return json.loads(cache.read_text())
+    result = evaluate(Run(path), takes)
+    _write_json(cache, result)
+    return result
+
+
+def execute(spec: RunSpec) -> dict:
+    """Train (or resume, or skip) one run and evaluate it; what a Ray task does."""
+    t0 = time.perf_counter()
+    state = run_state(spec.path)
+    if state == "resume":
+        train(resume=spec.path, quiet=True)
+    elif state == "fresh":
+        if spec.path.exists():
+            shutil.rmtree(spec.path)
+        train(midi=spec.midi, config=spec.config, overrides=spec.sets, quiet=True, run_dir=spec.path)
+    run_outcome(spec.path, spec.takes)
+    return {"run": spec.key, "was": state, "seconds": time.perf_counter() - t0}
+
+
+# ------------------------------------------------------------------ on Ray
+
+
+@dataclass
+class SweepResult:
+    """What a sweep did: runs found finished, runs it finished, runs that failed (key, reason)."""
+
+    out: Path
+    runs: int
+    skipped: list[str] = field(default_factory=list)
+    finished: list[str] = field(default_factory=list)
+    failed: list[tuple[str, str]] = field(default_factory=list)
+    seconds: dict[str, float] = field(default_factory=dict)
+    report: list[Path] = field(default_factory=list)
+
+
+def _ray():
+    try:
+        import ray
+    except ImportError:
+        raise SweepError(INSTALL_HINT) from None
+    return ray
+
+
+def _init_ray(ray, address: str | None, num_cpus: int | None) -> None:
+    quiet = dict(logging_level=logging.ERROR, log_to_driver=False)
+    try:
+        if address:
+            ray.init(address=address, **quiet)
+        else:
+            ray.init(num_cpus=num_cpus, include_dashboard=False, object_store_memory=100 * 2**20, **quiet)
+    except Exception as exc:  # noqa: BLE001 - Ray raises many types; the reason is what matters
+        where = f"at {address!r}" if address else "locally"
+        raise SweepError(f"cannot start Ray {where}: {_reason(exc)}") from None
+
+
+def _reason(exc: BaseException) -> str:
+    """One line: the task's own exception (Ray wraps it) and the first line of its message."""
+    cause = getattr(exc, "cause", None)
+    if isinstance(cause, BaseException):
+        exc = cause
+    lines = [x.strip() for x in str(exc).splitlines() if x.strip()]
+    return f"{type(exc).__name__}: {lines[0]}" if lines else type(exc).__name__
+
+
+def _steps_done(spec: RunSpec) -> int:
+    try:
+        return int(json.loads((spec.path / "run.json").read_text()).get("steps_done", 0))
+    except (OSError, ValueError):
+        return 0
+
+
+def _steps_total(spec: RunSpec) -> int:
+    cfg = load_config(spec.config, spec.sets)
+    return cfg.train.episodes * cfg.train.steps
+
+
+def write_manifest(grid: Grid, specs: list[RunSpec], out: Path) -> None:
+    """``OUT/sweep.json``: the grid as run, so that ``--report`` knows the evaluation."""
+    _write_json(out / "sweep.json", {
+        "name": grid.name, "source": grid.source, "takes": grid.takes,
+        "patterns": [str(p.resolve()) for p in grid.patterns], "seeds": grid.seeds,
+        "settings": {s.name: {"intrinsic": s.intrinsic, "set": list(s.sets)} for s in grid.settings},
+        "runs": [{"run": s.key, "path": str(s.path.relative_to(out)), "set": list(s.sets)} for s in specs]})
+
+
+def run_sweep(grid: Grid, out: str | Path | None = None, address: str | None = None, cpus_per_run: float = 1,
+              max_concurrent: int | None = None, num_cpus: int | None = None, quiet: bool = False,
+              config: str | Path | None = None, overrides: Iterable[str] = (), report_at_end: bool = True,
+              log=sys.stderr) -> SweepResult:
+    """Run every run of ``grid`` that is not finished, one Ray task each; then the report.
+
+    ``address``: an existing Ray cluster (default: a local one on ``num_cpus`` cores, all
+    by default); ``cpus_per_run``: the CPUs each task reserves; ``max_concurrent``: at
+    most this many runs at once.  A failed run is reported on ``log`` and the rest go on.
+    """
+    from tqdm import tqdm
+
+    out = Path(out if out is not None else Path("sweeps") / grid.name).resolve()
+    if cpus_per_run <= 0:
+        raise SweepError(f"--cpus-per-run must be positive, got {cpus_per_run}")
+    if max_concurrent is not None and max_concurrent < 1:
+        raise SweepError(f"--max-concurrent must be at least 1, got {max_concurrent}")
+    specs = plan(grid, out, config, overrides)   # everything checked before anything starts
+    ray = _ray()
+    result = SweepResult(out, len(specs))
+    todo = []
+    for s in specs:
+        if run_state(s.path) == "done" and (s.path / "eval.json").exists():
+            result.skipped.append(s.key)
+        else:
+            todo.append(s)
+    out.mkdir(parents=True, exist_ok=True)
+    write_manifest(grid, specs, out)
+    totals = {s.key: _steps_total(s) for s in specs}
+    if todo:
+        _init_ray(ray, address, num_cpus)
+        try:
+            _drive(ray, todo, totals, result, cpus_per_run, max_concurrent, quiet, log, tqdm, grid.name)
+        finally:
+            ray.shutdown()
+    if report_at_end:
+        result.report = report(out)
+    return result
+
+
+def _drive(ray, todo: list[RunSpec], totals: dict[str, int], result: SweepResult, cpus_per_run: float,
+           max_concurrent: int | None, quiet: bool, log, tqdm, name: str) -> None:
+    task = ray.remote(num_cpus=cpus_per_run, max_retries=1)(execute)
+    capacity = max(1, int(ray.cluster_resources().get("CPU", 1) // cpus_per_run))
+    limit = max_concurrent or capacity
+    pending, inflight = list(todo), {}
+    base = sum(totals.values()) - sum(totals[s.key] for s in todo)  # steps of the runs already finished
+    start = {s.key: _steps_done(s) for s in todo}
+    tty = getattr(log, "isatty", lambda: False)()
+    bar = tqdm(total=sum(totals.values()), initial=base + sum(start.values()), disable=quiet, file=log,
+               unit="take", dynamic_ncols=True, desc=f"sweep {name}", mininterval=0.5 if tty else 30.0)
+    finished: set[str] = set()
+
+    def status() -> None:
+        steps = base + sum(totals[s.key] if s.key in finished else _steps_done(s) for s in todo)
+        bar.update(steps - bar.n)
+        bar.set_postfix_str(f"runs done {len(result.skipped) + len(result.finished)}/{result.runs}, "
+                            f"running {len(inflight)}, failed {len(result.failed)}", refresh=False)
+
+    try:
+        while pending or inflight:
+            while pending and len(inflight) < limit:
+                spec = pending.pop(0)
+                inflight[task.remote(spec)] = spec
+            status()
+            ready, _ = ray.wait(list(inflight), num_returns=1, timeout=1.0)
+            for ref in ready:
+                spec = inflight.pop(ref)
+                finished.add(spec.key)
+                try:
+                    summary = ray.get(ref)
+                except Exception as exc:  # noqa: BLE001 - a failed run is reported, the sweep goes on
+                    reason = _reason(exc)
+                    result.failed.append((spec.key, reason))
+                    bar.write(f"run {spec.key} failed: {reason}", file=log)
+                    continue
+                result.finished.append(spec.key)
+                result.seconds[spec.key] = summary["seconds"]
+        status()
+    finally:
+        bar.close()
+
+
+# ------------------------------------------------------------------- report
+
+
+def find_runs(out: Path) -> list[tuple[str, str, int, Path]]:
+    """(pattern, setting, seed, path) of every run directory under ``OUT/runs``."""
+    found = []
+    for p in sorted((out / "runs").glob("*/*/seed-*")):
+        if p.is_dir() and p.name[5:].isdigit() and (p / "run.json").exists():
+            found.append((p.parent.parent.name, p.parent.name, int(p.name[5:]), p))
+    return sorted(found, key=lambda x: (x[0], x[1], x[2]))
+
+
+def _fmt(values: list[float], digits: int = 3) -> str:
+    a = np.array(values, float)
+    if len(a) == 0:
+        return ""
+    return f"{a.mean():.{digits}f} ± {a.std():.{digits}f}" if len(a) > 1 else f"{a.mean():.{digits}f}"
+
+
+def _csv(rows: list[dict], columns: list[str]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, columns, extrasaction="ignore", lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def report(out: str | Path, replay: bool = False) -> list[Path]:
+    """Tables and figures of the sweep in ``out``, from its run directories alone.
+
+    Writes ``runs.csv`` (one row per run), ``summary.csv`` (one per pattern and setting:
+    finished runs, mean and SD of each metric), ``results.md`` (both as Markdown) and the
+    training figures; plays a final policy only for a run without ``eval.json`` (or all
+    with ``replay``).  Returns the paths written.
+    """
+    from .plots import plot_training
+    from .train import episodic_groups
+
+    out = Path(out)
+    runs = find_runs(out)
+    if not runs:
+        raise SweepError(f"{str(out)!r} holds no sweep runs (OUT/runs/<pattern>/<setting>/seed-<n>)")
+    try:
+        takes = int(json.loads((out / "sweep.json").read_text()).get("takes", 10))
+    except (OSError, ValueError):
+        takes = 10
+    rows = []
+    for pattern, setting, seed, path in runs:
+        info = json.loads((path / "run.json").read_text()) if run_state(path) != "fresh" else {}
+        row: dict[str, Any] = {"pattern": pattern, "setting": setting, "seed": seed,
+                               "status": info.get("status", "incomplete"),
+                               "episodes": f"{info.get('episode', 0)}/{info.get('episodes', '?')}",
+                               "intrinsic": info.get("intrinsic"), "path": str(path.relative_to(out))}
+        if run_state(path) == "done":
+            o = run_outcome(path, takes, replay)
+            row.update({k: o[k] for k in METRICS})
+            for arm, p in o["params"].items():
+                row[f"f_{arm}"], row[f"A_{arm}"] = p["f"], p["A"]
+        rows.append(row)
+    arms = sorted({k for r in rows for k in r if k.startswith(("f_", "A_"))}, key=lambda k: (k[2:], k[0] != "f"))
+    run_cols = ["pattern", "setting", "seed", "status", "episodes", *METRICS, *arms, "path"]
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["pattern"], r["setting"]), []).append(r)
+    summary = []
+    for (pattern, setting), rs in groups.items():
+        done = [r for r in rs if "f1" in r]
+        s: dict[str, Any] = {"pattern": pattern, "setting": setting, "runs": len(rs), "finished": len(done)}
+        for k in METRICS:
+            vals = [r[k] for r in done]
+            s[f"{k}_mean"] = float(np.mean(vals)) if vals else ""
+            s[f"{k}_sd"] = float(np.std(vals)) if vals else ""
+            s[k] = _fmt(vals)
+        summary.append(s)
+    sum_cols = ["pattern", "setting", "runs", "finished", *[f"{k}_{x}" for k in METRICS for x in ("mean", "sd")]]
+    paths = [out / "runs.csv", out / "summary.csv", out / "results.md"]
+    paths[0].write_text(_csv(rows, run_cols))
+    paths[1].write_text(_csv(summary, sum_cols))
+    paths[2].write_text(_markdown(summary, rows, run_cols, takes))
+    figure_groups = {}
+    for (pattern, setting), rs in groups.items():
+        g = episodic_groups(Run(out / r["path"]) for r in rs if run_state(out / r["path"]) != "fresh")
+        if g:
+            figure_groups[f"{pattern} {setting}"] = next(iter(g.values()))
+    if figure_groups:
+        paths += [Path(p) for p in plot_training(out, figure_groups)]
+    return paths
+
+
+def _markdown(summary: list[dict], rows: list[dict], run_cols: list[str], takes: int) -> str:
+    def table(cols: list[str], data: list[dict]) -> list[str]:
+        def cell(v: Any) -> str:
+            return f"{v:.3f}" if isinstance(v, float) else ("" if v is None else str(v))
+        return ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)] + [
+            "| " + " | ".join(cell(r.get(c, "")) for c in cols) + " |" for r in data]
+
+    lines = [f"Mean ± SD over the finished runs of each pattern and setting; {takes} takes of each "
+             "final policy, onsets matched to notes at ±20 ms. r: episodic reward over the first and "
+             "the last 10 episodes; multi: share of notes followed by a double or triple stroke.", ""]
+    lines += table(["pattern", "setting", "runs", "finished", *METRICS], summary)
+    lines += ["", "Every run:", ""] + table([c for c in run_cols if c != "path"], rows)
+    return "\n".join(lines) + "\n"
