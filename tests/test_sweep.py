@@ -1,0 +1,226 @@
+"""zrob sweep on local Ray: a 2 x 2 x 2 grid, SIGKILL of the driver and restart, bad grids, the report."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+ZROB = [sys.executable, "-m", "zrob_imrl"]
+GRID = {
+    "name": "tiny",
+    "patterns": [str(ROOT / "midi" / "straight_eighths.mid"), str(ROOT / "midi" / "triplets.mid")],
+    "seeds": [0, 1],
+    "episodes": 3,
+    "steps": 3,
+    "settings": {"ext": {"intrinsic": False}, "int": {"intrinsic": True, "set": ["curiosity.beta=0.5"]}},
+    "evaluate": {"takes": 1},
+}
+KEYS = [f"{p}/{s}/seed-{n}" for p in ("straight_eighths", "triplets") for s in ("ext", "int") for n in (0, 1)]
+
+
+def write_grid(path: Path, **changes) -> Path:
+    path.write_text(yaml.safe_dump({**GRID, **changes}))
+    return path
+
+
+def sweep(*args: str, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run([*ZROB, "sweep", *map(str, args)], capture_output=True, text=True, **kw)
+
+
+def info(run: Path) -> dict | None:
+    try:
+        return json.loads((run / "run.json").read_text())
+    except (OSError, ValueError):
+        return None  # not there yet, or being written
+
+
+def files(run: Path) -> dict[str, tuple[bytes, int]]:
+    return {str(p.relative_to(run)): (p.read_bytes(), p.stat().st_mtime_ns) for p in sorted(run.rglob("*")) if p.is_file()}
+
+
+def session_pids(sid: int) -> list[int]:
+    """Live processes of the session ``sid`` (the killed driver's Ray processes included)."""
+    pids = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                fields = Path(f"/proc/{d}/stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[3]) == sid and fields[0] not in ("Z", "X"):
+                pids.append(int(d))
+    return pids
+
+
+def kill_session(proc: subprocess.Popen) -> None:
+    """SIGKILL the driver's process group, then whatever of its session is left (Ray workers)."""
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    proc.wait()
+    deadline = time.time() + 30
+    while (left := session_pids(proc.pid)) and time.time() < deadline:
+        for pid in left:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        time.sleep(0.1)
+    assert not session_pids(proc.pid), "Ray processes of the killed sweep are still alive"
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess]:
+    """One uninterrupted sweep of the grid, shared by the tests."""
+    d = tmp_path_factory.mktemp("ref")
+    out = sweep(write_grid(d / "grid.yaml"), "--out", d / "sweep")
+    assert out.returncode == 0, out.stderr
+    return d / "sweep", out
+
+
+def test_a_sweep_trains_every_run_and_reports(reference):
+    out, proc = reference
+    assert "8 runs: 0 already finished, 8 run now, 0 failed" in proc.stdout
+    assert "runs done 8/8, running 0, failed 0" in proc.stderr  # the progress display's last state
+    for key in KEYS:
+        run = out / "runs" / key
+        assert info(run)["status"] == "done" and len((run / "metrics.jsonl").read_text().splitlines()) == 9
+        cfg = yaml.safe_load((run / "config.yaml").read_text())
+        assert cfg["seed"] == int(key[-1]) and cfg["train"]["intrinsic"] == ("/int/" in key)
+        assert cfg["curiosity"]["beta"] == (0.5 if "/int/" in key else 1.0)
+        assert json.loads((run / "eval.json").read_text())["takes"] == 1
+    rows = list(csv.DictReader((out / "runs.csv").open()))
+    assert [f"{r['pattern']}/{r['setting']}/seed-{r['seed']}" for r in rows] == KEYS
+    assert all(r["status"] == "done" and 0 <= float(r["f1"]) <= 1 for r in rows)
+    summary = list(csv.DictReader((out / "summary.csv").open()))
+    assert [(r["pattern"], r["setting"], r["finished"]) for r in summary] == [
+        (p, s, "2") for p in ("straight_eighths", "triplets") for s in ("ext", "int")]
+    md = (out / "results.md").read_text()
+    assert "| triplets | int | 2 | 2 |" in md and md.count("| done |") == 8
+    for line in proc.stdout.splitlines():
+        if line.startswith("report: ") and line.endswith(".png"):
+            assert Path(line[8:]).stat().st_size > 0
+
+
+def test_a_finished_sweep_started_again_touches_no_run(reference, tmp_path):
+    out, _ = reference
+    before = {k: files(out / "runs" / k) for k in KEYS}
+    again = sweep(write_grid(tmp_path / "grid.yaml"), "--out", out, "--quiet")
+    assert again.returncode == 0, again.stderr
+    assert "8 already finished, 0 run now" in again.stdout
+    assert {k: files(out / "runs" / k) for k in KEYS} == before
+
+
+def test_report_is_remade_from_the_run_directories(reference, tmp_path):
+    out, _ = reference
+    (out / "runs.csv").unlink()
+    evals = {k: (out / "runs" / k / "eval.json").stat().st_mtime_ns for k in KEYS}
+    rep = subprocess.run([*ZROB, "sweep", "--report", str(out)], capture_output=True, text=True)
+    assert rep.returncode == 0, rep.stderr
+    assert f"report: {out / 'runs.csv'}" in rep.stdout and len(list(csv.DictReader((out / "runs.csv").open()))) == 8
+    assert {k: (out / "runs" / k / "eval.json").stat().st_mtime_ns for k in KEYS} == evals  # nothing replayed
+
+
+def _interrupted(sweep_dir: Path) -> tuple[list[str], list[str]]:
+    """(finished runs: trained and evaluated, runs past their first checkpoint but unfinished)."""
+    done, midway = [], []
+    for key in KEYS:
+        i = info(sweep_dir / "runs" / key)
+        if i and i.get("status") == "done" and (sweep_dir / "runs" / key / "eval.json").exists():
+            done.append(key)
+        elif i and i.get("episode", 0) >= 1:
+            midway.append(key)
+    return done, midway
+
+
+def test_sigkill_of_the_driver_then_restart_matches_an_uninterrupted_sweep(reference, tmp_path):
+    ref, _ = reference
+    grid, out = write_grid(tmp_path / "grid.yaml"), tmp_path / "sweep"
+    proc = subprocess.Popen([*ZROB, "sweep", str(grid), "--out", str(out), "--quiet"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        deadline = time.time() + 300
+        while time.time() < deadline:
+            done, midway = _interrupted(out)
+            if done and midway:
+                break
+            if proc.poll() is not None:
+                pytest.fail(f"the sweep ended before it could be killed mid-way: {proc.stderr.read().decode()}")
+            time.sleep(0.005)
+        else:
+            pytest.fail("the sweep made no progress")
+    finally:
+        kill_session(proc)
+    done, midway = _interrupted(out)
+    assert done and midway and len(done) < len(KEYS)
+    kept = {k: files(out / "runs" / k) for k in done}
+    again = sweep(grid, "--out", out, "--quiet")
+    assert again.returncode == 0, again.stderr
+    assert f"{len(done)} already finished, {len(KEYS) - len(done)} run now, 0 failed" in again.stdout
+    assert {k: files(out / "runs" / k) for k in done} == kept        # finished runs untouched
+    for key in KEYS:
+        assert (out / "runs" / key / "metrics.jsonl").read_bytes() == (ref / "runs" / key / "metrics.jsonl").read_bytes(), key
+        mine, theirs = (json.loads((d / "runs" / key / "eval.json").read_text()) for d in (out, ref))
+        assert {k: v for k, v in mine.items() if k != "path"} == {k: v for k, v in theirs.items() if k != "path"}
+
+
+def test_a_failed_run_is_reported_and_the_sweep_goes_on(tmp_path):
+    grid = write_grid(tmp_path / "grid.yaml", patterns=[GRID["patterns"][1]], settings={"ext": {}},
+                      episodes=1, steps=2)
+    blocked = tmp_path / "sweep" / "runs" / "triplets" / "ext" / "seed-1"
+    blocked.parent.mkdir(parents=True)
+    blocked.write_text("a file where the run directory goes")
+    res = sweep(grid, "--out", tmp_path / "sweep", "--quiet", "--max-concurrent", "1")
+    assert res.returncode == 1
+    assert "run triplets/ext/seed-1 failed: " in res.stderr and "Traceback" not in res.stderr
+    assert "1 run(s) failed" in res.stderr.splitlines()[-1]
+    assert info(tmp_path / "sweep" / "runs" / "triplets" / "ext" / "seed-0")["status"] == "done"
+    rows = list(csv.DictReader((tmp_path / "sweep" / "runs.csv").open()))
+    assert [(r["seed"], r["status"]) for r in rows] == [("0", "done")]
+
+
+# the wrapper fails the command if ray was imported: a bad grid must stop before Ray starts
+NO_RAY = ("import sys; from zrob_imrl.cli import main; rc = main(sys.argv[1:]); "
+          "sys.exit(rc if 'ray' not in sys.modules else 99)")
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"setings": GRID["settings"]}, "unknown key 'setings'; did you mean 'settings'?"),
+    ({"settings": {"int": {"set": ["curiosity.betta=1"]}}}, "setting 'int': unknown config key 'curiosity.betta'; did you mean 'curiosity.beta'?"),
+    ({"patterns": [GRID["patterns"][0], "nowhere/missing.mid"]}, "nowhere/missing.mid' not found"),
+    ({"seeds": []}, "is an empty grid: no seeds"),
+])
+def test_a_bad_grid_starts_nothing(tmp_path, changes, message):
+    grid = write_grid(tmp_path / "grid.yaml", **changes)
+    res = subprocess.run([sys.executable, "-c", NO_RAY, "sweep", str(grid), "--out", str(tmp_path / "sweep")],
+                         capture_output=True, text=True, cwd=tmp_path)
+    assert res.returncode == 2, res.stderr
+    assert res.stderr.count("\n") == 1 and res.stderr.startswith("zrob sweep: error: ") and message in res.stderr
+    assert res.stdout == "" and not (tmp_path / "sweep").exists()
+
+
+def test_without_ray_one_line_says_how_to_install_it(tmp_path):
+    code = "import sys; sys.modules['ray'] = None; " + NO_RAY.replace("'ray' not in sys.modules", "True")
+    res = subprocess.run([sys.executable, "-c", code, "sweep", str(write_grid(tmp_path / "grid.yaml")),
+                          "--out", str(tmp_path / "sweep")], capture_output=True, text=True)
+    assert res.returncode == 2
+    assert res.stderr == 'zrob sweep: error: zrob sweep needs Ray: pip install -e ".[sweep]"\n'
+    assert not (tmp_path / "sweep").exists()
+
+
+def test_a_run_made_with_another_config_is_refused(reference, tmp_path):
+    out, _ = reference
+    res = sweep(write_grid(tmp_path / "grid.yaml", steps=4), "--out", out)
+    assert res.returncode == 2
+    assert "straight_eighths/ext/seed-0" in res.stderr and "train.steps=3" in res.stderr and "4" in res.stderr
