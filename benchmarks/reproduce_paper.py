@@ -1,8 +1,9 @@
 """The paper's experiment in simulation: five patterns, extrinsic vs extrinsic + intrinsic.
 
-For every shipped MIDI file and both reward settings it trains ``--repeats`` runs
-(paper scale by default: N = 200 episodes of T = 25 steps), then plays each run's final
-policy ``--takes`` times and measures how the played onsets relate to the MIDI:
+It runs the shipped grid ``configs/sweeps/paper.yaml`` through ``zrob sweep``
+(``zrob_imrl.sweep``: Ray, resumable; paper scale by default: N = 200 episodes of T = 25
+steps, 3 seeds), whose report plays each run's final policy ``--takes`` times and
+measures the played onsets against the MIDI (``zrob_imrl.outcome.evaluate``):
 
 - episodic reward (sum of r over an episode) over the first and the last 10 episodes;
 - precision, recall and F1 of the onsets against the notes at +-20 ms (one-to-one);
@@ -11,7 +12,8 @@ policy ``--takes`` times and measures how the played onsets relate to the MIDI:
 
 It writes a Markdown table (into the README between the ``results`` markers, and to
 ``OUT/results.md``), the training figures (paper Figs. 12-13) and one Fig. 14 per
-pattern and setting.  Nothing is tuned here: the table is what the runs give.
+pattern and setting.  Nothing is tuned here: the table is what the runs give.  Killed,
+it continues where it stopped when started again with the same options.
 
     python benchmarks/reproduce_paper.py [--repeats 3] [--jobs 2] [--episodes 200] [--steps 25]
 """
@@ -22,67 +24,14 @@ import argparse
 import json
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
-PATTERNS = ["straight_eighths", "waltz_3_4", "triplets", "syncopated", "accented"]
-
-
-def _train(job: tuple[str, bool, int, int, int, str, tuple[str, ...]]) -> str:
-    name, intrinsic, seed, episodes, steps, runs_dir, extra = job
-    from zrob_imrl.train import train
-
-    run = train(midi=ROOT / "midi" / f"{name}.mid", intrinsic=intrinsic, episodes=episodes, steps=steps,
-                seed=seed, quiet=True, overrides=[f"train.runs_dir={runs_dir}", *extra])
-    return str(run.path)
-
-
-def multi_strokes(onsets: np.ndarray, pairs: list[tuple[int, int]], notes: np.ndarray) -> int:
-    """How many played notes are followed by a double or triple stroke: an extra onset (one
-    matched to no note) 25-120 ms after the note's onset and 10 ms or more before the
-    next note.  ``pairs``: (note, onset) index pairs of the one-to-one match.  Only extra
-    onsets count: with notes 125 ms apart, the next note's own stroke played 10-20 ms
-    early would otherwise count as a rebound."""
-    matched = {o for _, o in pairs}
-    extra = np.array([t for i, t in enumerate(onsets) if i not in matched])
-    count = 0
-    for n, o in pairs:
-        t, nxt = onsets[o], notes[n + 1] if n + 1 < len(notes) else np.inf
-        count += int(np.any((extra > t + 0.025) & (extra < min(t + 0.120, nxt - 0.010))))
-    return count
-
-
-def evaluate(path: str, takes: int) -> dict:
-    from zrob_imrl.play import play
-    from zrob_imrl.reward import match_onsets
-    from zrob_imrl.train import Run
-
-    run = Run.open(path)
-    cfg = run.cfg
-    pattern, played = play(run, cfg, repeat=takes)
-    m = run.metrics()
-    T = run.info["steps"]
-    r = np.array([x["r"] for x in m]).reshape(-1, T).sum(axis=1)
-    r_ext = np.array([x["r_ext"] for x in m]).reshape(-1, T).sum(axis=1)
-    notes = np.array(pattern.times)
-    prec, rec, extra, multi = [], [], [], []
-    for t in played:
-        match = match_onsets(t.onsets, pattern, 0.020)
-        hits = len(match.pairs)
-        prec.append(hits / max(len(t.onsets), 1))
-        rec.append(hits / len(notes))
-        extra.append(len(t.onsets) - hits)
-        multi.append(multi_strokes(t.onsets.times, match.pairs, notes) / len(notes))
-    p, q = float(np.mean(prec)), float(np.mean(rec))
-    return {"path": path, "midi": run.info["midi"], "intrinsic": run.info["intrinsic"],
-            "r_first": float(r[:10].mean()), "r_last": float(r[-10:].mean()),
-            "r_ext_first": float(r_ext[:10].mean()), "r_ext_last": float(r_ext[-10:].mean()),
-            "precision": p, "recall": q, "f1": 0.0 if p + q == 0 else 2 * p * q / (p + q),
-            "extra": float(np.mean(extra)), "multi": float(np.mean(multi)),
-            "params": played[0].to_dict(pattern, cfg)["params"]}
+GRID = ROOT / "configs" / "sweeps" / "paper.yaml"
+PATTERNS = [Path(p).stem for p in yaml.safe_load(GRID.read_text())["patterns"]]
 
 
 def _fmt(values: list[float], digits: int = 2) -> str:
@@ -135,39 +84,69 @@ def write_readme(text: str, readme: Path) -> None:
         readme.write_text(body[:a] + "\n" + text + body[b:])
 
 
+def paper_grid(args: argparse.Namespace):
+    """The shipped grid with this script's options on top."""
+    from zrob_imrl.sweep import SweepError, grid_from_dict
+
+    data = yaml.safe_load(GRID.read_text())
+    names = [p for p in args.patterns.split(",") if p]
+    unknown = sorted(set(names) - set(PATTERNS))
+    if unknown:
+        raise SweepError(f"--patterns: {', '.join(unknown)} not in {GRID.name} ({', '.join(PATTERNS)})")
+    data["patterns"] = [p for p in data["patterns"] if Path(p).stem in names]
+    data["settings"] = {k: v for k, v in data["settings"].items() if k in args.rewards.split(",")}
+    data["seeds"] = {"from": 0, "count": args.repeats}
+    data["set"] = list(args.set)
+    data["evaluate"] = {"takes": args.takes}
+    if (args.episodes, args.steps) != (data["episodes"], data["steps"]):
+        data["name"] = f"paper-N{args.episodes}-T{args.steps}"  # its own sweep directory
+    data["episodes"], data["steps"] = args.episodes, args.steps
+    return grid_from_dict(data, GRID.parent, source=f"grid {str(GRID)!r}")
+
+
 def main(argv: list[str] | None = None) -> int:
+    from zrob_imrl.errors import ZRobError
+    from zrob_imrl.sweep import plan, report, run_outcome, run_state, run_sweep
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=200)
     ap.add_argument("--steps", type=int, default=25)
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=3, help="seeds per pattern and setting")
     ap.add_argument("--takes", type=int, default=10)
-    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--jobs", type=int, default=2, help="runs at once (local Ray on this many cores)")
     ap.add_argument("--patterns", default=",".join(PATTERNS))
     ap.add_argument("--out", default=str(ROOT / "docs" / "results"), help="table and figures")
-    ap.add_argument("--runs", default=None, help="where the run directories go (default OUT/runs)")
+    ap.add_argument("--sweep", default=None, help="the sweep directory (default sweeps/<grid name>)")
     ap.add_argument("--readme", default=str(ROOT / "README.md"))
     ap.add_argument("--no-readme", action="store_true")
-    ap.add_argument("--evaluate-only", action="store_true", help="skip training, evaluate the runs in --runs")
-    ap.add_argument("--rewards", default="ext,int", help="which rows to train: ext, int or both")
+    ap.add_argument("--evaluate-only", action="store_true",
+                    help="skip training: play the finished runs' policies again and re-make the table")
+    ap.add_argument("--rewards", default="ext,int", help="which settings of the grid to run: ext, int or both")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="config override for every run, e.g. curiosity.normalize=true (repeatable)")
     args = ap.parse_args(argv)
     out = Path(args.out)
-    runs_dir = Path(args.runs) if args.runs else out / "runs"
+    try:
+        grid = paper_grid(args)
+        sweep_dir = Path(args.sweep) if args.sweep else ROOT / "sweeps" / grid.name
+        failed = []
+        if args.evaluate_only:
+            report(sweep_dir, replay=True)
+        else:
+            t = time.time()
+            res = run_sweep(grid, sweep_dir, max_concurrent=args.jobs, num_cpus=args.jobs)
+            failed = res.failed
+            print(f"sweep {sweep_dir}: {len(res.finished)} runs trained in {time.time() - t:.0f} s, "
+                  f"{len(res.skipped)} were finished, {len(failed)} failed", flush=True)
+        specs = [s for s in plan(grid, sweep_dir) if run_state(s.path) == "done"]
+        results = [run_outcome(s.path, args.takes) for s in specs]
+    except ZRobError as exc:
+        print(f"reproduce_paper: error: {exc}", file=sys.stderr)
+        return 2
+    if not results:
+        print("reproduce_paper: no finished run to report", file=sys.stderr)
+        return 1
     out.mkdir(parents=True, exist_ok=True)
-    names = [p for p in args.patterns.split(",") if p]
-    kinds = {"ext": False, "int": True}
-    rewards = [kinds[r] for r in args.rewards.split(",") if r]
-    jobs = [(n, intrinsic, seed, args.episodes, args.steps, str(runs_dir), tuple(args.set))
-            for n in names for intrinsic in rewards for seed in range(args.repeats)]
-    if args.evaluate_only:  # the runs exist: evaluate them again (e.g. after changing this script)
-        paths = sorted(str(p) for p in runs_dir.iterdir() if (p / "policy.pt").exists())
-    else:
-        t = time.time()
-        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-            paths = list(pool.map(_train, jobs))
-        print(f"trained {len(paths)} runs in {time.time() - t:.0f} s", flush=True)
-    results = [evaluate(p, args.takes) for p in paths]
     (out / "results.json").write_text(json.dumps(results, indent=1) + "\n")
     text = table(results, args.episodes, args.steps, args.repeats, args.takes)
     (out / "results.md").write_text(text)
@@ -175,7 +154,9 @@ def main(argv: list[str] | None = None) -> int:
     figures(results, out)
     if not args.no_readme:
         write_readme(text, Path(args.readme))
-    return 0
+    for key, reason in failed:
+        print(f"failed: {key}: {reason}", file=sys.stderr)
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

@@ -275,15 +275,25 @@ def _write_json(path: Path, doc: Any) -> None:
 
 
 def run_outcome(path: Path, takes: int, replay: bool = False) -> dict:
-    """The run's ``eval.json``, made (by playing its final policy) if missing or ``replay``."""
+    """The run's ``eval.json``; made by playing its final policy if missing, made with
+    another number of takes, or ``replay``."""
     from .outcome import evaluate
 
     cache = path / "eval.json"
     if cache.exists() and not replay:
-        return json.loads(cache.read_text())
+        result = json.loads(cache.read_text())
+        if result.get("takes") == takes:
+            return {**result, "path": str(path)}  # the directory may have moved since
     result = evaluate(Run(path), takes)
     _write_json(cache, result)
     return result
+
+
+def _evaluated(path: Path, takes: int) -> bool:
+    try:
+        return json.loads((path / "eval.json").read_text()).get("takes") == takes
+    except (OSError, ValueError):
+        return False
 
 
 def execute(spec: RunSpec) -> dict:
@@ -388,7 +398,7 @@ def run_sweep(grid: Grid, out: str | Path | None = None, address: str | None = N
     result = SweepResult(out, len(specs))
     todo = []
     for s in specs:
-        if run_state(s.path) == "done" and (s.path / "eval.json").exists():
+        if run_state(s.path) == "done" and _evaluated(s.path, s.takes):
             result.skipped.append(s.key)
         else:
             todo.append(s)
