@@ -455,6 +455,10 @@ def _drive(ray, todo: list[RunSpec], totals: dict[str, int], result: SweepResult
                 result.finished.append(spec.key)
                 result.seconds[spec.key] = summary["seconds"]
         status()
+    except KeyboardInterrupt:
+        bar.write("sweep interrupted: the same command continues it (each run from its last checkpoint)",
+                  file=log)
+        raise
     finally:
         bar.close()
 
