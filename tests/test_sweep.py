@@ -224,3 +224,15 @@ def test_a_run_made_with_another_config_is_refused(reference, tmp_path):
     res = sweep(write_grid(tmp_path / "grid.yaml", steps=4), "--out", out)
     assert res.returncode == 2
     assert "straight_eighths/ext/seed-0" in res.stderr and "train.steps=3" in res.stderr and "4" in res.stderr
+
+
+def test_an_address_where_no_cluster_answers_starts_nothing(tmp_path):
+    import socket
+
+    with socket.socket() as s:  # a loopback port that is bound but does not listen: refused
+        s.bind(("127.0.0.1", 0))
+        address = f"127.0.0.1:{s.getsockname()[1]}"
+        res = sweep(write_grid(tmp_path / "grid.yaml"), "--out", tmp_path / "sweep", "--address", address)
+    assert res.returncode == 2
+    assert res.stderr == f"zrob sweep: error: no Ray cluster answers at {address!r}: Connection refused\n"
+    assert not (tmp_path / "sweep").exists()

@@ -326,7 +326,16 @@ class SweepResult:
     report: list[Path] = field(default_factory=list)
 
 
-def _ray():
+def _ray(local: bool):
+    """Import Ray; for a local cluster, one on the loopback interface only.
+
+    Ray binds a single-machine cluster to the host's network address unless told
+    otherwise (the variable's name is historical: it applies on Linux too).  Usage
+    statistics stay off unless the user turned them on.
+    """
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    if local and "ray" not in sys.modules:
+        os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
     try:
         import ray
     except ImportError:
@@ -334,13 +343,29 @@ def _ray():
     return ray
 
 
+def _reachable(address: str) -> None:
+    """A ``host:port`` cluster address must answer before Ray is asked (it would retry for minutes)."""
+    import socket
+
+    host, sep, port = address.rpartition(":")
+    if not sep or not port.isdigit() or "://" in address:
+        return  # "auto", "ray://...": Ray's own forms
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=5).close()
+    except OSError as exc:
+        raise SweepError(f"no Ray cluster answers at {address!r}: {exc.strerror or exc}") from None
+
+
 def _init_ray(ray, address: str | None, num_cpus: int | None) -> None:
     quiet = dict(logging_level=logging.ERROR, log_to_driver=False)
     try:
         if address:
+            _reachable(address)
             ray.init(address=address, **quiet)
         else:
             ray.init(num_cpus=num_cpus, include_dashboard=False, object_store_memory=100 * 2**20, **quiet)
+    except SweepError:
+        raise
     except Exception as exc:  # noqa: BLE001 - Ray raises many types; the reason is what matters
         where = f"at {address!r}" if address else "locally"
         raise SweepError(f"cannot start Ray {where}: {_reason(exc)}") from None
@@ -394,7 +419,7 @@ def run_sweep(grid: Grid, out: str | Path | None = None, address: str | None = N
     if max_concurrent is not None and max_concurrent < 1:
         raise SweepError(f"--max-concurrent must be at least 1, got {max_concurrent}")
     specs = plan(grid, out, config, overrides)   # everything checked before anything starts
-    ray = _ray()
+    ray = _ray(local=not address)
     result = SweepResult(out, len(specs))
     todo = []
     for s in specs:
@@ -402,14 +427,16 @@ def run_sweep(grid: Grid, out: str | Path | None = None, address: str | None = N
             result.skipped.append(s.key)
         else:
             todo.append(s)
-    out.mkdir(parents=True, exist_ok=True)
-    write_manifest(grid, specs, out)
     totals = {s.key: _steps_total(s) for s in specs}
     if todo:
-        _init_ray(ray, address, num_cpus)
-        try:
+        _init_ray(ray, address, num_cpus)   # nothing is written if Ray cannot start
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        write_manifest(grid, specs, out)
+        if todo:
             _drive(ray, todo, totals, result, cpus_per_run, max_concurrent, quiet, log, tqdm, grid.name)
-        finally:
+    finally:
+        if todo:
             ray.shutdown()
     if report_at_end:
         result.report = report(out)
