@@ -471,7 +471,6 @@ def _drive(ray, todo: list[RunSpec], totals: dict[str, int], result: SweepResult
             ready, _ = ray.wait(list(inflight), num_returns=1, timeout=1.0)
             for ref in ready:
                 spec = inflight.pop(ref)
-                finished.add(spec.key)
                 try:
                     summary = ray.get(ref)
                 except Exception as exc:  # noqa: BLE001 - a failed run is reported, the sweep goes on
@@ -479,6 +478,7 @@ def _drive(ray, todo: list[RunSpec], totals: dict[str, int], result: SweepResult
                     result.failed.append((spec.key, reason))
                     bar.write(f"run {spec.key} failed: {reason}", file=log)
                     continue
+                finished.add(spec.key)
                 result.finished.append(spec.key)
                 result.seconds[spec.key] = summary["seconds"]
         status()
