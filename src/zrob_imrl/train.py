@@ -596,14 +596,19 @@ def _clean(x: Any) -> Any:
     return _json_value(x)
 
 
-def start_run(midi: str | Path, cfg: Config, intrinsic: bool) -> Run:
-    """Create a run directory for ``midi`` with the resolved config and the pattern."""
-    run, lock = _create_run(midi, cfg, intrinsic)
+def start_run(midi: str | Path, cfg: Config, intrinsic: bool, run_dir: str | Path | None = None) -> Run:
+    """Create a run directory for ``midi`` with the resolved config and the pattern.
+
+    ``run_dir``: make the run there (a new directory) instead of a date-stamped one under
+    ``train.runs_dir`` (a sweep names its runs by pattern, setting and seed).
+    """
+    run, lock = _create_run(midi, cfg, intrinsic, run_dir)
     lock.release()
     return run
 
 
-def _create_run(midi: str | Path, cfg: Config, intrinsic: bool) -> tuple[Run, RunLock]:
+def _create_run(midi: str | Path, cfg: Config, intrinsic: bool,
+                run_dir: str | Path | None = None) -> tuple[Run, RunLock]:
     """:func:`start_run`, holding the run's lock from the moment the directory exists.
 
     ``run.json`` is written last, so a directory is only a run (:meth:`Run.open`) once it is
@@ -611,7 +616,7 @@ def _create_run(midi: str | Path, cfg: Config, intrinsic: bool) -> tuple[Run, Ru
     """
     midi = Path(midi)
     load_midi(midi, cfg)  # refuse a bad file before making anything
-    path = _new_run_dir(cfg, midi, intrinsic)
+    path = _new_run_dir(cfg, midi, intrinsic) if run_dir is None else _named_run_dir(run_dir)
     lock = None
     try:
         lock = RunLock(path).acquire()
@@ -634,12 +639,27 @@ def _create_run(midi: str | Path, cfg: Config, intrinsic: bool) -> tuple[Run, Ru
     return Run(path), lock
 
 
+def _named_run_dir(run_dir: str | Path) -> Path:
+    """A new run directory at exactly ``run_dir`` (its parents are made); an existing one is refused."""
+    path = Path(run_dir)
+    make_dir(path.parent)
+    try:
+        path.mkdir()
+    except FileExistsError:
+        raise RunError(f"run directory {str(path)!r} already exists") from None
+    except OSError as exc:
+        raise file_error(exc, "create", path) from None
+    return path
+
+
 def train(midi: str | Path | None = None, intrinsic: bool | None = None, episodes: int | None = None,
           steps: int | None = None, seed: int | None = None, cfg: Config | None = None,
           config: str | Path | None = None, overrides: Iterable[str] = (), resume: str | Path | None = None,
-          quiet: bool = False, save_audio: bool = False, save_onsets: bool = False) -> Run:
+          quiet: bool = False, save_audio: bool = False, save_onsets: bool = False,
+          run_dir: str | Path | None = None) -> Run:
     """Run Algorithm 1 and return the :class:`Run`; ``resume`` continues a run directory.
 
+    ``run_dir`` names the new run's directory (default: date-stamped under ``train.runs_dir``).
     ``episodes``, ``steps``, ``seed`` and ``intrinsic`` override the config's
     ``train.episodes``, ``train.steps``, ``seed`` and ``train.intrinsic``.  With ``resume``
     only ``episodes`` may be given: it extends the run (a finished one too) to that many
@@ -661,7 +681,7 @@ def train(midi: str | Path | None = None, intrinsic: bool | None = None, episode
         if value is not None:
             sets.append(f"{key}={json.dumps(value)}")
     cfg = load_config(config, sets, base=cfg)
-    run, lock = _create_run(midi, cfg, cfg.train.intrinsic)
+    run, lock = _create_run(midi, cfg, cfg.train.intrinsic, run_dir)
     with lock:
         trainer = Trainer(run, cfg, quiet=quiet, save_audio=save_audio, save_onsets=save_onsets)
         trainer.record_start()
