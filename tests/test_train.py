@@ -233,7 +233,7 @@ def test_resume_refuses_to_cut_a_run_or_change_its_steps(tmp_path, capsys):
     from zrob_imrl.cli import main
 
     run = run_train(tmp_path, episodes=2, steps=2)
-    before = {p.name: p.read_bytes() for p in run.path.iterdir()}
+    before = {str(p): p.read_bytes() for p in run.path.rglob("*") if p.is_file()}
     for args, words in ((["--episodes", "1"], "has done 2 episodes; it cannot be cut to 1 (give at least 2)"),
                         (["--episodes", "2"], "is already complete (2 episodes); --episodes N with N > 2 extends it"),
                         ([], "is already complete"),
@@ -243,7 +243,7 @@ def test_resume_refuses_to_cut_a_run_or_change_its_steps(tmp_path, capsys):
         out = capsys.readouterr()
         assert code == 2, out.err
         assert out.err.count("\n") == 1 and words in out.err and out.out == ""
-    assert {p.name: p.read_bytes() for p in run.path.iterdir()} == before
+    assert {str(p): p.read_bytes() for p in run.path.rglob("*") if p.is_file()} == before
     with pytest.raises(RunError, match="only episodes=N may change"):
         train(resume=run.path, steps=3)
 
