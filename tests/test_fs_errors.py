@@ -137,9 +137,10 @@ def test_a_full_disk_leaves_no_partial_file(tmp_path, monkeypatch):
 
 
 def test_a_full_disk_during_training_keeps_the_checkpoint(tmp_path, monkeypatch, capsys):
-    """The second episode's checkpoint cannot be written: exit 2, the first one stays loadable."""
+    """The second episode's checkpoint cannot be written: exit 2, the first one stays loadable.
+    (Takes are not recorded here: a recorded take's FLAC would hit the full disk first.)"""
     code, _, err = zrob(capsys, "train", "--midi", MIDI, "--episodes", 1, "--steps", 3, "--seed", 7,
-                        "--runs-dir", tmp_path, "--quiet")
+                        "--runs-dir", tmp_path, "--quiet", "--set", "train.record=false")
     assert code == 0, err
     (path,) = tmp_path.glob("*")
     before = (path / "checkpoint.pt").read_bytes()
@@ -169,7 +170,7 @@ def test_a_real_full_tmpfs(tmp_path, mounts, capsys):
     """A tmpfs with room for a run but not for its next checkpoint; then room again."""
     disk = mounts("disk", "size=4m")
     code, _, err = zrob(capsys, "train", "--midi", MIDI, "--episodes", 1, "--steps", 3, "--seed", 7,
-                        "--runs-dir", disk / "runs", "--quiet")
+                        "--runs-dir", disk / "runs", "--quiet", "--set", "train.record=false")
     assert code == 0, err
     (path,) = (disk / "runs").glob("*")
     before = {p.name: p.read_bytes() for p in path.iterdir()}
@@ -226,7 +227,7 @@ def test_calibrate_save_keeps_the_file_mode_and_a_symlink(tmp_path):
 
 def test_train_save_audio_where_the_audio_directory_cannot_be(tmp_path, capsys):
     code, _, err = zrob(capsys, "train", "--midi", MIDI, "--episodes", 1, "--steps", 2, "--runs-dir", tmp_path,
-                        "--quiet")
+                        "--quiet", "--set", "train.record=false")  # recorded takes would have made audio/
     assert code == 0, err
     (path,) = tmp_path.glob("*")
     (path / "audio").write_text("not a directory")
@@ -255,3 +256,31 @@ def test_main_maps_a_stray_file_system_error_and_keeps_other_os_errors(monkeypat
     monkeypatch.setattr(cli, "cmd_config", device)
     with pytest.raises(OSError, match="bus"):
         main(["config"])
+
+
+def test_a_full_disk_while_recording_a_take_is_one_line_and_keeps_the_checkpoint(tmp_path, monkeypatch, capsys):
+    """The recorder's FLAC cannot be written: the same one line and exit 2, the checkpoint stays."""
+    code, _, err = zrob(capsys, "train", "--midi", MIDI, "--episodes", 1, "--steps", 3, "--seed", 7,
+                        "--runs-dir", tmp_path, "--quiet")
+    assert code == 0, err
+    (path,) = tmp_path.glob("*")
+    before = (path / "checkpoint.pt").read_bytes()
+    real = os.fsync
+
+    def full_for_big_files(fd):
+        if os.fstat(fd).st_size > 100_000:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real(fd)
+
+    monkeypatch.setattr(os, "fsync", full_for_big_files)
+    code, _, err = zrob(capsys, "train", "--resume", path, "--episodes", 2, "--quiet")
+    monkeypatch.setattr(os, "fsync", real)
+    assert code == 2
+    one_error_line(err, f"cannot write '{path / 'audio' / 'e0002_s001.flac'}': No space left on device")
+    assert (path / "checkpoint.pt").read_bytes() == before
+    code, _, err = zrob(capsys, "train", "--resume", path, "--quiet")
+    assert code == 0, err
+    from zrob_imrl.data import read_takes
+
+    assert [(r["episode"], r["step"]) for r in read_takes(path).to_pylist()] == [
+        (e, s) for e in range(1, 3) for s in range(1, 4)]

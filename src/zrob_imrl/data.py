@@ -170,6 +170,8 @@ class TakeRecorder:
     def _raise(self) -> None:
         if self._error is not None:
             exc, self._error = self._error, None
+            if isinstance(exc, ZRobError):  # a FileError already names the file and the reason
+                raise exc
             raise DataError(f"recording a take failed: {type(exc).__name__}: {exc}") from exc
 
     # ---------------------------------------------------------- the writer side
