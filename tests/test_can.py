@@ -18,6 +18,7 @@ from zrob_imrl import load_config
 from zrob_imrl.errors import DriverError
 from zrob_imrl.robot import mit
 from zrob_imrl.robot.can import CanDriver
+from zrob_imrl.robot.driver import sleep_until
 from zrob_imrl.robot.sim import SimAkMotors
 from zrob_imrl.trajectory import Stroke, make_plan
 
@@ -30,8 +31,11 @@ def channel():
 
 
 def make_cfg(channel, *extra):
+    # a generous reply timeout: a loaded machine may starve the simulated motors' thread;
+    # the tests of a silent motor set their own
     return load_config(overrides=["robot.can.interface=virtual", f"robot.can.channel={channel}",
-                                  "robot.lead=0.05", "robot.can.motors.1.model=AK80-9", *extra])
+                                  "robot.lead=0.05", "robot.can.motors.1.model=AK80-9",
+                                  "robot.can.reply_timeout=1.0", *extra])
 
 
 @pytest.fixture
@@ -46,7 +50,7 @@ def short_plan(duration=0.3):
     return make_plan(duration, ("right", "left"), strokes)
 
 
-def settle(cond, timeout=1.0):
+def settle(cond, timeout=10.0):
     """Wait until the simulated motors (their own thread) have processed what was sent."""
     end = time.monotonic() + timeout
     while not cond() and time.monotonic() < end:
@@ -54,33 +58,80 @@ def settle(cond, timeout=1.0):
     return cond()
 
 
+def check_timeline(tel):
+    """The stream's own account of its ticks, which holds however slow the machine is:
+    every setpoint is sent or skipped, none is sent before it is due (``start`` is the
+    deadline of pattern time ``t_begin``) or more than a period after (overdue ones are
+    skipped instead; the last one is always sent), and the misses are the ticks that
+    woke more than half a period after the first setpoint they owed."""
+    t, sent, at, period = tel["t"], tel["sent"], tel["sent_at"], tel["period"]
+    assert sent[-1] and sent.sum() + tel["skipped"] == len(t) and tel["ticks"] == sent.sum()
+    assert np.all(np.isnan(at[~sent])) and np.all(np.diff(at[sent]) > 0)
+    due = tel["start"] + (t - tel["t_begin"])
+    idx = np.flatnonzero(sent)
+    assert np.all(at[idx] >= due[idx] - 1e-9), "a setpoint left before it was due"
+    assert np.all(at[idx[:-1]] <= due[idx[:-1]] + period + 1e-9), "a stale setpoint was sent"
+    owed = np.concatenate([[0], idx[:-1] + 1])      # the first setpoint after the previous sent one
+    late = at[idx] - due[owed]
+    assert tel["misses"] == np.count_nonzero(late > 0.5 * period)
+    assert np.all(late[idx > owed] > period), "setpoints were skipped by a tick that was not late"
+    return idx
+
+
 def test_frames_decoded_by_the_motor_match_the_plan(channel, sim):
     cfg = make_cfg(channel)
-    plan = short_plan()
+    plan = short_plan(0.5)    # at rest from 0.3 s: the motors settle before the end
     with CanDriver(cfg) as drv:
-        tel = drv.perform(plan, -0.1, 0.3)
+        tel = drv.perform(plan, -0.1, 0.5)
     assert settle(lambda: sim[1].specials == ["enter", "exit"] and sim[2].specials == ["enter", "exit"])
-    assert tel["misses"] <= 5  # the bench measures timing; this test checks the data
-    t = tel["t"]
+    check_timeline(tel)
+    t, sent = tel["t"], tel["sent"]
+    q = mit.step(-12.5, 12.5, 16)
     for arm, mid, model in (("right", 1, "AK80-6"), ("left", 2, "AK80-9")):
         got = np.array([c[1] for c in sim[mid].commands])
         # the stream (setpoints skipped by a late tick are not sent), then the zero-torque
         # command of the safe stop
-        sent = tel["sent"]
         assert len(got) == sent.sum() + 1
         stream = got[:-1]
-        q = mit.step(-12.5, 12.5, 16)
         np.testing.assert_allclose(stream, tel["arms"][arm]["command"][sent], atol=q / 2 + 1e-9)
         after = t[sent] >= -0.1 - 1e-9
         want = plan.evaluate(arm, t[sent][after])[0]
         assert np.max(np.abs(stream[after] - want)) <= q / 2 + 1e-9
+        # each frame reached the motor after the tick that sent it
+        received = np.array([c[0] for c in sim[mid].commands[:-1]])
+        assert np.all(received >= tel["sent_at"][sent])
         kp = np.array([c[3] for c in sim[mid].commands])
         assert np.allclose(kp[:-1], 40.0, atol=500 / 4095) and sim[mid].commands[-1][3] == 0.0
         assert sim[mid].commands[-1][4] == 0.0 and abs(sim[mid].commands[-1][5]) < 18 / 4095 * 2
-        # the motor followed: telemetry holds its replies
-        meas = tel["arms"][arm]["angle"]
+        # the motor followed: telemetry holds its replies (the last 40 ms are at rest)
+        meas = tel["arms"][arm]["angle"][sent][after]
         assert np.nanmax(np.abs(meas[-20:] - want[-20:])) < 0.1
-    assert tel["rate"] == pytest.approx(500.0, rel=0.02)
+        assert 0 < tel["replies"][arm] <= sent.sum() + 1   # + the answer to enter-motor-mode
+
+
+def test_late_ticks_are_counted_and_overdue_setpoints_skipped(channel, sim):
+    """The miss and skip rules on a deterministic clock: the wait function wakes on time
+    but reports tick 30 as 0.7 periods late (a miss) and tick 60 as 3.2 periods late (a
+    miss that skips setpoints 60-62 and sends 63, the one due then)."""
+    period = 1 / 500
+    first = []
+
+    def wait(deadline):
+        sleep_until(deadline)
+        first.append(deadline)
+        k = round((deadline - first[0]) / period)
+        return deadline + {30: 0.7, 60: 3.2}.get(k, 0.0) * period
+
+    plan = short_plan()
+    with CanDriver(make_cfg(channel), wait=wait) as drv:
+        tel = drv.perform(plan, -0.1, 0.3)
+    assert tel["misses"] == 2 and tel["skipped"] == 3
+    assert np.flatnonzero(~tel["sent"]).tolist() == [60, 61, 62]
+    assert tel["sent_at"][63] == pytest.approx(first[0] + 63.2 * period, abs=1e-9)
+    check_timeline(tel)
+    assert settle(lambda: sim[1].specials == ["enter", "exit"])
+    got = np.array([c[1] for c in sim[1].commands[:-1]])
+    np.testing.assert_allclose(got, tel["arms"]["right"]["command"][tel["sent"]], atol=mit.step(-12.5, 12.5, 16))
 
 
 def test_frames_use_standard_ids(channel, sim):
@@ -111,11 +162,11 @@ def _fault_during(channel, sim, fault, match, *extra):
     drv = CanDriver(cfg).open()
     timer = threading.Timer(0.15, fault)
     timer.start()
-    t = time.perf_counter()
+    before = len(sim[1].commands)
+    plan = short_plan(3.0)
     try:
         with pytest.raises(DriverError, match=match) as err:
-            drv.perform(short_plan(3.0), -0.1, 3.0)
-        assert time.perf_counter() - t < 1.0
+            drv.perform(plan, -0.1, 3.0)
     finally:
         timer.cancel()
         drv.close()
@@ -125,12 +176,14 @@ def _fault_during(channel, sim, fault, match, *extra):
         last = sim[mid].commands[-1]
         assert last[3] == 0.0 and last[4] == 0.0 and abs(last[5]) < 0.01
         assert sim[mid].specials[-1] == "exit" and not sim[mid].enabled
+    # it stopped at the fault, not at the end of the plan (1550 setpoints and the lead)
+    assert len(sim[1].commands) - before - 1 < 3.1 * 500 / 2
     return err.value
 
 
 def test_silent_motor_stops_everything(channel, sim):
     err = _fault_during(channel, sim, lambda: setattr(sim[2], "silent", True),
-                        r"motor 'left' \(CAN id 2\) did not reply", "robot.can.reply_timeout=0.03")
+                        r"motor 'left' \(CAN id 2\) did not reply", "robot.can.reply_timeout=0.2")
     assert "commanded safe" in str(err)
 
 
@@ -151,15 +204,18 @@ def test_exception_in_the_receiver_reaches_the_caller(channel, sim, monkeypatch)
 
 
 def test_ctrl_c_stops_the_motors(channel, sim):
+    def interrupt_once_streaming():
+        if settle(lambda: len(sim[1].commands) > 10):
+            _thread.interrupt_main()
+
     drv = CanDriver(make_cfg(channel)).open()
-    timer = threading.Timer(0.15, _thread.interrupt_main)
-    timer.start()
     try:
         with pytest.raises(KeyboardInterrupt):
-            drv.perform(short_plan(3.0), -0.1, 3.0)
+            drv.perform(short_plan(3.0), -0.1, 3.0,
+                        on_start=lambda start: threading.Thread(target=interrupt_once_streaming).start())
         assert settle(lambda: sim[1].specials[-1] == "exit" and sim[2].specials[-1] == "exit")
+        assert len(sim[1].commands) < 3.1 * 500 / 2   # stopped early, not at the plan's end
     finally:
-        timer.cancel()
         drv.close()
 
 
@@ -169,7 +225,8 @@ def test_limits_are_checked_before_anything_is_sent(channel, sim):
         before = len(sim[1].commands), len(sim[2].commands)
         with pytest.raises(DriverError, match=r"arm 'right'.*outside robot.min_angle..max_angle.*nothing was sent"):
             drv.perform(short_plan(), -0.1, 0.3)
-        time.sleep(0.05)
+        drv.set_zero()   # a marker: the motors handle frames in order
+        assert settle(lambda: sim[1].specials[-1] == "zero" and sim[2].specials[-1] == "zero")
         assert (len(sim[1].commands), len(sim[2].commands)) == before
     cfg = make_cfg(channel, "robot.max_velocity=5")
     with CanDriver(cfg) as drv, pytest.raises(DriverError, match="exceeds robot.max_velocity = 5"):
@@ -184,7 +241,7 @@ def test_setpoints_beyond_the_motors_mit_range_are_refused(channel, sim):
 
 def test_no_motor_answering(channel):
     with pytest.raises(DriverError, match=r"motor 'right' \(CAN id 1\) did not answer enter-motor-mode"):
-        CanDriver(make_cfg(channel)).open()
+        CanDriver(make_cfg(channel, "robot.can.reply_timeout=0.05")).open()
 
 
 def test_unconfigured_or_bad_interface():
@@ -205,7 +262,8 @@ def test_sim_motors_in_process_demo(channel):
     cfg = make_cfg(channel, "robot.can.sim_motors=true")
     with CanDriver(cfg) as drv:
         tel = drv.perform(short_plan(0.1), -0.05, 0.1)
-        assert drv._sim is not None and tel["replies"]["right"] > 50
+        assert drv._sim is not None and tel["replies"]["right"] > 0
+        assert np.isfinite(tel["arms"]["right"]["angle"]).any()
     assert drv._sim is None
     with pytest.raises(DriverError, match="needs robot.can.interface = virtual"):
         CanDriver(load_config(overrides=["robot.can.sim_motors=true", "robot.can.interface=socketcan"])).open()

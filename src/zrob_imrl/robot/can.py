@@ -80,9 +80,12 @@ def _can():
 
 class CanDriver(Driver):
     """MIT-mode streaming to one AK motor per arm.  ``bus``: an open python-can bus to use
-    instead of opening ``robot.can.interface`` / ``channel`` (tests, demos)."""
+    instead of opening ``robot.can.interface`` / ``channel`` (tests, demos).  ``wait``:
+    the function that waits for a tick's ``perf_counter`` deadline and returns the time
+    it woke (default: sleep, then spin); a test can pass one that reports lateness to
+    check the miss and skip rules deterministically."""
 
-    def __init__(self, cfg, bus=None) -> None:
+    def __init__(self, cfg, bus=None, wait: Callable[[float], float] | None = None) -> None:
         self.cfg = cfg
         rc = cfg.robot
         self.rc, self.cc = rc, rc.can
@@ -102,6 +105,7 @@ class CanDriver(Driver):
         self._send_lock = threading.Lock()
         self.unknown_frames = 0
         self._sim = None   # SimAkMotors started for robot.can.sim_motors
+        self._wait = wait
 
     # ------------------------------------------------------------------ bus plumbing
 
@@ -276,7 +280,13 @@ class CanDriver(Driver):
                 on_start: Callable[[float], None] | None = None) -> dict[str, Any]:
         """Stream ``plan`` over pattern time ``[t_begin, t_end]``; returns telemetry.
 
-        ``telemetry["start"]`` is the perf_counter deadline of pattern time ``t_begin``.
+        ``telemetry["start"]`` is the perf_counter deadline of pattern time ``t_begin``;
+        setpoint ``k`` (pattern time ``t[k]``) is due at ``start + t[k] - t_begin``.
+        ``sent[k]`` tells whether it was sent, ``sent_at[k]`` when its tick woke (NaN
+        when skipped).  A tick that wakes more than half a period late is a miss; more
+        than a period late, the setpoints already overdue are skipped and the one due
+        now is sent, so every sent setpoint leaves within one period of its deadline
+        (the last one excepted) and ``sent.sum() + skipped == len(t)``.
         """
         if self._bus is None:
             raise DriverError("the CAN driver is not open")
@@ -325,10 +335,11 @@ class CanDriver(Driver):
             k = 0
             state["realtime"] = self.cc.realtime and _realtime_thread()
             spin = 0.0005 if state["realtime"] else 0.0015
+            wait = self._wait or (lambda deadline: sleep_until(deadline, spin))
             try:
                 while k < n and not stop.is_set():
                     deadline = stream_start + k * period
-                    now = sleep_until(deadline, spin)
+                    now = wait(deadline)
                     late = now - deadline
                     if late > 0.5 * period:
                         state["misses"] += 1
@@ -336,7 +347,7 @@ class CanDriver(Driver):
                             k2 = min(n - 1, int((now - stream_start) / period))
                             state["skipped"] += k2 - k
                             k = k2
-                    ticks[k] = time.perf_counter()
+                    ticks[k] = now
                     for a in arms:
                         self._send(self.motors[a], frames[a][k])
                     self._check_fault()
@@ -391,7 +402,7 @@ class CanDriver(Driver):
         stats = period_stats(done[done > 0], period)
         tel = {"start": start, "t_begin": t_begin, "period": period, "misses": state["misses"],
                "skipped": state["skipped"], "realtime": state["realtime"], "lead": n_lead * period,
-               **stats, "t": t, "sent": ticks > 0,
+               **stats, "t": t, "sent": ticks > 0, "sent_at": np.where(ticks > 0, ticks, np.nan),
                "arms": {a: {"command": cmd_angle[a], "angle": meas[a][:, 0], "velocity": meas[a][:, 1],
                             "current": meas[a][:, 2], "temperature": meas[a][:, 3]} for a in arms},
                "replies": {a: self.motors[a].replies for a in arms}}
