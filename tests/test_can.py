@@ -22,6 +22,8 @@ from zrob_imrl.robot.driver import sleep_until
 from zrob_imrl.robot.sim import SimAkMotors
 from zrob_imrl.trajectory import Stroke, make_plan
 
+from drivercheck import check_timeline
+
 can = pytest.importorskip("can")
 
 
@@ -56,26 +58,6 @@ def settle(cond, timeout=10.0):
     while not cond() and time.monotonic() < end:
         time.sleep(0.005)
     return cond()
-
-
-def check_timeline(tel):
-    """The stream's own account of its ticks, which holds however slow the machine is:
-    every setpoint is sent or skipped, none is sent before it is due (``start`` is the
-    deadline of pattern time ``t_begin``) or more than a period after (overdue ones are
-    skipped instead; the last one is always sent), and the misses are the ticks that
-    woke more than half a period after the first setpoint they owed."""
-    t, sent, at, period = tel["t"], tel["sent"], tel["sent_at"], tel["period"]
-    assert sent[-1] and sent.sum() + tel["skipped"] == len(t) and tel["ticks"] == sent.sum()
-    assert np.all(np.isnan(at[~sent])) and np.all(np.diff(at[sent]) > 0)
-    due = tel["start"] + (t - tel["t_begin"])
-    idx = np.flatnonzero(sent)
-    assert np.all(at[idx] >= due[idx] - 1e-9), "a setpoint left before it was due"
-    assert np.all(at[idx[:-1]] <= due[idx[:-1]] + period + 1e-9), "a stale setpoint was sent"
-    owed = np.concatenate([[0], idx[:-1] + 1])      # the first setpoint after the previous sent one
-    late = at[idx] - due[owed]
-    assert tel["misses"] == np.count_nonzero(late > 0.5 * period)
-    assert np.all(late[idx > owed] > period), "setpoints were skipped by a tick that was not late"
-    return idx
 
 
 def test_frames_decoded_by_the_motor_match_the_plan(channel, sim):

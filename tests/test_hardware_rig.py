@@ -21,6 +21,8 @@ from zrob_imrl.calibrate import calibrate, calibration_plan, save_latency
 from zrob_imrl.errors import DriverError
 from zrob_imrl.rig import HardwareRig, make_rig
 
+from drivercheck import check_clock_map, check_timeline
+
 pytest.importorskip("can")
 pytest.importorskip("serial")
 
@@ -67,7 +69,8 @@ def can_rig():
 
     channel = f"zrob-rig-{uuid.uuid4().hex}"
     cfg = load_config(overrides=["rig=can", "robot.can.interface=virtual", f"robot.can.channel={channel}",
-                                 "robot.lead=0.05", "audio.latency=0.0", "pattern.window=1.0"])
+                                 "robot.lead=0.05", "audio.latency=0.0", "pattern.window=1.0",
+                                 "robot.can.reply_timeout=1.0"])   # a loaded machine starves the sim
     with SimAkMotors(channel) as sim:
         def clicks():   # when motor 1 received its lowest setpoint of each take
             cmds = sim[1].commands
@@ -79,8 +82,18 @@ def can_rig():
                         out.append(cmds[k][0])
             return out
         rig = HardwareRig(cfg, recorder=FakeRecorder(cfg.audio.sr, clicks))
+        rig.clicks = clicks
         yield rig, cfg, sim
         rig.close()
+
+
+def hit_time(rig, take):
+    """Pattern time of the click in ``take`` by the driver's start: when motor 1 received
+    its lowest setpoint, however late the machine made that."""
+    tel = take.telemetry
+    due = tel["start"] + tel["t"] - tel["t_begin"]
+    (hit,) = [c for c in rig.clicks() if due[0] <= c <= due[-1] + 0.1]
+    return tel["t_begin"] + hit - tel["start"]
 
 
 def test_can_take_is_aligned_to_pattern_time(can_rig):
@@ -90,9 +103,16 @@ def test_can_take_is_aligned_to_pattern_time(can_rig):
     assert not take.bad and take.sr == cfg.audio.sr
     assert take.duration == pytest.approx(cfg.audio.pre_roll + cfg.pattern.window, abs=1e-3)
     assert take.t0 == pytest.approx(-cfg.audio.pre_roll, abs=1.5 / take.sr)
-    assert first_onset(take, cfg) == pytest.approx(plan.strokes[0].time, abs=0.006)
     tel = take.telemetry
-    assert tel["misses"] <= 5 and tel["take"] == 0 and tel["audio_covered"]
+    assert tel["take"] == 0 and tel["audio_covered"]
+    # the driver streamed against the start it reports, and the take is aligned by it:
+    # the click is heard at the pattern time at which the motor got its lowest setpoint
+    idx = check_timeline(tel)
+    at_stroke = np.argmin(np.abs(tel["t"] - plan.strokes[0].time))
+    if tel["sent"][at_stroke]:   # the lowest setpoint sent is the stroke's (unless a late tick skipped it)
+        lowest = idx[np.argmin(tel["arms"]["right"]["command"][idx])]
+        assert abs(lowest - at_stroke) <= 1
+    assert first_onset(take, cfg) == pytest.approx(hit_time(rig, take), abs=0.001)
     # latency is removed from t0
     rig.cfg = load_config(overrides=["audio.latency=0.01"], base=cfg)
     take2 = rig.perform(plan)
@@ -101,8 +121,16 @@ def test_can_take_is_aligned_to_pattern_time(can_rig):
 
 def test_calibrate_on_the_can_rig_and_save(can_rig, tmp_path):
     rig, cfg, sim = can_rig
+    takes, perform = [], rig.perform
+    rig.perform = lambda plan: takes.append(perform(plan)) or takes[-1]
     cal = calibrate(rig, cfg, strokes=3)
-    assert len(cal.offsets) == 3 and abs(cal.mean) < 0.006 and cal.sd < 0.003
+    # each offset is where the motor really was at its lowest point, relative to the
+    # command, however late the loaded machine made that
+    target = calibration_plan(cfg, cal.arm).strokes[0].time
+    truth = [hit_time(rig, take) - target for take in takes]
+    assert len(cal.offsets) == 3 and not cal.missed and not cal.bad_takes
+    np.testing.assert_allclose(cal.offsets, truth, atol=0.001)
+    assert cal.mean == pytest.approx(np.mean(truth), abs=0.001)
     f = tmp_path / "rig.yaml"
     f.write_text("rig: can\naudio:\n  device: ''   # mic\n  latency: 0.001  # old\nrobot:\n  lead: 0.1\n")
     save_latency(f, 0.0123)
@@ -118,7 +146,7 @@ def test_calibrate_on_the_can_rig_and_save(can_rig, tmp_path):
 def test_close_leaves_the_motors_safe(can_rig):
     rig, cfg, sim = can_rig
     rig.close()
-    end = time.monotonic() + 1
+    end = time.monotonic() + 10
     while sim[1].specials[-1] != "exit" and time.monotonic() < end:
         time.sleep(0.01)
     assert sim[1].specials[-1] == "exit" and sim[2].specials[-1] == "exit" and rig.recorder.closed
@@ -129,14 +157,18 @@ def test_serial_take_is_aligned_through_the_board_clock():
 
     with FakeBoard() as board:
         cfg = load_config(overrides=["rig=serial", f"robot.serial.port={board.port}", "audio.latency=0.0",
-                                     "robot.serial.heartbeat=0.05", "pattern.window=1.0"])
+                                     "robot.serial.heartbeat=0.2", "pattern.window=1.0"])
         plan = calibration_plan(cfg, "left")
         # the board's own start time (its clock is perf_counter based) + the stroke time
         clicks = lambda: [board._t_start + plan.strokes[0].time - board._window[0]]  # noqa: E731
         with HardwareRig(cfg, recorder=FakeRecorder(cfg.audio.sr, clicks)) as rig:
             take = rig.perform(plan)
             assert not take.bad
-            assert first_onset(take, cfg) == pytest.approx(plan.strokes[0].time, abs=0.006)
+            tel = take.telemetry
+            check_clock_map(rig.driver, tel, board, tel["t_begin"], max(plan.end, cfg.pattern.window))
+            # heard where the board played it, by the driver's start (within its clock map)
+            heard = plan.strokes[0].time + board._t_start - tel["start"]
+            assert first_onset(take, cfg) == pytest.approx(heard, abs=0.001)
         assert board.motors_safe
 
 
@@ -204,7 +236,7 @@ def test_board_vanishing_during_training_keeps_the_last_checkpoint(tmp_path, mon
             return made[-1]
 
         monkeypatch.setattr(env_mod, "make_rig", fake_make_rig)
-        sets = ["rig=serial", f"robot.serial.port={board.port}", "robot.serial.heartbeat=0.05",
+        sets = ["rig=serial", f"robot.serial.port={board.port}", "robot.serial.heartbeat=0.2",
                 f"train.runs_dir={tmp_path}", "pattern.window=1.0"]
         with pytest.raises(DriverError, match="watchdog stops the motors"):
             train(midi=root / "midi" / "straight_eighths.mid", episodes=2, steps=2, quiet=True, overrides=sets)

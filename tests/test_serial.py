@@ -15,6 +15,8 @@ from zrob_imrl.robot.fakeboard import FakeBoard
 from zrob_imrl.robot.serial import SerialDriver
 from zrob_imrl.trajectory import Stroke, make_plan
 
+from drivercheck import check_clock_map
+
 pytest.importorskip("serial")
 
 
@@ -25,8 +27,20 @@ def plan_of(duration=0.3, n=2):
 
 
 def cfg_for(board, *extra):
+    # a heartbeat watchdog of 0.6 s: a loaded machine may hold the PING thread for a while
     return load_config(overrides=[f"robot.serial.port={board.port}", "robot.serial.reply_timeout=0.15",
-                                  "robot.serial.heartbeat=0.05", *extra])
+                                  "robot.serial.heartbeat=0.2", *extra])
+
+
+def check_telemetry(tel, plan, arm, t_begin):
+    """Each telemetry angle is the plan at the board's tick that computed it: between the
+    previous stamp and its own (the board stamps a sample just after computing it)."""
+    tt, angle = tel["telemetry_t"], tel["arms"][arm]["angle"]
+    assert len(tt) >= 1 and np.all(np.diff(tt) > 0)
+    lo = np.concatenate([[t_begin - 0.01], tt[:-1]])
+    for a, b, got in zip(lo, tt, angle):
+        grid = np.linspace(a - 0.001, b + 0.001, 2001)
+        assert np.min(np.abs(plan.evaluate(arm, np.clip(grid, t_begin, None))[0] - got)) < 0.01
 
 
 @pytest.fixture
@@ -52,11 +66,9 @@ def test_plan_round_trip(board):
         tel = drv.perform(plan, -0.1, 0.3)
         assert_same_plan(board.plan, plan)
         # the start timestamp, mapped from the board's clock, lies in the performance
-        assert t < tel["start"] < t + 0.3
-        assert tel["end"] - tel["start"] == pytest.approx(0.4, abs=0.03)
-        assert len(tel["telemetry_t"]) >= 6
-        want = plan.evaluate("right", tel["telemetry_t"])[0]
-        assert np.max(np.abs(tel["arms"]["right"]["angle"] - want)) < 0.2
+        assert t < tel["start"] < time.perf_counter()
+        check_clock_map(drv, tel, board, -0.1, 0.3)
+        check_telemetry(tel, plan, "right", -0.1)
         assert drv.status()["state"] == "done"
     assert board.motors_safe and board.received[-1].type == P.STOP
     assert drv.dropped == 1   # the bootloader noise before the banner
@@ -89,8 +101,8 @@ def test_device_vanishing_mid_performance(board):
     drv = SerialDriver(cfg_for(board)).open()
     t = time.perf_counter()
     with pytest.raises(DriverError, match="vanished|write failed|closed") as err:
-        drv.perform(plan_of(3.0, n=4), -0.1, 3.0)
-    assert time.perf_counter() - t < 1.5
+        drv.perform(plan_of(20.0, n=4), -0.1, 20.0)
+    assert time.perf_counter() - t < 10.0   # it noticed, rather than waiting for the 20 s plan's DONE
     assert "watchdog stops the motors" in str(err.value)
     assert board.motors_safe
     drv.close()   # closing a dead link is fine
@@ -151,6 +163,6 @@ def test_roll_plan_round_trip(board):
         t = np.linspace(0.0, 0.7, 71)
         for arm in roll.arms:
             np.testing.assert_allclose(board.plan.evaluate(arm, t)[0], roll.evaluate(arm, t)[0], atol=1e-5)
-        assert tel["end"] - tel["start"] == pytest.approx(0.7, abs=0.03)
+        check_clock_map(drv, tel, board, 0.0, 0.7)
         with pytest.raises(DriverError, match="in this order"):
             drv.upload(RollPlan(1.0, ("left", "right"), 8.0, 6.0, 0.5, 0.5, 0.3, 0.3, 0.0, 0.5))

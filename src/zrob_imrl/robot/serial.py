@@ -121,6 +121,10 @@ class SerialDriver(Driver):
             if seq is None:
                 seq = self._seq = (self._seq + 1) & 0xFF
             data = P.encode_frame(type_, seq, body)
+            if type_ == P.PING:   # stamped before it leaves: the PONG's board time is later
+                self._ping_sent[seq] = time.perf_counter()
+                if len(self._ping_sent) > 64:
+                    self._ping_sent.pop(next(iter(self._ping_sent)))
             try:
                 self._port.write(data)
                 flush = getattr(self._port, "flush", None)
@@ -192,10 +196,7 @@ class SerialDriver(Driver):
                 if self._fault is not None:
                     return
                 t = time.perf_counter()
-                seq = self._write(P.PING)
-                self._ping_sent[seq] = t
-                if len(self._ping_sent) > 64:
-                    self._ping_sent.pop(next(iter(self._ping_sent)))
+                self._write(P.PING)
                 if self._last_rx and t - self._last_rx > 3 * self.sc.heartbeat + self.sc.reply_timeout:
                     raise DriverError(f"the board stopped answering: nothing received for "
                                       f"{t - self._last_rx:.2f} s")
@@ -247,8 +248,7 @@ class SerialDriver(Driver):
         """A few quick PINGs for the clock map."""
         have = len(self._pongs)
         for _ in range(n):
-            seq = self._write(P.PING)
-            self._ping_sent[seq] = time.perf_counter()
+            self._write(P.PING)
             time.sleep(0.005)
         end = time.perf_counter() + timeout
         while len(self._pongs) < have + 1 and time.perf_counter() < end:
@@ -393,10 +393,13 @@ class SerialDriver(Driver):
             return start, started_us, ev[1]
 
         start, started_us, (end_us, overruns, max_loop) = self._guarded(run)
-        tel_t = np.array([self.board_to_host(us) - start + t_begin for _, (us, _) in self._telemetry])
+        # pattern times by the board's own clock from its start: one clock, no map (the
+        # map's best PONG may have changed since ``start`` was mapped)
+        since = lambda us: (((us - started_us + 2**31) % 2**32) - 2**31) * 1e-6  # noqa: E731 - wrap-safe
+        tel_t = np.array([t_begin + since(us) for _, (us, _) in self._telemetry])
         tel_a = (np.array([a for _, (_, a) in self._telemetry], dtype=float) if self._telemetry
                  else np.zeros((0, len(self.arms))))
-        return {"start": start, "t_begin": t_begin, "end": self.board_to_host(end_us),
+        return {"start": start, "t_begin": t_begin, "end": start + since(end_us),
                 "board_start_us": started_us, "board_end_us": end_us,
                 "overruns": overruns, "max_loop_us": max_loop, "dropped_frames": self.dropped,
                 "telemetry_t": tel_t,
