@@ -57,6 +57,18 @@ class FakeRecorder:
         self.closed = True
 
 
+def lowest_setpoint_times(motor):
+    """perf_counter times at which a simulated AK motor received the lowest setpoint of
+    each stroke (a local minimum below 0.3 rad, strokes at least 0.2 s apart)."""
+    cmds = motor.commands
+    out = []
+    for k in range(1, len(cmds) - 1):
+        if cmds[k][1] < cmds[k - 1][1] and cmds[k][1] <= cmds[k + 1][1] and cmds[k][1] < 0.3:
+            if not any(abs(cmds[k][0] - s) < 0.2 for s in out):
+                out.append(cmds[k][0])
+    return out
+
+
 def first_onset(take, cfg):
     on = detect_onsets(take.audio, take.sr, cfg).shifted(take.t0)
     assert len(on) >= 1
@@ -72,15 +84,7 @@ def can_rig():
                                  "robot.lead=0.05", "audio.latency=0.0", "pattern.window=1.0",
                                  "robot.can.reply_timeout=1.0"])   # a loaded machine starves the sim
     with SimAkMotors(channel) as sim:
-        def clicks():   # when motor 1 received its lowest setpoint of each take
-            cmds = sim[1].commands
-            out, seen = [], set()
-            for k in range(1, len(cmds) - 1):
-                if cmds[k][1] < cmds[k - 1][1] and cmds[k][1] <= cmds[k + 1][1] and cmds[k][1] < 0.3:
-                    if not any(abs(cmds[k][0] - s) < 0.2 for s in seen):
-                        seen.add(cmds[k][0])
-                        out.append(cmds[k][0])
-            return out
+        clicks = lambda: lowest_setpoint_times(sim[1])  # noqa: E731
         rig = HardwareRig(cfg, recorder=FakeRecorder(cfg.audio.sr, clicks))
         rig.clicks = clicks
         yield rig, cfg, sim

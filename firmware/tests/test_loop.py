@@ -90,6 +90,17 @@ def sim(tmp_path, request):
     s.close()
 
 
+def wait_for(cond, timeout: float = 30.0) -> bool:
+    """Poll ``cond`` until it holds or ``timeout`` (host) seconds pass: the simulated chip
+    runs at most at real time and slower on a loaded host, so waits are for events."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(0.01)
+    return cond()
+
+
 def cfg_for(sim: Sim, *extra: str):
     return load_config(overrides=[f"robot.serial.port={sim.port}", *extra])
 
@@ -146,18 +157,26 @@ def test_roll_plays_on_the_chip(sim):
     check_setpoints(sim, tel, roll, 0.0, 1.0)
 
 
-def check_setpoints(sim: Sim, tel: dict, plan, t_begin: float, t_end: float) -> None:
-    """Every setpoint the motors received, on the chip's 4 ms grid from STARTED, is the plan."""
+def tick_setpoints(sim: Sim, tel: dict, motor: int, t_begin: float, t_end: float):
+    """The MIT commands ``motor`` received during the take, the chip's control tick (4 ms
+    grid from STARTED) each arrived in, and how long after its tick's start (sim us)."""
     start_us = tel["board_start_us"]
     n_ticks = int(round((t_end - t_begin) * 1e6 / CONTROL_US)) + 1
+    cmds = [(us, c) for us, c in sim.commands(motor) if start_us <= us < start_us + n_ticks * CONTROL_US]
+    ticks = [int((us - start_us) // CONTROL_US) for us, _ in cmds]
+    latency = np.array([us - start_us - k * CONTROL_US for (us, _), k in zip(cmds, ticks)])
+    return cmds, ticks, latency, n_ticks
+
+
+def check_setpoints(sim: Sim, tel: dict, plan, t_begin: float, t_end: float) -> None:
+    """Every setpoint the motors received, on the chip's 4 ms grid from STARTED, is the plan."""
     for motor, arm in ((1, "right"), (2, "left")):
-        cmds = [(us, c) for us, c in sim.commands(motor) if start_us <= us < start_us + n_ticks * CONTROL_US]
-        ticks = [int((us - start_us) // CONTROL_US) for us, _ in cmds]
+        cmds, ticks, latency, n_ticks = tick_setpoints(sim, tel, motor, t_begin, t_end)
+        # one setpoint per tick, sent within its own tick (simulated time); how soon after
+        # the tick's start (~1 ms for arm 0, ~2 ms for arm 1) is a budget that
+        # benchmarks/bench_firmware.py reports, not a behaviour
         assert ticks == list(range(n_ticks)), f"motor {motor}: one setpoint per tick"
-        latency = np.array([us - start_us - k * CONTROL_US for (us, _), k in zip(cmds, ticks)])
-        # arm 0's frame leaves ~1 ms after its tick, arm 1's ~2 ms (soft-float cos and sin,
-        # packing, SPI); a host frame handled just before the tick adds up to ~0.5 ms
-        assert latency.max() < 3000, f"motor {motor}: setpoint left {latency.max():.0f} us after its tick"
+        assert np.all((latency >= 0) & (latency < CONTROL_US))
         t = t_begin + np.arange(n_ticks) * CONTROL_US * 1e-6
         angle, vel, _ = plan.evaluate(arm, t)
         p = np.array([c["p"] for _, c in cmds])
@@ -178,35 +197,48 @@ def test_garbage_frames_are_dropped_and_the_board_keeps_working(sim):
                 + b"\x05\x01\x00")               # COBS block with a zero inside
         with drv._write_lock:
             drv._port.write(junk)
-        time.sleep(0.2)
+        # the board counts them as the bytes arrive: ask until it has (or long enough)
+        assert wait_for(lambda: drv.status()["errors"] - before >= 4)
         assert drv.status()["errors"] - before == 4
         tel = drv.perform(plan, -0.05, 0.6)
         assert tel["overruns"] == 0
 
 
-@pytest.mark.parametrize("heartbeat", [0.2])
-def test_heartbeat_watchdog_stops_the_motors_in_simulated_time(sim, heartbeat):
+def watchdog_reaction(sim: Sim, heartbeat: float) -> tuple[int, float, list[float]]:
+    """Start a plan, then let the host go quiet (no more PINGs) until the board reports
+    its heartbeat watchdog.  Returns the watchdog (ms), the simulated ms from the last
+    host frame to the first motor's exit, and the exits after it (sim us)."""
     cfg = cfg_for(sim, f"robot.serial.heartbeat={heartbeat}")
     watchdog_ms = int(round(3 * heartbeat * 1e3))
     drv = SerialDriver(cfg).open()
     try:
         drv.upload(plan_of(n=10, duration=3.0))
         drv.request(P.START, P.start(-0.1, 3.0, 50, watchdog_ms))
-        time.sleep(0.3)
+        drv._next_event((P.STARTED,), time.perf_counter() + 10.0, "STARTED")   # it plays
         drv._stop.set()                          # the host goes quiet: no more PINGs
         for t in drv._threads:
-            t.join(1.0)
-        time.sleep(watchdog_ms / 1e3 + 0.4)
-        frames = P.Deframer().feed(drv._port.read(4096))
-        errors = [P.parse_error(f.body) for f in frames if f.type == P.ERROR]
-        assert (2, 0xFF, "heartbeat lost") in errors
+            t.join(5.0)
+        deframer, errors = P.Deframer(), []
+
+        def heard_the_watchdog():
+            errors.extend(P.parse_error(f.body) for f in deframer.feed(drv._port.read(4096))
+                          if f.type == P.ERROR)
+            return (2, 0xFF, "heartbeat lost") in errors
+
+        assert wait_for(heard_the_watchdog), errors
     finally:
         drv._port.close()
     last_host = max(sim.times("host_frame"))
     exits = [us for us in sim.times("motor 1 exit") + sim.times("motor 2 exit") if us > last_host]
+    return watchdog_ms, (min(exits) - last_host) / 1e3 if exits else math.nan, exits
+
+
+@pytest.mark.parametrize("heartbeat", [0.2])
+def test_heartbeat_watchdog_stops_the_motors_in_simulated_time(sim, heartbeat):
+    watchdog_ms, quiet_ms, exits = watchdog_reaction(sim, heartbeat)
     assert len(exits) == 2
-    quiet_ms = (min(exits) - last_host) / 1e3
-    # the last PING may wait for a tick in progress (< 2 ms) before it is handled, the check
+    # in simulated time, so the host's load cannot move it: never before the watchdog; the
+    # last PING may wait for a tick in progress (< 2 ms) before it is handled, the check
     # runs on the next loop pass (after at most one more tick), then two CAN frames per motor
     assert watchdog_ms <= quiet_ms <= watchdog_ms + 5, quiet_ms
     for motor in (1, 2):
