@@ -85,9 +85,12 @@ def test_frames_decoded_by_the_motor_match_the_plan(channel, sim):
         kp = np.array([c[3] for c in sim[mid].commands])
         assert np.allclose(kp[:-1], 40.0, atol=500 / 4095) and sim[mid].commands[-1][3] == 0.0
         assert sim[mid].commands[-1][4] == 0.0 and abs(sim[mid].commands[-1][5]) < 18 / 4095 * 2
-        # the motor followed: telemetry holds its replies (the last 40 ms are at rest)
-        meas = tel["arms"][arm]["angle"][sent][after]
-        assert np.nanmax(np.abs(meas[-20:] - want[-20:])) < 0.1
+        # the motor followed: telemetry holds its replies (at rest from 0.3 s; the last
+        # setpoint is always sent)
+        rest = sent & (t >= 0.45)
+        meas = tel["arms"][arm]["angle"][rest]
+        assert np.isfinite(meas).any()
+        assert np.nanmax(np.abs(meas - plan.evaluate(arm, t[rest])[0])) < 0.1
         assert 0 < tel["replies"][arm] <= sent.sum() + 1   # + the answer to enter-motor-mode
 
 
@@ -213,6 +216,25 @@ def test_limits_are_checked_before_anything_is_sent(channel, sim):
     cfg = make_cfg(channel, "robot.max_velocity=5")
     with CanDriver(cfg) as drv, pytest.raises(DriverError, match="exceeds robot.max_velocity = 5"):
         drv.perform(short_plan(), -0.1, 0.3)
+
+
+def test_prepare_packs_the_take_before_perform_streams_it(channel, sim):
+    plan = short_plan()
+    with CanDriver(make_cfg(channel)) as drv:
+        drv.prepare(plan, -0.1, 0.3)
+        assert drv._prepared is not None            # packed: perform only streams
+        lead = drv.lead_time(plan, -0.1)
+        tel = drv.perform(plan, -0.1, 0.3)
+        assert drv._prepared is None and lead == pytest.approx(0.005 + tel["lead"])
+    check_timeline(tel)
+    assert settle(lambda: sim[1].specials == ["enter", "exit"])
+    np.testing.assert_allclose([c[1] for c in sim[1].commands[:-1]],
+                               tel["arms"]["right"]["command"][tel["sent"]], atol=mit.step(-12.5, 12.5, 16))
+    np.testing.assert_allclose(tel["arms"]["right"]["command"][tel["t"] >= -0.1 - 1e-9],
+                               plan.evaluate("right", tel["t"][tel["t"] >= -0.1 - 1e-9])[0], atol=1e-12)
+    with CanDriver(make_cfg(channel, "robot.max_angle=0.5")) as drv:
+        with pytest.raises(DriverError, match="nothing was sent"):
+            drv.prepare(plan, -0.1, 0.3)
 
 
 def test_setpoints_beyond_the_motors_mit_range_are_refused(channel, sim):

@@ -106,6 +106,7 @@ class CanDriver(Driver):
         self.unknown_frames = 0
         self._sim = None   # SimAkMotors started for robot.can.sim_motors
         self._wait = wait
+        self._prepared: tuple | None = None   # (plan, t_begin, t_end, _build(...)) from prepare
 
     # ------------------------------------------------------------------ bus plumbing
 
@@ -256,6 +257,9 @@ class CanDriver(Driver):
 
     def lead_time(self, plan, t_begin: float) -> float:
         """Seconds from calling ``perform`` until pattern time ``t_begin`` is commanded."""
+        prep = self._prepared
+        if prep is not None and prep[0] is plan and prep[1] == t_begin:
+            return 0.005 + prep[3][3] * prep[3][0]      # the prepared approach: n_lead periods
         arms = [a for a in self.motors if a in plan.arms]
         first = {a: float(plan.evaluate(a, t_begin)[0]) for a in arms}
         return 0.005 + self._lead(first, arms)
@@ -276,27 +280,14 @@ class CanDriver(Driver):
             lead = max(lead, abs(first[a] - here) * np.pi / self.rc.max_velocity)
         return lead
 
-    def perform(self, plan, t_begin: float, t_end: float,
-                on_start: Callable[[float], None] | None = None) -> dict[str, Any]:
-        """Stream ``plan`` over pattern time ``[t_begin, t_end]``; returns telemetry.
-
-        ``telemetry["start"]`` is the perf_counter deadline of pattern time ``t_begin``;
-        setpoint ``k`` (pattern time ``t[k]``) is due at ``start + t[k] - t_begin``.
-        ``sent[k]`` tells whether it was sent, ``sent_at[k]`` when its tick woke (NaN
-        when skipped).  A tick that wakes more than half a period late is a miss; more
-        than a period late, the setpoints already overdue are skipped and the one due
-        now is sent, so every sent setpoint leaves within one period of its deadline
-        (the last one excepted) and ``sent.sum() + skipped == len(t)``.
-        """
-        if self._bus is None:
-            raise DriverError("the CAN driver is not open")
+    def _check(self, plan, t_begin: float, t_end: float) -> None:
         missing = [a for a in plan.arms if a not in self.motors]
         if missing:
             raise DriverError(f"the plan plays arm(s) {missing} that have no motor in robot.can.motors")
         check_plan_limits(plan, self.rc, t_begin, t_end)
-        self._check_fault()
-        if not self._enabled:
-            self._enter_all()
+
+    def _build(self, plan, t_begin: float, t_end: float) -> tuple:
+        """Every setpoint of the take and its packed frame, approach included."""
         period = 1.0 / self.cc.rate
         arms = [a for a in self.motors if a in plan.arms]
         first = {a: float(plan.evaluate(a, t_begin)[0]) for a in arms}
@@ -322,6 +313,44 @@ class CanDriver(Driver):
                     "(check zero, model and the *_max overrides); nothing was sent")
             frames[a] = [mit.pack_command(mit.Command(float(p), float(w), m.kp, m.kd), m.limits)
                          for p, w in zip(pos, v)]
+        return period, arms, lead, n_lead, n, t, frames, cmd_angle
+
+    def prepare(self, plan, t_begin: float, t_end: float) -> None:
+        """Check ``plan`` and pack its frames now, so that ``perform`` only has to stream
+        them (the rig calls this before it starts recording: the take then needs no
+        slack for the packing, however slow the machine)."""
+        if self._bus is None:
+            raise DriverError("the CAN driver is not open")
+        self._prepared = None
+        self._check(plan, t_begin, t_end)
+        if self._enabled:
+            self._prepared = (plan, t_begin, t_end, self._build(plan, t_begin, t_end))
+
+    def perform(self, plan, t_begin: float, t_end: float,
+                on_start: Callable[[float], None] | None = None) -> dict[str, Any]:
+        """Stream ``plan`` over pattern time ``[t_begin, t_end]``; returns telemetry.
+
+        ``telemetry["start"]`` is the perf_counter deadline of pattern time ``t_begin``;
+        setpoint ``k`` (pattern time ``t[k]``) is due at ``start + t[k] - t_begin``.
+        ``sent[k]`` tells whether it was sent, ``sent_at[k]`` when its tick woke (NaN
+        when skipped).  A tick that wakes more than half a period late is a miss; more
+        than a period late, the setpoints already overdue are skipped and the one due
+        now is sent, so every sent setpoint leaves within one period of its deadline
+        (the last one excepted) and ``sent.sum() + skipped == len(t)``.
+        """
+        if self._bus is None:
+            raise DriverError("the CAN driver is not open")
+        prep, self._prepared = self._prepared, None
+        built = prep[3] if prep is not None and prep[0] is plan and prep[1:3] == (t_begin, t_end) else None
+        if built is None:
+            self._check(plan, t_begin, t_end)
+        self._check_fault()
+        if not self._enabled:
+            self._enter_all()
+            built = None     # the motors' positions are known again: approach from there
+        if built is None:
+            built = self._build(plan, t_begin, t_end)
+        period, arms, lead, n_lead, n, t, frames, cmd_angle = built
         meas = {a: np.full((n, 4), np.nan) for a in arms}   # angle, velocity, current, temp
         ticks = np.zeros(n)
         state = {"k": 0, "misses": 0, "skipped": 0, "error": None, "realtime": False}
