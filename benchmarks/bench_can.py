@@ -12,8 +12,9 @@ alignment error of a take (the onset heard minus the commanded lowest point, in 
 time, with audio.latency = 0): the medians over repeats, each with its target and PASS or
 FAIL.  The tests check the behaviour (every setpoint sent or skipped, none early or
 stale, the take aligned by the driver's start) on any machine; these numbers need a
-quiet one.  python-can's in-process virtual bus only: no network traffic.  Exit status 1
-when a target fails.
+quiet one.  A repeat stopped by a fault (a motor silent past robot.can.reply_timeout
+while the host stalls) is reported and fails the run.  python-can's in-process virtual
+bus only: no network traffic.  Exit status 1 when a target fails.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from zrob_imrl import load_config
+from zrob_imrl.errors import DriverError
 from zrob_imrl.robot.can import CanDriver
 from zrob_imrl.robot.sim import SimAkMotors
 from zrob_imrl.trajectory import Stroke, make_plan
@@ -101,8 +103,15 @@ def main() -> int:
                     help="ask for SCHED_FIFO (robot.can.realtime; off by default, see docs/hardware.md)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
-    runs = [{**stream(args.seconds, args.rate, args.realtime), **alignment(args.takes, args.realtime)}
-            for _ in range(args.repeats)]
+    runs, faults = [], []
+    for _ in range(args.repeats):
+        try:   # a motor silent past robot.can.reply_timeout stops a take: a result too
+            runs.append({**stream(args.seconds, args.rate, args.realtime), **alignment(args.takes, args.realtime)})
+        except DriverError as exc:
+            faults.append(str(exc))
+    if not runs:
+        print(f"bench_can: every repeat stopped with a fault: {faults}", file=sys.stderr)
+        return 1
     median = {k: float(np.median([r[k] for r in runs])) for k in runs[0]}
     results = {k: {"median": round(median[k], 4), "target": f"{TARGETS[k][1]} {TARGETS[k][0]:g}",
                    "pass": verdict(k, median[k]), "runs": [round(r[k], 4) for r in runs]}
@@ -111,13 +120,16 @@ def main() -> int:
            "realtime": args.realtime, "rate_hz": round(median["rate_hz"], 3),
            "misses": [r["misses"] for r in runs], "skipped": [r["skipped"] for r in runs],
            "jitter_max_ms": [round(r["jitter_max_ms"], 3) for r in runs],
-           "results": results, "pass": all(v["pass"] for v in results.values())}
+           "faults": faults, "results": results,
+           "pass": not faults and all(v["pass"] for v in results.values())}
     if args.json:
         print(json.dumps(doc))
     else:
         print(f"CAN stream {args.seconds:g} s at {args.rate:g} Hz, {args.repeats} repeats "
               f"(realtime={args.realtime}); rate {doc['rate_hz']} Hz, misses {doc['misses']}, "
               f"skipped {doc['skipped']}, max jitter {doc['jitter_max_ms']} ms")
+        for f in faults:
+            print(f"repeat stopped (FAIL): {f}")
         print(f"{'metric':>32} {'median':>9} {'target':>9}  verdict  runs")
         for k, v in results.items():
             print(f"{k:>32} {v['median']:>9.4f} {v['target']:>9}  {'PASS' if v['pass'] else 'FAIL':7}  {v['runs']}")
