@@ -90,7 +90,8 @@ def test_garbage_and_crc_errors_are_dropped_and_resent(board):
 
 def test_unanswered_frame_is_resent(board):
     board.ignore_first = {P.PLAN_BEGIN, P.START}
-    with SerialDriver(cfg_for(board)) as drv:
+    # exactly one resend each: the answer to it must not be mistaken for lost on a loaded machine
+    with SerialDriver(cfg_for(board, "robot.serial.reply_timeout=1.0")) as drv:
         drv.perform(plan_of(), -0.05, 0.1)
     begins = [f for f in board.received if f.type == P.PLAN_BEGIN]
     assert len(begins) == 2 and begins[0].seq == begins[1].seq
