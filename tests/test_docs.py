@@ -29,12 +29,20 @@ def _by(kinds: set[str]) -> list:
 
 
 @pytest.fixture(scope="module")
-def workdir(tmp_path_factory) -> Path:
-    """A scratch directory holding what snippets read by relative path."""
-    d = tmp_path_factory.mktemp("docs")
-    for sub in ("midi", "configs"):
-        shutil.copytree(ROOT / sub, d / sub)
-    return d
+def workdirs(tmp_path_factory):
+    """A scratch directory per page, holding what its snippets read by relative path;
+    the snippets of one page share it (a later block may use what an earlier one made)."""
+    made: dict[Path, Path] = {}
+
+    def get(page: Path) -> Path:
+        if page not in made:
+            d = tmp_path_factory.mktemp(page.stem)
+            for sub in ("midi", "configs"):
+                shutil.copytree(ROOT / sub, d / sub)
+            made[page] = d
+        return made[page]
+
+    return get
 
 
 def _env() -> dict:
@@ -77,15 +85,16 @@ def test_quickstart_is_two_commands_that_ci_runs():
 # ------------------------------------------------------------------ runnable ones
 
 
-@pytest.mark.parametrize("snippet", _by({"python"}))
-def test_python_snippet_runs(snippet: Snippet, workdir: Path):
-    p = _run([sys.executable, "-"], workdir, stdin=snippet.code)
-    assert p.returncode == 0, _fail_text(snippet, p)
-
-
-@pytest.mark.parametrize("snippet", _by({"bash"}))
-def test_bash_snippet_runs(snippet: Snippet, workdir: Path):
-    p = _run(["bash", "-euo", "pipefail", "-c", snippet.code], workdir)
+@pytest.mark.parametrize("snippet", _by(RUN))
+def test_snippet_runs_as_written(snippet: Snippet, workdirs):
+    """python and bash blocks run; console blocks print what they show.  One test in
+    document order, so that a block may use what an earlier block of its page made."""
+    workdir = workdirs(snippet.path)
+    if snippet.info == "console":
+        _console(snippet, workdir)
+        return
+    cmd = [sys.executable, "-"] if snippet.info == "python" else ["bash", "-euo", "pipefail", "-c", snippet.code]
+    p = _run(cmd, workdir, stdin=snippet.code if snippet.info == "python" else None)
     assert p.returncode == 0, _fail_text(snippet, p)
 
 
@@ -108,8 +117,7 @@ def _matches(expected: list[str], got: list[str]) -> bool:
     return re.fullmatch(pattern, "\n".join(got), re.S) is not None
 
 
-@pytest.mark.parametrize("snippet", _by({"console"}))
-def test_console_snippet_prints_what_it_shows(snippet: Snippet, workdir: Path):
+def _console(snippet: Snippet, workdir: Path) -> None:
     steps = console_steps(snippet.code)
     assert steps
     for cmd, expected in steps:

@@ -13,7 +13,8 @@ directory (``docs/data.md`` has the schema)::
 ``pandas.read_parquet(RUN / "takes")`` (or DuckDB, polars) reads the finished episodes:
 readers skip names that start with ``.`` or ``_``.  :func:`read_takes` adds the
 episode in progress.  Every file is written to a temporary name and renamed, so a
-SIGKILL at any point leaves every earlier take readable; takes recorded after the
+SIGKILL at any point leaves every earlier take readable (a take's own files are fsynced
+once per episode, when the episode is merged, before the checkpoint); takes recorded after the
 run's last checkpoint are moved to ``takes/_interrupted/`` when the run resumes (they
 are redone), never deleted.
 
@@ -108,12 +109,12 @@ def telemetry_table(episode: int, step: int, tel: dict[str, Any]):
     return pa.table({c: np.concatenate(v) for c, v in cols.items()})
 
 
-def _write_table(table, path: Path) -> None:
+def _write_table(table, path: Path, durable: bool = True) -> None:
     """Atomically (``fsio.atomic_file``): whole or absent, an OSError as FileError."""
     from .fsio import atomic_file
 
     _, pq = _pa()
-    with atomic_file(path) as f:   # creates the directory
+    with atomic_file(path, durable) as f:   # creates the directory
         pq.write_table(table, f)
 
 
@@ -157,8 +158,17 @@ class TakeRecorder:
         self._raise()
 
     def end_episode(self, episode: int) -> None:
-        """Merge the episode's pending files into ``takes/eNNNN.parquet`` (and telemetry)."""
+        """Make the episode durable: fsync its FLAC files, merge its pending rows into
+        ``takes/eNNNN.parquet`` (and telemetry), fsynced.  A take's own files are written
+        without fsync (whole or absent after a kill; one sync per episode for a power cut)."""
+        from .fsio import fsync_path
+
         self.flush()
+        audio = sorted((self.path / AUDIO).glob(f"e{episode:04d}_s*.flac")) if self.audio else []
+        for p in audio:
+            fsync_path(p)
+        if audio:
+            fsync_path(self.path / AUDIO)
         for sub in (TAKES, TELEMETRY):
             compact_episode(self.path / sub, episode)
 
@@ -194,14 +204,14 @@ class TakeRecorder:
         if self.audio and item.audio is not None:
             from .audio.capture import save_audio
 
-            save_audio(self.path / item.row["audio"], item.audio, item.sr, t0=item.t0)
+            save_audio(self.path / item.row["audio"], item.audio, item.sr, t0=item.t0, durable=False)
         row = {f.name: [item.row.get(f.name)] for f in self.schema}
         _write_table(pa.Table.from_pydict(row, schema=self.schema),
-                     self.path / TAKES / PENDING / f"{item.name}.parquet")
+                     self.path / TAKES / PENDING / f"{item.name}.parquet", durable=False)
         if item.telemetry is not None:
             table = telemetry_table(int(item.row["episode"]), int(item.row["step"]), item.telemetry)
             if table is not None:
-                _write_table(table, self.path / TELEMETRY / PENDING / f"{item.name}.parquet")
+                _write_table(table, self.path / TELEMETRY / PENDING / f"{item.name}.parquet", durable=False)
 
 
 def compact_episode(root: Path, episode: int) -> Path | None:

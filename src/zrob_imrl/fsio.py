@@ -78,12 +78,15 @@ def _umask() -> int:
 
 
 @contextmanager
-def atomic_file(path: str | os.PathLike) -> Iterator[BinaryIO]:
+def atomic_file(path: str | os.PathLike, durable: bool = True) -> Iterator[BinaryIO]:
     """A binary file object whose bytes replace ``path`` when the block ends without error.
 
     Parent directories are created.  If the block raises, ``path`` is left as it was and the
     temporary file is removed; an ``OSError`` is raised as :class:`FileError`.  A symlink
-    at ``path`` is followed (its target is replaced, the link stays).
+    at ``path`` is followed (its target is replaced, the link stays).  ``durable=False``
+    skips the two fsyncs: the file is still whole or absent after a process is killed
+    (the rename is atomic), but a power cut may lose it; the caller makes it durable
+    later (:func:`fsync_path`), as the take recorder does once per episode.
     """
     path = Path(path)
     target = Path(os.path.realpath(path)) if path.is_symlink() else path
@@ -101,7 +104,8 @@ def atomic_file(path: str | os.PathLike) -> Iterator[BinaryIO]:
             pass
         yield f  # type: ignore[misc]
         f.flush()
-        os.fsync(fd)
+        if durable:
+            os.fsync(fd)
         f.close()
         os.replace(tmp, target)
     except BaseException as exc:
@@ -116,7 +120,25 @@ def atomic_file(path: str | os.PathLike) -> Iterator[BinaryIO]:
         if isinstance(exc, OSError) and not isinstance(exc, FileError):
             raise file_error(exc, "write", path) from None
         raise
-    _fsync_dir(directory)
+    if durable:
+        _fsync_dir(directory)
+
+
+def fsync_path(path: str | os.PathLike) -> None:
+    """Make a file written with ``atomic_file(durable=False)`` (or a directory) durable."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError as exc:
+        if Path(path).is_dir():  # e.g. Windows: directories cannot be opened
+            return
+        raise file_error(exc, "write", path) from None
+    try:
+        os.fsync(fd)
+    except OSError as exc:
+        if not Path(path).is_dir():
+            raise file_error(exc, "write", path) from None
+    finally:
+        os.close(fd)
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:

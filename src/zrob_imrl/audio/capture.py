@@ -104,12 +104,15 @@ T0_TAG = "zrob-imrl pattern time of the first sample"
 _T0_RE = re.compile(re.escape(T0_TAG) + r": t0=([-+0-9.eE]+) s")
 
 
-def save_audio(path: str | Path, audio: np.ndarray, sr: int, *, t0: float | None = None) -> Path:
+def save_audio(path: str | Path, audio: np.ndarray, sr: int, *, t0: float | None = None,
+               durable: bool = True) -> Path:
     """Write ``audio`` to WAV or FLAC, chosen by the extension of ``path``.
 
     ``t0``: the pattern time (s) of the first sample (a take's ``Take.t0``).  It is
     stored in the file's comment so that ``zrob onsets FILE --midi M`` can place the
     onsets in pattern time without being told (:func:`audio_t0` reads it back).
+    ``durable=False``: no fsync (see ``fsio.atomic_file``; the take recorder syncs once
+    per episode).
     """
     import soundfile as sf
 
@@ -122,7 +125,7 @@ def save_audio(path: str | Path, audio: np.ndarray, sr: int, *, t0: float | None
     data = np.clip(np.asarray(audio, dtype=np.float32), -1.0, 1.0)
     channels = 1 if data.ndim == 1 else data.shape[1]
     try:
-        with atomic_file(path) as out:  # whole or absent; FileError if it cannot be written
+        with atomic_file(path, durable) as out:  # whole or absent; FileError if it cannot be written
             with sf.SoundFile(out, "w", int(sr), channels, format=fmt,
                               subtype="PCM_24" if fmt == "FLAC" else "FLOAT") as f:
                 if t0 is not None:
