@@ -103,7 +103,7 @@ def test_saved_takes_carry_their_pattern_time(runs, tmp_path, capsys):
     trained = train(midi=MIDI, episodes=1, steps=2, seed=3, quiet=True, save_audio=True,
                     overrides=[f"train.runs_dir={tmp_path / 'runs'}"])
     rows = trained.metrics()
-    names = sorted(p.name for p in (trained.path / "audio").iterdir())
+    names = sorted(p.name for p in (trained.path / "audio").glob("*.wav"))  # beside the recorded FLACs
     assert names == [f"e{r['episode']:04d}_s{r['step']:03d}.wav" for r in rows] == ["e0001_s001.wav", "e0001_s002.wav"]
     for name, row in zip(names, rows):
         doc = _onsets(capsys, str(trained.path / "audio" / name), "--midi", str(trained.midi))

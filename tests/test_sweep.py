@@ -184,7 +184,7 @@ def test_a_failed_run_is_reported_and_the_sweep_goes_on(tmp_path):
     res = sweep(grid, "--out", tmp_path / "sweep", "--quiet", "--max-concurrent", "1")
     assert res.returncode == 1
     assert "run triplets/ext/seed-1 failed: " in res.stderr and "Traceback" not in res.stderr
-    assert "1 run(s) failed" in res.stderr.splitlines()[-1]
+    assert "1 run(s) failed" in res.stderr.splitlines()[-1], res.stderr
     assert info(tmp_path / "sweep" / "runs" / "triplets" / "ext" / "seed-0")["status"] == "done"
     rows = list(csv.DictReader((tmp_path / "sweep" / "runs.csv").open()))
     assert [(r["seed"], r["status"]) for r in rows] == [("0", "done")]
