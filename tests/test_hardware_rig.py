@@ -265,3 +265,38 @@ def test_board_vanishing_during_training_keeps_the_last_checkpoint(tmp_path, mon
     assert json.loads((run / "run.json").read_text())["status"] == "failed"
     state = load_state(run / "checkpoint.pt", "zrob-run")
     assert state["rig_takes"] == 2
+
+
+def test_training_on_the_can_rig_records_takes_and_telemetry(tmp_path, monkeypatch, root):
+    """A few takes on the CAN rig (simulated AK motors on a virtual bus): the Parquet rows,
+    the per-tick telemetry and the FLAC files read back with what the run logged."""
+    import soundfile as sf
+
+    import zrob_imrl.env as env_mod
+    from zrob_imrl.audio.capture import audio_t0
+    from zrob_imrl.data import read_takes, read_telemetry
+    from zrob_imrl.robot.sim import SimAkMotors
+    from zrob_imrl.train import train
+
+    channel = f"zrob-rec-{uuid.uuid4().hex}"
+    sets = ["rig=can", "robot.can.interface=virtual", f"robot.can.channel={channel}", "robot.lead=0.05",
+            "pattern.window=1.0", "robot.can.reply_timeout=1.0", f"train.runs_dir={tmp_path}"]
+    with SimAkMotors(channel) as sim:
+        clicks = lambda: lowest_setpoint_times(sim[1])  # noqa: E731
+        monkeypatch.setattr(env_mod, "make_rig", lambda cfg, seed=None: HardwareRig(
+            cfg, recorder=FakeRecorder(cfg.audio.sr, clicks)))
+        run = train(midi=root / "midi" / "straight_eighths.mid", episodes=1, steps=2, quiet=True, overrides=sets)
+    m = run.metrics()
+    takes = read_takes(run.path).to_pylist()
+    assert [(t["episode"], t["step"]) for t in takes] == [(x["episode"], x["step"]) for x in m] == [(1, 1), (1, 2)]
+    for t, x in zip(takes, m):
+        assert t["rig"] == "can" and t["r_ext"] == pytest.approx(x["r_ext"]) and t["action"] == pytest.approx(x["action"])
+        assert len(t["onset_times"]) == x["onsets"] and t["hit_times"] == []     # no ground truth on hardware
+        audio, sr = sf.read(run.path / t["audio"])
+        assert sr == 44100 and len(audio) == round(sr * (0.3 + 1.0)) and audio_t0(run.path / t["audio"]) == pytest.approx(t["t0"], abs=1e-6)
+    tel = read_telemetry(run.path).to_pandas()
+    assert set(tel.arm) == {"right", "left"} and set(zip(tel.episode, tel.step)) == {(1, 1), (1, 2)}
+    one = tel[(tel.step == 1) & (tel.arm == "right")]
+    assert len(one) > 100 and one.t.is_monotonic_increasing
+    sent = one.command.notna() & one.angle.notna()
+    assert sent.sum() > 100 and (one.command[sent] - one.angle[sent]).abs().median() < 0.2  # the motor followed
