@@ -1,11 +1,13 @@
-"""How a run turned out (``zrob_imrl.outcome``): the double-stroke metric and ``evaluate``."""
+"""How a run turned out (``zrob_imrl.outcome``): the double-stroke counts and ``evaluate``."""
 
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from zrob_imrl.outcome import episodic, evaluate, multi_strokes
+from zrob_imrl.outcome import (EVAL_VERSION, detected_rebounds, double_stroke_run, episodic, evaluate,
+                               hit_rebounds, multi_strokes, take_outcome)
+from zrob_imrl.sim.arm import Hit
 from zrob_imrl.train import RunError, train
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -15,16 +17,48 @@ NOTES = np.array([0.0, 0.125, 0.25])
 def test_a_next_note_played_early_is_not_a_double_stroke():
     # every note matched, the second and third strokes 13 and 15 ms early: nothing extra
     onsets = np.array([0.0, 0.112, 0.235])
-    assert multi_strokes(onsets, [(0, 0), (1, 1), (2, 2)], NOTES) == 0
+    assert multi_strokes(onsets, [(0, 0), (1, 1), (2, 2)], NOTES).tolist() == [0, 0, 0]
 
 
 def test_extra_onsets_after_a_note_are_double_strokes():
     # a rebound 40 ms after the first note, one 60 ms after the last, and an extra onset
     # 8 ms before the second note (not a rebound: it is that note's flam)
     onsets = np.array([0.0, 0.040, 0.117, 0.125, 0.25, 0.31])
-    assert multi_strokes(onsets, [(0, 0), (1, 3), (2, 4)], NOTES) == 2
+    assert multi_strokes(onsets, [(0, 0), (1, 3), (2, 4)], NOTES).tolist() == [1, 0, 1]
     # a rebound 130 ms after a note is too late to count
-    assert multi_strokes(np.array([0.0, 0.13]), [(0, 0)], NOTES[:1]) == 0
+    assert multi_strokes(np.array([0.0, 0.13]), [(0, 0)], NOTES[:1]).tolist() == [0]
+    # two rebounds after one note: a triple stroke
+    assert multi_strokes(np.array([0.0, 0.04, 0.08, 0.125]), [(0, 0), (1, 3)], NOTES[:2]).tolist() == [2, 0]
+
+
+def test_a_stroke_played_early_is_its_note_not_a_rebound_of_the_one_before():
+    # notes 125 ms apart, the third played 28 ms early, no rebounds at all
+    notes = np.array([0.0, 0.125, 0.25, 0.375])
+    onsets = np.array([0.0, 0.125, 0.222, 0.375])
+    assert detected_rebounds(onsets, notes, window=0.050).tolist() == [0, 0, 0, 0]
+    # the old +-20 ms matching: the early stroke was "missed + extra", and the extra a
+    # rebound of the second note, 97 ms after it and 28 ms before the third
+    assert detected_rebounds(onsets, notes, window=0.020).tolist() == [0, 1, 0, 0]
+    take = take_outcome(onsets, notes, window=0.050)
+    assert (take["recall"], take["precision"], take["extra"], take["multi"]) == (1.0, 1.0, 0.0, 0.0)
+
+
+def test_rebounds_from_the_simulators_hits_count_per_arm():
+    notes, arms = np.array([0.0, 0.125, 0.25, 0.375]), ["R", "L", "R", "L"]
+    hits = [Hit(0.0, "R", 1.0), Hit(0.05, "R", 0.3), Hit(0.09, "R", 0.1),   # note 0: a triple stroke
+            Hit(0.06, "L", 0.2),                                           # before L's note: no rebound
+            Hit(0.13, "L", 1.0), Hit(0.25, "R", 1.0), Hit(0.35, "R", 0.3),  # note 2: a double stroke
+            Hit(0.345, "L", 1.0)]                                          # note 3 played 30 ms early
+    assert hit_rebounds(hits, notes, arms, window=0.050).tolist() == [2, 0, 1, 0]
+    # a hit of the arm's next note played early is that note's, not a rebound
+    assert hit_rebounds([Hit(0.0, "R", 1), Hit(0.21, "R", 1)], np.array([0.0, 0.25]), ["R", "R"], 0.05).tolist() == [0, 0]
+    take = take_outcome([0.0, 0.125, 0.25, 0.375], notes, 0.050, hits, arms)
+    assert (take["multi"], take["multi_hits"], take["triple_hits"]) == (0.0, 0.5, 0.25)
+    assert take_outcome([0.0], notes, 0.050)["multi_hits"] is None  # no hits: not the simulated rig
+
+
+def test_a_double_stroke_run_needs_the_share_and_the_recall():
+    assert double_stroke_run(0.2, 0.9) and not double_stroke_run(0.19, 1.0) and not double_stroke_run(0.5, 0.89)
 
 
 def test_evaluate_a_finished_run(tmp_path):
@@ -38,6 +72,9 @@ def test_evaluate_a_finished_run(tmp_path):
     assert r["takes"] == 2 and r["seed"] == 3 and r["midi"] == "triplets.mid"
     assert 0 <= r["precision"] <= 1 and 0 <= r["recall"] <= 1 and 0 <= r["f1"] <= 1 and r["extra"] >= 0
     assert set(r["params"]) == set(run.cfg.arm_names)
+    assert r["version"] == EVAL_VERSION and r["window"] == run.cfg.reward.window
+    assert 0 <= r["multi_hits"] <= 1 and 0 <= r["triple_hits"] <= r["multi_hits"]  # the simulated rig's hits
+    assert 0 <= r["triple"] <= r["multi"] <= 1 and r["double_run"] == double_stroke_run(r["multi"], r["recall"])
     assert evaluate(run, takes=2) == r  # the simulated rig replays the same takes
 
 

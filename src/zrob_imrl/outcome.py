@@ -1,44 +1,105 @@
 """How a finished run turned out: its learning curve and how its final policy plays.
 
 ``evaluate(run, takes)`` reads the episodic reward from ``metrics.jsonl`` and plays the
-final policy ``takes`` times on the run's own rig, then measures the played onsets
-against the MIDI notes:
+final policy ``takes`` times on the run's own rig, then measures each take against the
+MIDI notes (docs/experiments.md, "What is measured per run"):
 
 - episodic reward (sum of r over an episode) over the first and the last 10 episodes,
   and the same for r_ext;
-- precision, recall and F1 of the onsets against the notes at +-20 ms (one-to-one);
-- extra strokes per take, and the share of notes followed by a double or triple stroke
-  (see :func:`multi_strokes`).
+- the detected onsets matched one-to-one to the notes at the reward's window
+  (``reward.window``, +-50 ms by default): precision, recall, F1, extra strokes;
+- the notes with a double or triple stroke counted two ways: from the detected onsets
+  (:func:`detected_rebounds`) and, on the simulated rig only, from the simulator's own
+  hits per arm (:func:`hit_rebounds`, ground truth);
+- whether the run is a *double-stroke run*: double/triple strokes (detected) on
+  >= 20 % of the notes while recall stays >= 0.9.
 
-The sweep report (``zrob sweep``) and ``benchmarks/reproduce_paper.py`` use it.
+Per run every number is the mean over its takes.  The sweep report (``zrob sweep``) and
+``benchmarks/reproduce_paper.py`` use it; the report keeps it in ``RUN/eval.json``,
+stamped with :data:`EVAL_VERSION` so that a cache made by older code is made again.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
 from .train import Run, RunError
 
-#: onsets within this distance of a note match it (one-to-one)
-MATCH_WINDOW = 0.020
+#: the version of the ``evaluate`` document; a cached eval.json of another version is remade
+EVAL_VERSION = 2
+#: a rebound follows its note's stroke by this much (s) ...
+REBOUND_MIN, REBOUND_MAX = 0.025, 0.120
+#: ... and comes at least this long before the next note (s)
+REBOUND_GAP = 0.010
+#: a double-stroke run: at least this share of notes with a double/triple stroke ...
+DOUBLE_RUN_SHARE = 0.2
+#: ... while its recall stays at least this
+DOUBLE_RUN_RECALL = 0.9
 #: episodes averaged at the start and at the end of the learning curve
 CURVE_EPISODES = 10
 
 
-def multi_strokes(onsets: np.ndarray, pairs: list[tuple[int, int]], notes: np.ndarray) -> int:
-    """How many played notes are followed by a double or triple stroke: an extra onset (one
-    matched to no note) 25-120 ms after the note's onset and 10 ms or more before the
-    next note.  ``pairs``: (note, onset) index pairs of the one-to-one match.  Only extra
-    onsets count: with notes 125 ms apart, the next note's own stroke played 10-20 ms
-    early would otherwise count as a rebound."""
+def _next_times(notes: np.ndarray) -> np.ndarray:
+    """For each note, the time of the next note strictly later (inf for the last ones):
+    notes of both arms at one time are one beat, not each other's next note."""
+    later = np.sort(notes)
+    idx = np.searchsorted(later, notes, side="right")
+    return np.where(idx < len(later), later[np.minimum(idx, len(later) - 1)], np.inf)
+
+
+def _rebounds(stroke: float, nxt: float, candidates: np.ndarray) -> int:
+    d = candidates - stroke
+    return int(np.sum((d >= REBOUND_MIN) & (d <= REBOUND_MAX) & (candidates <= nxt - REBOUND_GAP)))
+
+
+def multi_strokes(onsets: np.ndarray, pairs: Sequence[tuple[int, int]], notes: np.ndarray) -> np.ndarray:
+    """Per note, how many rebounds follow its stroke: extra onsets (matched to no note,
+    by ``pairs``, the (note, onset) index pairs of a one-to-one match) 25-120 ms after
+    its matched onset and 10 ms or more before the next note.  Unplayed notes have 0.
+    Only extra onsets count: the next note's own stroke played early is that note's."""
+    onsets, notes = np.asarray(onsets, float), np.asarray(notes, float)
     matched = {o for _, o in pairs}
-    extra = np.array([t for i, t in enumerate(onsets) if i not in matched])
-    count = 0
+    extra = np.array([t for i, t in enumerate(onsets) if i not in matched], float)
+    nxt = _next_times(notes)
+    count = np.zeros(len(notes), int)
     for n, o in pairs:
-        t, nxt = onsets[o], notes[n + 1] if n + 1 < len(notes) else np.inf
-        count += int(np.any((extra > t + 0.025) & (extra < min(t + 0.120, nxt - 0.010))))
+        count[n] = _rebounds(onsets[o], nxt[n], extra)
+    return count
+
+
+def detected_rebounds(onsets: np.ndarray, notes: np.ndarray, window: float) -> np.ndarray:
+    """:func:`multi_strokes` with the onsets matched one-to-one to the notes at ``window``
+    (the reward's, so that a stroke played up to ``window`` early is its note's, never an
+    extra onset counted as a rebound of the note before)."""
+    from .reward import match_times
+
+    return multi_strokes(onsets, match_times(notes, onsets, window).pairs, notes)
+
+
+def hit_rebounds(hits: Sequence, notes: np.ndarray, arms: Sequence[str], window: float) -> np.ndarray:
+    """Per note, how many times its arm hits the head again 25-120 ms after the hit matched
+    to the note and before the arm's next note, from the simulator's hits (``Hit(time,
+    arm, velocity)``).  Each arm's notes are matched one-to-one to that arm's hits within
+    ``window`` (the least total distance, as the onsets are); a hit matched to a note is
+    never another note's rebound."""
+    from .reward import match_times
+
+    notes = np.asarray(notes, float)
+    count = np.zeros(len(notes), int)
+    for arm in sorted(set(arms)):
+        idx = np.array([i for i, a in enumerate(arms) if a == arm], int)
+        times = np.array(sorted(h.time for h in hits if h.arm == arm), float)
+        if not len(times):
+            continue
+        pairs = match_times(notes[idx], times, window).pairs
+        matched = {h for _, h in pairs}
+        free = np.array([t for i, t in enumerate(times) if i not in matched], float)
+        nxt = _next_times(notes[idx])
+        for n, h in pairs:
+            count[idx[n]] = _rebounds(times[h], nxt[n], free)
     return count
 
 
@@ -50,10 +111,40 @@ def episodic(run: Run, key: str = "r") -> np.ndarray:
     return np.array([x[key] or 0.0 for x in m[: n * T]], float).reshape(n, T).sum(axis=1)
 
 
+def take_outcome(onsets: np.ndarray, notes: np.ndarray, window: float, hits: Sequence | None = None,
+                 arms: Sequence[str] = ()) -> dict:
+    """One take's numbers: precision, recall, F1, extra strokes, and the shares of notes with
+    a double/triple stroke (``multi``) and with a triple stroke (``triple``), from the
+    detected onsets and (``*_hits``; None without ``hits``) from the simulator's hits."""
+    from .reward import match_times
+
+    onsets, notes = np.asarray(onsets, float), np.asarray(notes, float)
+    match = match_times(notes, onsets, window)
+    k = len(match.pairs)
+    p, q = k / max(len(onsets), 1), k / max(len(notes), 1)
+    rebounds = multi_strokes(onsets, match.pairs, notes)
+    out = {"precision": p, "recall": q, "f1": 0.0 if p + q == 0 else 2 * p * q / (p + q),
+           "extra": float(len(onsets) - k), "multi": float(np.mean(rebounds >= 1)) if len(notes) else 0.0,
+           "triple": float(np.mean(rebounds >= 2)) if len(notes) else 0.0, "multi_hits": None, "triple_hits": None}
+    if hits is not None:
+        truth = hit_rebounds(hits, notes, arms, window)
+        out["multi_hits"] = float(np.mean(truth >= 1)) if len(notes) else 0.0
+        out["triple_hits"] = float(np.mean(truth >= 2)) if len(notes) else 0.0
+    return out
+
+
+#: the per-take numbers that ``evaluate`` averages over a run's takes
+TAKE_METRICS = ("precision", "recall", "f1", "extra", "multi", "triple", "multi_hits", "triple_hits")
+
+
+def double_stroke_run(multi: float, recall: float) -> bool:
+    """A run that ends with double/triple strokes on >= 20 % of the notes, recall >= 0.9."""
+    return bool(multi >= DOUBLE_RUN_SHARE and recall >= DOUBLE_RUN_RECALL)
+
+
 def evaluate(run: str | Path | Run, takes: int) -> dict:
     """The learning curve's ends and ``takes`` plays of the final policy, as plain numbers."""
     from .play import play
-    from .reward import match_onsets
 
     run = run if isinstance(run, Run) else Run.open(run)
     if not (run.path / "policy.pt").exists():
@@ -62,20 +153,16 @@ def evaluate(run: str | Path | Run, takes: int) -> dict:
     pattern, played = play(run, cfg, repeat=takes)
     r, r_ext = episodic(run, "r"), episodic(run, "r_ext")
     k = CURVE_EPISODES
-    notes = np.array(pattern.times)
-    prec, rec, extra, multi = [], [], [], []
-    for t in played:
-        match = match_onsets(t.onsets, pattern, MATCH_WINDOW)
-        hits = len(match.pairs)
-        prec.append(hits / max(len(t.onsets), 1))
-        rec.append(hits / len(notes))
-        extra.append(len(t.onsets) - hits)
-        multi.append(multi_strokes(t.onsets.times, match.pairs, notes) / len(notes))
-    p, q = float(np.mean(prec)), float(np.mean(rec))
-    return {"path": str(run.path), "midi": run.info["midi"], "intrinsic": run.info["intrinsic"],
-            "seed": run.info.get("seed"), "takes": takes,
+    notes, arms = np.array(pattern.times), [n.arm for n in pattern.notes]
+    sim = cfg.rig == "sim"  # only the simulated rig knows its hits
+    per_take = [take_outcome(t.onsets.times, notes, cfg.reward.window, t.hits if sim else None, arms)
+                for t in played]
+    means = {m: None if per_take[0][m] is None else float(np.mean([x[m] for x in per_take]))
+             for m in TAKE_METRICS}
+    return {"version": EVAL_VERSION, "path": str(run.path), "midi": run.info["midi"],
+            "intrinsic": run.info["intrinsic"], "seed": run.info.get("seed"), "takes": takes,
+            "window": cfg.reward.window,
             "r_first": float(r[:k].mean()), "r_last": float(r[-k:].mean()),
             "r_ext_first": float(r_ext[:k].mean()), "r_ext_last": float(r_ext[-k:].mean()),
-            "precision": p, "recall": q, "f1": 0.0 if p + q == 0 else 2 * p * q / (p + q),
-            "extra": float(np.mean(extra)), "multi": float(np.mean(multi)),
+            **means, "double_run": double_stroke_run(means["multi"], means["recall"]),
             "params": played[0].to_dict(pattern, cfg)["params"]}

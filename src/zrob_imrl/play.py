@@ -47,6 +47,7 @@ class PlayedTake:
     audio: np.ndarray = field(repr=False, default=None)
     sr: int = 44100
     t0: float = 0.0
+    hits: list = field(repr=False, default_factory=list)  # the simulator's hits (simulated rig only)
 
     def to_dict(self, pattern: Pattern, cfg: Config) -> dict[str, Any]:
         params = action_to_params(self.action, cfg)
@@ -130,7 +131,7 @@ def play(run: str | Path | Run, cfg: Config | None = None, midi: str | Path | No
                 np.asarray(a, float), res.onsets, pred, res.match.errors, len(res.match.extra),
                 res.match.missed, res.match.timing_error_ms, res.r_ext,
                 matched_reward(res.onsets, pattern, cfg.reward, res.match), paper_reward(res.onsets, pattern, cfg),
-                res.take.audio, res.take.sr, res.take.t0))
+                res.take.audio, res.take.sr, res.take.t0, list(res.take.hits)))
             s = onset_vector(res.onsets, cfg)
     finally:
         env.close()
