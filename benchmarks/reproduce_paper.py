@@ -6,9 +6,11 @@ steps, 3 seeds), whose report plays each run's final policy ``--takes`` times an
 measures the played onsets against the MIDI (``zrob_imrl.outcome.evaluate``):
 
 - episodic reward (sum of r over an episode) over the first and the last 10 episodes;
-- precision, recall and F1 of the onsets against the notes at +-20 ms (one-to-one);
+- precision, recall and F1 of the onsets against the notes at the reward's window
+  (+-50 ms, one-to-one);
 - extra strokes per take, and the share of notes followed by a double or triple stroke
-  (an extra onset, matched to no note, 25-120 ms after the note's onset, before the next note).
+  (an extra onset, matched to no note, 25-120 ms after the note's onset, 10 ms or more
+  before the next note).
 
 It writes a Markdown table (into the README between the ``results`` markers, and to
 ``OUT/results.md``), the training figures (paper Figs. 12-13) and one Fig. 14 per
@@ -41,7 +43,7 @@ def _fmt(values: list[float], digits: int = 2) -> str:
 
 def table(results: list[dict], episodes: int, steps: int, repeats: int, takes: int) -> str:
     lines = [f"Simulated pair, N = {episodes} episodes of T = {steps} steps, {repeats} runs per row "
-             f"(mean ± SD over runs), {takes} takes of each final policy; onsets matched to notes at ±20 ms.",
+             f"(mean ± SD over runs), {takes} takes of each final policy; onsets matched to notes at the reward's window (±50 ms).",
              "",
              "| pattern | reward | episodic r, first 10 -> last 10 episodes | of which r_ext | F1 | recall | extra strokes / take | notes with a double/triple stroke |",
              "|---|---|---|---|---|---|---|---|"]
@@ -106,7 +108,8 @@ def paper_grid(args: argparse.Namespace):
 
 def main(argv: list[str] | None = None) -> int:
     from zrob_imrl.errors import ZRobError
-    from zrob_imrl.sweep import plan, report, run_outcome, run_state, run_sweep
+    from zrob_imrl.sweep import plan, run_outcome, run_state, run_sweep
+    from zrob_imrl.sweep_report import report
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=200)

@@ -5,12 +5,14 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -108,6 +110,9 @@ def test_a_sweep_trains_every_run_and_reports(reference):
         (p, s, "2") for p in ("straight_eighths", "triplets") for s in ("ext", "int")]
     md = (out / "results.md").read_text()
     assert "| triplets | int | 2 | 2 |" in md and md.count("| done |") == 8
+    comps = list(csv.DictReader((out / "comparisons.csv").open()))   # int against ext, the default baseline
+    assert [(c["setting"], c["baseline"], c["pairs"]) for c in comps] == [("int", "ext", "4")]
+    assert "| int | ext | 4 |" in md and json.loads((out / "sweep.json").read_text())["settings"]["int"]["baseline"] == "ext"
     for line in proc.stdout.splitlines():
         if line.startswith("report: ") and line.endswith(".png"):
             assert Path(line[8:]).stat().st_size > 0
@@ -130,6 +135,68 @@ def test_report_is_remade_from_the_run_directories(reference, tmp_path):
     assert rep.returncode == 0, rep.stderr
     assert f"report: {out / 'runs.csv'}" in rep.stdout and len(list(csv.DictReader((out / "runs.csv").open()))) == 8
     assert {k: (out / "runs" / k / "eval.json").stat().st_mtime_ns for k in KEYS} == evals  # nothing replayed
+
+
+def _doctor(run: Path, **values) -> None:
+    """Set numbers of a run's cached outcome, as if its final policy had played them."""
+    doc = json.loads((run / "eval.json").read_text())
+    (run / "eval.json").write_text(json.dumps({**doc, **values}))
+
+
+def test_the_comparisons_pair_runs_by_pattern_and_seed(reference, tmp_path):
+    from zrob_imrl.outcome import EVAL_VERSION, double_stroke_run
+    from zrob_imrl.stats import bootstrap_ci, mcnemar, sign_test
+    from zrob_imrl.sweep_report import report
+
+    out = tmp_path / "sweep"
+    shutil.copytree(reference[0], out)
+    shutil.rmtree(out / "runs" / "triplets" / "ext" / "seed-1")    # int/triplets/seed-1 has no pair now
+    multi = {"straight_eighths/ext/seed-0": 0.0, "straight_eighths/ext/seed-1": 0.25, "triplets/ext/seed-0": 0.5,
+             "straight_eighths/int/seed-0": 0.3, "straight_eighths/int/seed-1": 0.2, "triplets/int/seed-0": 0.9,
+             "triplets/int/seed-1": 0.4}
+    recall = {k: 0.8 if k == "straight_eighths/int/seed-1" else 0.95 for k in multi}
+    for k in multi:
+        _doctor(out / "runs" / k, multi=multi[k], recall=recall[k], multi_hits=multi[k] if "/int/" in k else 0.0,
+                double_run=double_stroke_run(multi[k], recall[k]))
+    stale = out / "runs" / "triplets" / "int" / "seed-1"
+    _doctor(stale, version=EVAL_VERSION - 1)                           # made by an older evaluate: remade
+    report(out)
+    assert json.loads((stale / "eval.json").read_text())["version"] == EVAL_VERSION
+    [c] = list(csv.DictReader((out / "comparisons.csv").open()))
+    pairs = ["straight_eighths/{}/seed-0", "straight_eighths/{}/seed-1", "triplets/{}/seed-0"]
+    a = [multi[p.format("int")] for p in pairs]
+    b = [multi[p.format("ext")] for p in pairs]
+    d = np.subtract(a, b)
+    runs_a = [double_stroke_run(multi[p.format("int")], recall[p.format("int")]) for p in pairs]
+    runs_b = [double_stroke_run(multi[p.format("ext")], recall[p.format("ext")]) for p in pairs]
+    assert (c["setting"], c["baseline"], c["pairs"], c["double_runs"], c["baseline_double_runs"]) == (
+        "int", "ext", "3", str(sum(runs_a)), str(sum(runs_b)))
+    m = mcnemar(runs_a, runs_b)
+    assert (int(c["only_setting"]), int(c["only_baseline"]), float(c["p_mcnemar"])) == (m.b, m.c, m.p) == (1, 1, 1.0)
+    assert float(c["p_holm"]) == m.p                                    # one comparison: Holm changes nothing
+    assert (int(c["sign_pos"]), int(c["sign_neg"])) == sign_test(d)[:2] == (2, 1)
+    assert float(c["d_multi"]) == pytest.approx(0.65 / 3)
+    assert (float(c["d_multi_lo"]), float(c["d_multi_hi"])) == pytest.approx(bootstrap_ci(d))
+    assert float(c["d_multi_hits"]) == pytest.approx(np.mean(a)) and float(c["d_recall"]) == pytest.approx(-0.05)
+    settings = {r["setting"]: r for r in csv.DictReader((out / "settings.csv").open())}
+    assert (settings["ext"]["finished"], settings["int"]["finished"]) == ("3", "4")
+    assert settings["ext"]["double_runs"] == "2" and float(settings["ext"]["multi_mean"]) == pytest.approx(0.25)
+    md = (out / "results.md").read_text()
+    assert "| int | ext | 3 | 2 | 2 | 1 / 1 | 1 | 1 | 2 / 1 |" in md and "+0.217 [" in md
+
+
+def test_a_grid_names_the_baseline_of_a_setting():
+    from zrob_imrl.sweep import SweepError, baselines, grid_from_dict
+
+    grid = grid_from_dict({**GRID, "settings": {"ext": {}, "a": {"intrinsic": True},
+                                                "b": {"intrinsic": True, "baseline": "a"}}}, ROOT)
+    assert baselines([s.name for s in grid.settings], {s.name: s.baseline for s in grid.settings}) == {
+        "a": "ext", "b": "a"}
+    assert baselines(["x", "y"]) == {}                                  # no ext: nothing is compared
+    with pytest.raises(SweepError, match="'b' names itself as its baseline"):
+        grid_from_dict({**GRID, "settings": {"b": {"baseline": "b"}}}, ROOT)
+    with pytest.raises(SweepError, match="baseline must be the name of another setting"):
+        grid_from_dict({**GRID, "settings": {"b": {"baseline": 1}}}, ROOT)
 
 
 def _interrupted(sweep_dir: Path) -> tuple[list[str], list[str]]:
@@ -200,6 +267,7 @@ NO_RAY = ("import sys; from zrob_imrl.cli import main; rc = main(sys.argv[1:]); 
     ({"settings": {"int": {"set": ["curiosity.betta=1"]}}}, "setting 'int': unknown config key 'curiosity.betta'; did you mean 'curiosity.beta'?"),
     ({"patterns": [GRID["patterns"][0], "nowhere/missing.mid"]}, "nowhere/missing.mid' not found"),
     ({"seeds": []}, "is an empty grid: no seeds"),
+    ({"settings": {"ext": {}, "int": {"baseline": "exy"}}}, "baseline 'exy' is not a setting of the grid; did you mean 'ext'?"),
 ])
 def test_a_bad_grid_starts_nothing(tmp_path, changes, message):
     grid = write_grid(tmp_path / "grid.yaml", **changes)

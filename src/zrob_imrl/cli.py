@@ -455,7 +455,8 @@ def cmd_rescore(args: argparse.Namespace) -> int:
 def cmd_sweep(args: argparse.Namespace) -> int:
     """A grid of runs on Ray (resumable), then its report; --report DIR re-makes the report."""
     from .errors import ConfigError
-    from .sweep import load_grid, report, run_sweep
+    from .sweep import load_grid, run_sweep
+    from .sweep_report import report
 
     if args.report:
         if args.grid:

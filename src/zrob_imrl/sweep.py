@@ -13,22 +13,22 @@ A grid file (YAML; pattern paths are relative to the grid file's directory)::
     set: []                       # optional: overrides for every run
     settings:
       ext: {intrinsic: false}
-      int: {intrinsic: true, set: ["curiosity.beta=1"]}
+      int: {intrinsic: true, set: ["curiosity.beta=1"], baseline: ext}
     evaluate: {takes: 10}         # plays of each final policy for the report
+
+A setting's ``baseline`` names the setting it is compared with in the report (paired on
+the same pattern and seed); without it, a setting named ``ext`` if the grid has one.
 
 Every run is a run directory ``OUT/runs/<pattern>/<setting>/seed-<n>``; a sweep started
 again skips the finished runs (and their files), resumes the others from their
 checkpoints and starts afresh those that had none.  The whole grid is checked before
-anything starts.  The report (``OUT/runs.csv``, ``OUT/summary.csv``, ``OUT/results.md``
-and the training figures) is made from the run directories alone; each run's outcome
-(``outcome.evaluate``) is kept in ``RUN/eval.json``.
+anything starts.  The report (``zrob_imrl.sweep_report``) is made from the run
+directories alone; each run's outcome (``outcome.evaluate``) is kept in ``RUN/eval.json``.
 """
 
 from __future__ import annotations
 
-import csv
 import difflib
-import io
 import json
 import logging
 import os
@@ -40,7 +40,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
-import numpy as np
 import yaml
 
 from .config import load_config, to_dict
@@ -49,11 +48,11 @@ from .score import load_midi
 from .train import Run, train
 
 GRID_KEYS = ("name", "patterns", "seeds", "episodes", "steps", "set", "settings", "evaluate")
-SETTING_KEYS = ("intrinsic", "set")
+SETTING_KEYS = ("intrinsic", "set", "baseline")
 SEED_KEYS = ("from", "count")
 EVALUATE_KEYS = ("takes",)
-#: the numbers of ``outcome.evaluate`` that the report tables hold
-METRICS = ("r_first", "r_last", "r_ext_first", "r_ext_last", "f1", "precision", "recall", "extra", "multi")
+#: the setting every other is compared with when the grid names no baseline
+DEFAULT_BASELINE = "ext"
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 INSTALL_HINT = 'zrob sweep needs Ray: pip install -e ".[sweep]"'
 
@@ -67,11 +66,13 @@ class SweepError(ZRobError):
 
 @dataclass(frozen=True)
 class Setting:
-    """A named variant of the training: the reward and config overrides."""
+    """A named variant of the training: the reward and config overrides, and the setting
+    the report compares it with (None: the default, :func:`baselines`)."""
 
     name: str
     intrinsic: bool = False
     sets: tuple[str, ...] = ()
+    baseline: str | None = None
 
 
 @dataclass
@@ -171,7 +172,18 @@ def grid_from_dict(data: Any, base: str | Path = ".", source: str = "grid", defa
         intrinsic = body.get("intrinsic", False)
         if not isinstance(intrinsic, bool):
             raise SweepError(f"{swhere}: intrinsic must be true or false, got {intrinsic!r}")
-        settings.append(Setting(str(sname), intrinsic, _sets(body.get("set"), f"{swhere}: set")))
+        baseline = body.get("baseline")
+        if baseline is not None and not isinstance(baseline, str):
+            raise SweepError(f"{swhere}: baseline must be the name of another setting, got {baseline!r}")
+        settings.append(Setting(str(sname), intrinsic, _sets(body.get("set"), f"{swhere}: set"), baseline))
+    names = [s.name for s in settings]
+    for s in settings:
+        if s.baseline == s.name:
+            raise SweepError(f"{where}: setting {s.name!r} names itself as its baseline")
+        if s.baseline is not None and s.baseline not in names:
+            near = difflib.get_close_matches(s.baseline, names, n=1, cutoff=0.5)
+            hint = f"did you mean {near[0]!r}?" if near else f"settings: {', '.join(names)}"
+            raise SweepError(f"{where}: setting {s.name!r}: baseline {s.baseline!r} is not a setting of the grid; {hint}")
     evaluate = _check_keys(data.get("evaluate") or {}, EVALUATE_KEYS, f"{where}: evaluate")
     grid = Grid(name=name, patterns=paths, seeds=_seeds(data.get("seeds", []), f"{where}: seeds"),
                 settings=settings, sets=_sets(data.get("set"), f"{where}: set"),
@@ -184,6 +196,18 @@ def grid_from_dict(data: Any, base: str | Path = ".", source: str = "grid", defa
     if empty:
         raise SweepError(f"{where} is an empty grid: no {' and no '.join(empty)}")
     return grid
+
+
+def baselines(names: Iterable[str], given: dict[str, str | None] | None = None) -> dict[str, str]:
+    """Setting -> the setting it is compared with: the one ``given`` names, else
+    :data:`DEFAULT_BASELINE` when there is such a setting (never itself)."""
+    names, given = list(names), given or {}
+    out = {}
+    for name in names:
+        base = given.get(name) or (DEFAULT_BASELINE if DEFAULT_BASELINE in names else None)
+        if base is not None and base != name:
+            out[name] = base
+    return out
 
 
 def load_grid(path: str | Path) -> Grid:
@@ -274,26 +298,33 @@ def _write_json(path: Path, doc: Any) -> None:
     os.replace(tmp, path)
 
 
+def _cached(path: Path, takes: int) -> dict | None:
+    """The run's ``eval.json`` if it was made with ``takes`` takes by this version of ``evaluate``."""
+    from .outcome import EVAL_VERSION
+
+    try:
+        result = json.loads((path / "eval.json").read_text())
+    except (OSError, ValueError):
+        return None
+    ok = isinstance(result, dict) and result.get("takes") == takes and result.get("version") == EVAL_VERSION
+    return result if ok else None
+
+
 def run_outcome(path: Path, takes: int, replay: bool = False) -> dict:
     """The run's ``eval.json``; made by playing its final policy if missing, made with
-    another number of takes, or ``replay``."""
+    another number of takes or by an older ``evaluate`` (its ``version``), or ``replay``."""
     from .outcome import evaluate
 
-    cache = path / "eval.json"
-    if cache.exists() and not replay:
-        result = json.loads(cache.read_text())
-        if result.get("takes") == takes:
-            return {**result, "path": str(path)}  # the directory may have moved since
+    result = None if replay else _cached(path, takes)
+    if result is not None:
+        return {**result, "path": str(path)}  # the directory may have moved since
     result = evaluate(Run(path), takes)
-    _write_json(cache, result)
+    _write_json(path / "eval.json", result)
     return result
 
 
 def _evaluated(path: Path, takes: int) -> bool:
-    try:
-        return json.loads((path / "eval.json").read_text()).get("takes") == takes
-    except (OSError, ValueError):
-        return False
+    return _cached(path, takes) is not None
 
 
 def execute(spec: RunSpec) -> dict:
@@ -393,11 +424,14 @@ def _steps_total(spec: RunSpec) -> int:
 
 
 def write_manifest(grid: Grid, specs: list[RunSpec], out: Path) -> None:
-    """``OUT/sweep.json``: the grid as run, so that ``--report`` knows the evaluation."""
+    """``OUT/sweep.json``: the grid as run, so that ``--report`` knows the evaluation and
+    the comparisons (each setting's baseline, resolved)."""
+    base = baselines([s.name for s in grid.settings], {s.name: s.baseline for s in grid.settings})
     _write_json(out / "sweep.json", {
         "name": grid.name, "source": grid.source, "takes": grid.takes,
         "patterns": [str(p.resolve()) for p in grid.patterns], "seeds": grid.seeds,
-        "settings": {s.name: {"intrinsic": s.intrinsic, "set": list(s.sets)} for s in grid.settings},
+        "settings": {s.name: {"intrinsic": s.intrinsic, "set": list(s.sets), "baseline": base.get(s.name)}
+                     for s in grid.settings},
         "runs": [{"run": s.key, "path": str(s.path.relative_to(out)), "set": list(s.sets)} for s in specs]})
 
 
@@ -439,6 +473,8 @@ def run_sweep(grid: Grid, out: str | Path | None = None, address: str | None = N
         if todo:
             ray.shutdown()
     if report_at_end:
+        from .sweep_report import report
+
         result.report = report(out)
     return result
 
@@ -488,107 +524,3 @@ def _drive(ray, todo: list[RunSpec], totals: dict[str, int], result: SweepResult
         raise
     finally:
         bar.close()
-
-
-# ------------------------------------------------------------------- report
-
-
-def find_runs(out: Path) -> list[tuple[str, str, int, Path]]:
-    """(pattern, setting, seed, path) of every run directory under ``OUT/runs``."""
-    found = []
-    for p in sorted((out / "runs").glob("*/*/seed-*")):
-        if p.is_dir() and p.name[5:].isdigit() and (p / "run.json").exists():
-            found.append((p.parent.parent.name, p.parent.name, int(p.name[5:]), p))
-    return sorted(found, key=lambda x: (x[0], x[1], x[2]))
-
-
-def _fmt(values: list[float], digits: int = 3) -> str:
-    a = np.array(values, float)
-    if len(a) == 0:
-        return ""
-    return f"{a.mean():.{digits}f} ± {a.std():.{digits}f}" if len(a) > 1 else f"{a.mean():.{digits}f}"
-
-
-def _csv(rows: list[dict], columns: list[str]) -> str:
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, columns, extrasaction="ignore", lineterminator="\n")
-    w.writeheader()
-    w.writerows(rows)
-    return buf.getvalue()
-
-
-def report(out: str | Path, replay: bool = False) -> list[Path]:
-    """Tables and figures of the sweep in ``out``, from its run directories alone.
-
-    Writes ``runs.csv`` (one row per run), ``summary.csv`` (one per pattern and setting:
-    finished runs, mean and SD of each metric), ``results.md`` (both as Markdown) and the
-    training figures; plays a final policy only for a run without ``eval.json`` (or all
-    with ``replay``).  Returns the paths written.
-    """
-    from .plots import plot_training
-    from .train import episodic_groups
-
-    out = Path(out)
-    runs = find_runs(out)
-    if not runs:
-        raise SweepError(f"{str(out)!r} holds no sweep runs (OUT/runs/<pattern>/<setting>/seed-<n>)")
-    try:
-        takes = int(json.loads((out / "sweep.json").read_text()).get("takes", 10))
-    except (OSError, ValueError):
-        takes = 10
-    rows = []
-    for pattern, setting, seed, path in runs:
-        info = json.loads((path / "run.json").read_text()) if run_state(path) != "fresh" else {}
-        row: dict[str, Any] = {"pattern": pattern, "setting": setting, "seed": seed,
-                               "status": info.get("status", "incomplete"),
-                               "episodes": f"{info.get('episode', 0)}/{info.get('episodes', '?')}",
-                               "intrinsic": info.get("intrinsic"), "path": str(path.relative_to(out))}
-        if run_state(path) == "done":
-            o = run_outcome(path, takes, replay)
-            row.update({k: o[k] for k in METRICS})
-            for arm, p in o["params"].items():
-                row[f"f_{arm}"], row[f"A_{arm}"] = p["f"], p["A"]
-        rows.append(row)
-    arms = sorted({k for r in rows for k in r if k.startswith(("f_", "A_"))}, key=lambda k: (k[2:], k[0] != "f"))
-    run_cols = ["pattern", "setting", "seed", "status", "episodes", *METRICS, *arms, "path"]
-    groups: dict[tuple[str, str], list[dict]] = {}
-    for r in rows:
-        groups.setdefault((r["pattern"], r["setting"]), []).append(r)
-    summary = []
-    for (pattern, setting), rs in groups.items():
-        done = [r for r in rs if "f1" in r]
-        s: dict[str, Any] = {"pattern": pattern, "setting": setting, "runs": len(rs), "finished": len(done)}
-        for k in METRICS:
-            vals = [r[k] for r in done]
-            s[f"{k}_mean"] = float(np.mean(vals)) if vals else ""
-            s[f"{k}_sd"] = float(np.std(vals)) if vals else ""
-            s[k] = _fmt(vals)
-        summary.append(s)
-    sum_cols = ["pattern", "setting", "runs", "finished", *[f"{k}_{x}" for k in METRICS for x in ("mean", "sd")]]
-    paths = [out / "runs.csv", out / "summary.csv", out / "results.md"]
-    paths[0].write_text(_csv(rows, run_cols))
-    paths[1].write_text(_csv(summary, sum_cols))
-    paths[2].write_text(_markdown(summary, rows, run_cols, takes))
-    figure_groups = {}
-    for (pattern, setting), rs in groups.items():
-        g = episodic_groups(Run(out / r["path"]) for r in rs if run_state(out / r["path"]) != "fresh")
-        if g:
-            figure_groups[f"{pattern} {setting}"] = next(iter(g.values()))
-    if figure_groups:
-        paths += [Path(p) for p in plot_training(out, figure_groups)]
-    return paths
-
-
-def _markdown(summary: list[dict], rows: list[dict], run_cols: list[str], takes: int) -> str:
-    def table(cols: list[str], data: list[dict]) -> list[str]:
-        def cell(v: Any) -> str:
-            return f"{v:.3f}" if isinstance(v, float) else ("" if v is None else str(v))
-        return ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)] + [
-            "| " + " | ".join(cell(r.get(c, "")) for c in cols) + " |" for r in data]
-
-    lines = [f"Mean ± SD over the finished runs of each pattern and setting; {takes} takes of each "
-             "final policy, onsets matched to notes at ±20 ms. r: episodic reward over the first and "
-             "the last 10 episodes; multi: share of notes followed by a double or triple stroke.", ""]
-    lines += table(["pattern", "setting", "runs", "finished", *METRICS], summary)
-    lines += ["", "Every run:", ""] + table([c for c in run_cols if c != "path"], rows)
-    return "\n".join(lines) + "\n"
