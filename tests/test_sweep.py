@@ -304,3 +304,35 @@ def test_an_address_where_no_cluster_answers_starts_nothing(tmp_path):
     assert res.returncode == 2
     assert res.stderr == f"zrob sweep: error: no Ray cluster answers at {address!r}: Connection refused\n"
     assert not (tmp_path / "sweep").exists()
+
+
+def _protocol_settings() -> dict[str, list[str]]:
+    """Name -> overrides of the settings table in docs/experiments.md."""
+    import re
+
+    table = {}
+    for line in (ROOT / "docs" / "experiments.md").read_text().splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 3 and re.fullmatch(r"`[^`]+`", cells[0]):
+            table[cells[0].strip("`")] = re.findall(r"`([^`]+)`", cells[1])
+    return table
+
+
+@pytest.mark.parametrize("name, seeds", [("intrinsic", range(10)), ("intrinsic-fresh", range(100, 110))])
+def test_the_shipped_experiment_grids_are_the_protocols(name, seeds, tmp_path):
+    from zrob_imrl.sweep import baselines, load_grid, plan
+
+    grid = load_grid(ROOT / "configs" / "sweeps" / f"{name}.yaml")
+    table = _protocol_settings()
+    assert len(table) == 12 and grid.name == name and grid.seeds == list(seeds)
+    assert {s.name: list(s.sets) for s in grid.settings} == table          # names and overrides as the table
+    assert all(s.intrinsic == ("train.intrinsic=false" not in s.sets) for s in grid.settings)
+    assert sorted(p.name for p in grid.patterns) == sorted(p.name for p in (ROOT / "midi").glob("*.mid"))
+    assert (grid.episodes, grid.steps, grid.takes) == (200, 25, 10)
+    assert set(grid.sets) == {"train.record=false", "sim.jitter=0.002", "sim.param_noise=0.02",
+                              "agent.warmup_steps=25", "agent.start_offset=0.9"}
+    base = baselines([s.name for s in grid.settings], {s.name: s.baseline for s in grid.settings})
+    assert base == {**{s: "ext" for s in table if s != "ext"}, "paper-progress": "paper-ext",
+                    "merged-progress": "merged-ext"}
+    specs = plan(grid, tmp_path / "sweep")     # every setting's overrides load as a config
+    assert len(specs) == 5 * 12 * 10 and not (tmp_path / "sweep").exists()
