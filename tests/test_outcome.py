@@ -45,13 +45,17 @@ def test_a_stroke_played_early_is_its_note_not_a_rebound_of_the_one_before():
 
 def test_rebounds_from_the_simulators_hits_count_per_arm():
     notes, arms = np.array([0.0, 0.125, 0.25, 0.375]), ["R", "L", "R", "L"]
-    hits = [Hit(0.0, "R", 1.0), Hit(0.05, "R", 0.3), Hit(0.09, "R", 0.1),   # note 0: a triple stroke
+    hits = [Hit(0.0, "R", 1.0), Hit(0.05, "R", 0.3), Hit(0.09, "R", 0.25),  # note 0: a triple stroke
             Hit(0.06, "L", 0.2),                                           # before L's note: no rebound
             Hit(0.13, "L", 1.0), Hit(0.25, "R", 1.0), Hit(0.35, "R", 0.3),  # note 2: a double stroke
             Hit(0.345, "L", 1.0)]                                          # note 3 played 30 ms early
     assert hit_rebounds(hits, notes, arms, window=0.050).tolist() == [2, 0, 1, 0]
     # a hit of the arm's next note played early is that note's, not a rebound
     assert hit_rebounds([Hit(0.0, "R", 1), Hit(0.21, "R", 1)], np.array([0.0, 0.25]), ["R", "R"], 0.05).tolist() == [0, 0]
+    # the stick's chatter on the head (a bounce at a tenth of the stroke's speed) is not a rebound
+    chatter = [Hit(0.0, "R", 20.0), Hit(0.012, "R", 6.0), Hit(0.026, "R", 2.0), Hit(0.045, "R", 8.0)]
+    assert hit_rebounds(chatter, np.array([0.0]), ["R"], 0.05).tolist() == [1]   # only the 8 m/s one
+    assert hit_rebounds(chatter, np.array([0.0]), ["R"], 0.05, min_velocity=0.0).tolist() == [2]
     take = take_outcome([0.0, 0.125, 0.25, 0.375], notes, 0.050, hits, arms)
     assert (take["multi"], take["multi_hits"], take["triple_hits"]) == (0.0, 0.5, 0.25)
     assert take_outcome([0.0], notes, 0.050)["multi_hits"] is None  # no hits: not the simulated rig

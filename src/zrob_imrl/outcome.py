@@ -29,7 +29,7 @@ import numpy as np
 from .train import Run, RunError
 
 #: the version of the ``evaluate`` document; a cached eval.json of another version is remade
-EVAL_VERSION = 2
+EVAL_VERSION = 3  # 3: simulated rebounds need 20 % of the stroke's speed (chatter is not a stroke)
 #: a rebound follows its note's stroke by this much (s) ...
 REBOUND_MIN, REBOUND_MAX = 0.025, 0.120
 #: ... and comes at least this long before the next note (s)
@@ -79,26 +79,36 @@ def detected_rebounds(onsets: np.ndarray, notes: np.ndarray, window: float) -> n
     return multi_strokes(onsets, match_times(notes, onsets, window).pairs, notes)
 
 
-def hit_rebounds(hits: Sequence, notes: np.ndarray, arms: Sequence[str], window: float) -> np.ndarray:
+#: a simulated hit counts as a rebound only at this fraction of the matched hit's speed or more:
+#: the stick's chatter on the head (bounces 4-25 ms apart, each about half as fast as the
+#: one before) is not a stroke (docs/experiments.md, changes to the protocol)
+REBOUND_MIN_VELOCITY = 0.2
+
+
+def hit_rebounds(hits: Sequence, notes: np.ndarray, arms: Sequence[str], window: float,
+                 min_velocity: float = REBOUND_MIN_VELOCITY) -> np.ndarray:
     """Per note, how many times its arm hits the head again 25-120 ms after the hit matched
     to the note and before the arm's next note, from the simulator's hits (``Hit(time,
-    arm, velocity)``).  Each arm's notes are matched one-to-one to that arm's hits within
-    ``window`` (the least total distance, as the onsets are); a hit matched to a note is
-    never another note's rebound."""
+    arm, velocity)``), at ``min_velocity`` of the matched hit's speed or more.  Each arm's
+    notes are matched one-to-one to that arm's hits within ``window`` (the least total
+    distance, as the onsets are); a hit matched to a note is never another note's rebound."""
     from .reward import match_times
 
     notes = np.asarray(notes, float)
     count = np.zeros(len(notes), int)
     for arm in sorted(set(arms)):
         idx = np.array([i for i, a in enumerate(arms) if a == arm], int)
-        times = np.array(sorted(h.time for h in hits if h.arm == arm), float)
-        if not len(times):
+        mine = sorted((h.time, abs(h.velocity)) for h in hits if h.arm == arm)
+        if not mine:
             continue
+        times = np.array([t for t, _ in mine], float)
+        speed = np.array([v for _, v in mine], float)
         pairs = match_times(notes[idx], times, window).pairs
         matched = {h for _, h in pairs}
-        free = np.array([t for i, t in enumerate(times) if i not in matched], float)
         nxt = _next_times(notes[idx])
         for n, h in pairs:
+            free = np.array([t for i, t in enumerate(times)
+                             if i not in matched and speed[i] >= min_velocity * speed[h]], float)
             count[idx[n]] = _rebounds(times[h], nxt[n], free)
     return count
 
