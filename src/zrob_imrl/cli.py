@@ -434,6 +434,24 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_check(args: argparse.Namespace) -> int:
+    """Check a hardware rig step by step; exit 2 at the first failure (motors safe)."""
+    from .check import check_rig
+
+    cfg = _cfg(args)
+    show = None if args.json else (lambda step: print(step.line(), flush=True))
+    result = check_rig(cfg, on_step=show)
+    if args.json:
+        _print_json(result.to_dict())
+    failed = result.failed
+    if failed is not None:
+        sys.stderr.write(f"zrob check: error: {failed.name} failed; the motors were commanded safe\n")
+        return 2
+    if not args.json:
+        print(f"all {len(result.steps)} checks passed")
+    return 0
+
+
 def cmd_rescore(args: argparse.Namespace) -> int:
     """Score a run's recorded takes again with the current detector and config."""
     from .rescore import rescore
@@ -565,6 +583,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--save", action="store_true", help="write audio.latency into the --config file")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.set_defaults(func=cmd_calibrate)
+
+    p = sub.add_parser("check", parents=[common],
+                       help="check a hardware rig step by step: link, motors, microphone, a test stroke per arm")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("rescore", parents=[common],
                        help="score a run's recorded takes again with the current detector and config")

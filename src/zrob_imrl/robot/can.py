@@ -104,6 +104,7 @@ class CanDriver(Driver):
         self._enabled = False
         self._send_lock = threading.Lock()
         self.unknown_frames = 0
+        self.unknown_ids: set[int] = set()   # motor ids (reply byte 0) of replies no configured motor sent
         self._sim = None   # SimAkMotors started for robot.can.sim_motors
         self._wait = wait
         self._prepared: tuple | None = None   # (plan, t_begin, t_end, _build(...)) from prepare
@@ -111,7 +112,20 @@ class CanDriver(Driver):
     # ------------------------------------------------------------------ bus plumbing
 
     def open(self) -> "CanDriver":
+        """Open the bus (:meth:`connect`) and enter motor mode on every motor."""
+        try:
+            self.connect()
+            self.enter()
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def connect(self) -> "CanDriver":
+        """Open the bus and start the reply listener; sends nothing.  Idempotent."""
         can = _can()
+        if self._notifier is not None:
+            return self
         if self.cc.sim_motors and self._sim is None:
             if self.cc.interface != "virtual":
                 raise DriverError("robot.can.sim_motors needs robot.can.interface = virtual")
@@ -148,11 +162,6 @@ class CanDriver(Driver):
                 driver._set_fault(DriverError(f"CAN receive failed: {exc}"))
 
         self._notifier = can.Notifier(self._bus, [_Listener()], timeout=0.005)
-        try:
-            self._enter_all()
-        except BaseException:
-            self.close()
-            raise
         return self
 
     def _set_fault(self, exc: BaseException) -> None:
@@ -171,6 +180,7 @@ class CanDriver(Driver):
         m = self.by_id.get(data[0])
         if m is None:
             self.unknown_frames += 1
+            self.unknown_ids.add(data[0])
             return
         r = mit.unpack_reply(data, m.limits)
         m.last, m.last_time = r, time.perf_counter()
@@ -199,6 +209,23 @@ class CanDriver(Driver):
             if isinstance(exc, DriverError):
                 raise exc
             raise DriverError(f"CAN receiver failed: {type(exc).__name__}: {exc}") from exc
+
+    def enter(self) -> None:
+        """Enter motor mode on every motor and wait for each one's reply; a motor that does
+        not answer, reports an error code or is over temperature raises DriverError (its
+        last reply, if any, stays in ``motors[arm].last``)."""
+        self._enter_all()
+
+    def probe(self, ids, wait: float = 0.2) -> list[int]:
+        """Send exit-motor-mode (motor limp: a command safe for any AK motor) to each CAN id
+        in ``ids`` that no configured motor has, and return the ids that answered, sorted:
+        finds a motor whose id is not the configured one."""
+        ids = {int(i) for i in ids} - set(self.by_id)
+        self.unknown_ids.clear()
+        for i in sorted(ids):
+            self._send(_Motor("probe", i, mit.MitLimits(), 1, 0.0, 0.0, 0.0), mit.EXIT)
+        time.sleep(wait)
+        return sorted(self.unknown_ids & ids)
 
     def _enter_all(self) -> None:
         wait = max(0.2, 4 * self.cc.reply_timeout)

@@ -69,14 +69,8 @@ class SerialDriver(Driver):
         return self._deframer.dropped
 
     def open(self) -> "SerialDriver":
-        if self._port is None:
-            serial = _serial()
-            if not self.sc.port:
-                raise DriverError("robot.serial.port is not set (for example /dev/ttyACM0 or COM3)")
-            try:
-                self._port = serial.Serial(self.sc.port, self.sc.baudrate, timeout=0.02)
-            except (serial.SerialException, OSError, ValueError) as exc:
-                raise DriverError(f"cannot open serial port {self.sc.port!r}: {exc}") from None
+        """Open the port (:meth:`connect`), wait for READY, start the heartbeat."""
+        self.connect()
         self._stop.clear()
         t = threading.Thread(target=self._reader, name="zrob-serial-rx", daemon=True)
         t.start()
@@ -89,6 +83,18 @@ class SerialDriver(Driver):
         hb = threading.Thread(target=self._heartbeat, name="zrob-serial-heartbeat", daemon=True)
         hb.start()
         self._threads.append(hb)
+        return self
+
+    def connect(self) -> "SerialDriver":
+        """Open the serial port (an Uno resets); sends nothing.  Idempotent."""
+        if self._port is None:
+            serial = _serial()
+            if not self.sc.port:
+                raise DriverError("robot.serial.port is not set (for example /dev/ttyACM0 or COM3)")
+            try:
+                self._port = serial.Serial(self.sc.port, self.sc.baudrate, timeout=0.02)
+            except (serial.SerialException, OSError, ValueError) as exc:
+                raise DriverError(f"cannot open serial port {self.sc.port!r}: {exc}") from None
         return self
 
     def _wait_ready(self) -> None:
