@@ -41,9 +41,9 @@ def channel():
     return f"zrob-check-{uuid.uuid4().hex}"
 
 
-def hits_of(sim):
-    """Clicks where either simulated motor got a stroke's lowest setpoint."""
-    return lambda: lowest_setpoint_times(sim[1]) + lowest_setpoint_times(sim[2])
+def hits_of(sim, delay=0.0):
+    """Clicks ``delay`` s after either simulated motor got a stroke's lowest setpoint."""
+    return lambda: [t + delay for t in lowest_setpoint_times(sim[1]) + lowest_setpoint_times(sim[2])]
 
 
 def ended_safe(sim, ids=(1, 2)):
@@ -69,10 +69,11 @@ def names(result):
 def test_can_rig_passes_every_step(channel):
     from zrob_imrl.robot.sim import SimAkMotors
 
-    cfg = can_cfg(channel)
+    cfg = can_cfg(channel, "audio.latency=0.02")
     with SimAkMotors(channel) as sim:
         shown = []
-        result = check_rig(cfg, recorder=FakeRecorder(cfg.audio.sr, hits_of(sim)), on_step=shown.append)
+        # the microphone hears each hit 30 ms after the motor got its lowest setpoint
+        result = check_rig(cfg, recorder=FakeRecorder(cfg.audio.sr, hits_of(sim, 0.03)), on_step=shown.append)
         assert result.ok and result.safe and ended_safe(sim)
     assert names(result) == STEPS_CAN and shown == result.steps
     motor = result.steps[1]
@@ -86,9 +87,9 @@ def test_can_rig_passes_every_step(channel):
         a = cfg.arm(arm)
         assert (s.A, s.f) == (a.A_range[0], a.f_range[0])
         assert st.values["A"] == s.A and st.values["lowest"] >= cfg.robot.min_angle
-        # the click is where the motor got its lowest setpoint: the latency is that of the
-        # (loaded) host, small and positive, and is reported
-        assert -0.003 <= st.values["latency"] < 0.1 and "zrob calibrate --save" in st.detail
+        # the latency is the whole chain's (30 ms, plus however late the loaded host sent the
+        # setpoint), not what is left after the configured audio.latency (20 ms)
+        assert 0.027 <= st.values["latency"] < 0.1 and "zrob calibrate --save" in st.detail
     assert all(s.line().startswith("OK   ") for s in result.steps)
     json.dumps(result.to_dict(), allow_nan=False)
 

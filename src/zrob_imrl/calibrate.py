@@ -96,38 +96,53 @@ def calibrate(rig, cfg, strokes: int = 10, arm: str | None = None, f: float | No
     return cal
 
 
-_LATENCY = re.compile(r"^(\s+)latency:\s*[^#\n]*(#.*)?$")
+_LATENCY = re.compile(r"^(?P<head>(?P<indent>[ \t]+)latency:[ \t]*)(?P<value>[^#\n]*?)(?P<tail>[ \t]*#.*)?$")
+_NOTE = "  # written by zrob calibrate"
 
 
 def save_latency(path: str | Path, latency: float) -> Path:
-    """Set ``audio.latency`` in the YAML file ``path`` in place (keeping comments); add an
-    ``audio:`` section when the file has none."""
+    """Set ``audio.latency`` in the YAML file ``path`` in place; add an ``audio:`` section
+    when the file has none.  Every comment stays, the one on the rewritten line too (a
+    line without one gets ``# written by zrob calibrate``), and so does every other byte
+    of the file except the old value."""
     from .fsio import atomic_write_text, read_text
 
     path = Path(path)
     text = read_text(path) if path.exists() else ""
     lines = text.splitlines()
     value = f"{latency:.6f}"
-    out, in_audio, done = [], False, False
+    out: list[str] = []
+    in_audio, done = False, False
+    indent: str | None = None      # the indentation of the audio section's own keys
+    last_key = -1                  # index in ``out`` of the section's last key line
     for line in lines:
-        if re.match(r"^\S", line):
-            if in_audio and not done:   # audio section without latency: add it at its end
-                out.append(f"  latency: {value}  # written by zrob calibrate")
+        bare = line.split("#")[0].strip()
+        if bare and re.match(r"^\S", line):        # a top-level key: sections change here only
+            if in_audio and not done:                 # audio section without latency: add it
+                out.insert(last_key + 1, f"{indent or '  '}latency: {value}{_NOTE}")
                 done = True
-            in_audio = line.split("#")[0].strip() == "audio:"
-        m = _LATENCY.match(line) if in_audio and not done else None
-        if m:
-            out.append(f"{m.group(1)}latency: {value}  # written by zrob calibrate")
-            done = True
+            in_audio = bare == "audio:"
+            indent, last_key = None, len(out)
+            out.append(line)
             continue
+        if in_audio and not done and bare:
+            here = line[:len(line) - len(line.lstrip())]
+            indent = here if indent is None else indent
+            m = _LATENCY.match(line)
+            if m and m.group("indent") == indent:
+                tail = m.group("tail") or _NOTE
+                out.append(f"{m.group('head')}{value}{tail}")
+                done = True
+                continue
+            last_key = len(out)
         out.append(line)
     if in_audio and not done:
-        out.append(f"  latency: {value}  # written by zrob calibrate")
+        out.insert(last_key + 1, f"{indent or '  '}latency: {value}{_NOTE}")
         done = True
     if not done:
         if re.search(r"^audio:\s*\{", text, re.M):
             raise ConfigError(f"{path}: write audio.latency = {value} by hand (flow-style audio section)")
-        out += ["", "audio:", f"  latency: {value}  # written by zrob calibrate"]
+        out += ["", "audio:", f"  latency: {value}{_NOTE}"]
     atomic_write_text(path, "\n".join(out).rstrip("\n") + "\n")  # comments kept, never half a file
     return path
 

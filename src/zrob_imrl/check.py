@@ -247,6 +247,7 @@ def _stroke_step(cfg, rig, arm: str) -> Step:
     if take.bad:
         return Step(name, False, f"{what}: the take lost samples or did not cover the window",
                     "keep the host idle during takes", values)
+    # without the latency correction, as zrob calibrate measures: the whole chain's delay
     onsets = detect_onsets(take.audio, take.sr, cfg).shifted(take.t0 + cfg.audio.latency)
     times, strength = np.asarray(onsets.times), np.asarray(onsets.strengths)
     near = np.abs(times - s.time) <= SEARCH
@@ -259,10 +260,12 @@ def _stroke_step(cfg, rig, arm: str) -> Step:
     i = np.flatnonzero(near)[np.argmax(strength[near])]
     latency = float(times[i] - s.time)
     values["latency"] = latency
-    clip = "; clips" if peak >= CLIP_PEAK else ""
-    return Step(name, True, f"{what}: heard {1e3 * latency:.1f} ms after the commanded contact "
-                f"(audio.latency is {1e3 * cfg.audio.latency:.1f} ms; zrob calibrate --save stores "
-                f"the measured one){clip}", values=values)
+    level = "peak -inf dBFS" if peak <= 0 else f"peak {_db(peak):.1f} dBFS ({-_db(peak):.1f} dB headroom)"
+    if peak >= CLIP_PEAK:
+        level = "peak at full scale: it clips, lower the input gain"
+    return Step(name, True, f"{what}: heard, latency {1e3 * latency:+.1f} ms (onset - commanded contact; "
+                f"the config's audio.latency is {1e3 * cfg.audio.latency:.1f} ms, zrob calibrate --save "
+                f"measures and stores it), {level}", values=values)
 
 
 # ------------------------------------------------------------------------- driver

@@ -429,8 +429,11 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
           f"({cal.missed} without onset, {cal.bad_takes} bad takes)")
     print(f"offset command -> onset: mean {1e3 * cal.mean:.2f} ms, jitter (SD) {sd}")
     if cal.latency != cal.mean:
-        print(f"note: audio.latency must lie in [0, 1] s; stored {cal.latency:.6f} s")
-    print(f"use it: {doc['set']}" + (f"  (written to {doc['saved']})" if args.save else ""))
+        print(f"note: audio.latency must lie in [0, 1] s; the mean is clipped to {cal.latency:.6f} s")
+    if args.save:
+        print(f"stored audio.latency = {cal.latency:.6f} s in {doc['saved']}")
+    else:
+        print(f"use it: {doc['set']}  (or --save to store it in the --config file)")
     return 0
 
 
