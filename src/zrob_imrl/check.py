@@ -122,7 +122,7 @@ def _can_motor_steps(cfg, driver) -> list[Step]:
         model = cfg.robot.can.motors[i].model
         r = m.last
         if r is None:
-            wait = max(0.2, 4 * driver.cc.reply_timeout)
+            wait = driver.enter_timeout
             others = driver.probe(PROBE_IDS)
             values["answering_ids"] = others
             if others:

@@ -216,7 +216,7 @@ class CanDriver(Driver):
         last reply, if any, stays in ``motors[arm].last``)."""
         self._enter_all()
 
-    def probe(self, ids, wait: float = 0.2) -> list[int]:
+    def probe(self, ids, wait: float | None = None) -> list[int]:
         """Send exit-motor-mode (motor limp: a command safe for any AK motor) to each CAN id
         in ``ids`` that no configured motor has, and return the ids that answered, sorted:
         finds a motor whose id is not the configured one."""
@@ -224,11 +224,16 @@ class CanDriver(Driver):
         self.unknown_ids.clear()
         for i in sorted(ids):
             self._send(_Motor("probe", i, mit.MitLimits(), 1, 0.0, 0.0, 0.0), mit.EXIT)
-        time.sleep(wait)
+        time.sleep(self.enter_timeout if wait is None else wait)
         return sorted(self.unknown_ids & ids)
 
+    @property
+    def enter_timeout(self) -> float:
+        """How long :meth:`enter` waits for each motor's first reply (s)."""
+        return max(0.2, 4 * self.cc.reply_timeout)
+
     def _enter_all(self) -> None:
-        wait = max(0.2, 4 * self.cc.reply_timeout)
+        wait = self.enter_timeout
         for m in self.motors.values():
             m.got_reply.clear()
             self._send(m, mit.ENTER)
