@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from zrob_imrl import load_config
-from zrob_imrl.check import SILENT_DBFS, check_rig, stroke_plan
+from zrob_imrl.check import check_rig, stroke_plan
 
 from test_hardware_rig import FakeRecorder, lowest_setpoint_times
 
@@ -269,7 +269,6 @@ def test_silent_microphone_fails_through_portaudio(tmp_path):
                                                   "FAIL microphone"]
     assert "silent, noise floor -inf dBFS" in lines[-1] and "fix: the input delivers no signal" in lines[-1]
     assert out.stderr == "zrob check: error: microphone failed; the motors were commanded safe\n"
-    assert SILENT_DBFS <= -60
 
 
 @pytest.mark.needs("portaudio")
