@@ -429,8 +429,29 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
           f"({cal.missed} without onset, {cal.bad_takes} bad takes)")
     print(f"offset command -> onset: mean {1e3 * cal.mean:.2f} ms, jitter (SD) {sd}")
     if cal.latency != cal.mean:
-        print(f"note: audio.latency must lie in [0, 1] s; stored {cal.latency:.6f} s")
-    print(f"use it: {doc['set']}" + (f"  (written to {doc['saved']})" if args.save else ""))
+        print(f"note: audio.latency must lie in [0, 1] s; the mean is clipped to {cal.latency:.6f} s")
+    if args.save:
+        print(f"stored audio.latency = {cal.latency:.6f} s in {doc['saved']}")
+    else:
+        print(f"use it: {doc['set']}  (or --save to store it in the --config file)")
+    return 0
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    """Check a hardware rig step by step; exit 2 at the first failure (motors safe)."""
+    from .check import check_rig
+
+    cfg = _cfg(args)
+    show = None if args.json else (lambda step: print(step.line(), flush=True))
+    result = check_rig(cfg, on_step=show)
+    if args.json:
+        _print_json(result.to_dict())
+    failed = result.failed
+    if failed is not None:
+        sys.stderr.write(f"zrob check: error: {failed.name} failed; the motors were commanded safe\n")
+        return 2
+    if not args.json:
+        print(f"all {len(result.steps)} checks passed")
     return 0
 
 
@@ -566,6 +587,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--save", action="store_true", help="write audio.latency into the --config file")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.set_defaults(func=cmd_calibrate)
+
+    p = sub.add_parser("check", parents=[common],
+                       help="check a hardware rig step by step: link, motors, microphone, a test stroke per arm")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("rescore", parents=[common],
                        help="score a run's recorded takes again with the current detector and config")
