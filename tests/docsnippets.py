@@ -25,7 +25,6 @@ from markdown_it import MarkdownIt
 
 ROOT = Path(__file__).resolve().parent.parent
 RUN = {"python", "bash", "console"}
-CHECKED = {"yaml", "bash rig"}
 
 
 @dataclass(frozen=True)

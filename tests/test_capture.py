@@ -16,6 +16,7 @@ import textwrap
 
 import numpy as np
 import pytest
+from alsafile import write_asoundrc
 
 SR = 44100
 
@@ -26,19 +27,7 @@ def alsa_home(tmp_path):
     # a ramp, every sample known; float32 because the recorder asks PortAudio for float32
     # and ALSA's null device accepts that format as it is
     signal = (((np.arange(n) % 2000) - 1000) / 2048.0).astype("<f4")
-    raw = tmp_path / "in.raw"
-    signal.tofile(raw)
-    (tmp_path / ".asoundrc").write_text(textwrap.dedent(f"""
-        pcm.zrobtest {{
-            type file
-            slave.pcm "null"
-            file "/dev/null"
-            infile "{raw}"
-            format "raw"
-            hint {{ show on description "zrob test input" }}
-        }}
-    """))
-    return tmp_path
+    return write_asoundrc(tmp_path, signal)
 
 
 def run_py(home, code: str) -> dict:

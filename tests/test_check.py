@@ -12,12 +12,12 @@ import json
 import os
 import subprocess
 import sys
-import textwrap
 import time
 import uuid
 
 import numpy as np
 import pytest
+from alsafile import write_asoundrc
 
 from zrob_imrl import load_config
 from zrob_imrl.check import check_rig, stroke_plan
@@ -230,19 +230,7 @@ def test_cli_check_needs_a_hardware_rig(capsys):
 
 
 def alsa_home(tmp_path, signal):
-    raw = tmp_path / "in.raw"
-    np.asarray(signal, dtype="<f4").tofile(raw)
-    (tmp_path / ".asoundrc").write_text(textwrap.dedent(f"""
-        pcm.zrobtest {{
-            type file
-            slave.pcm "null"
-            file "/dev/null"
-            infile "{raw}"
-            format "raw"
-            hint {{ show on description "zrob test input" }}
-        }}
-    """))
-    return tmp_path
+    return write_asoundrc(tmp_path, signal)
 
 
 def zrob_check(home, *args):

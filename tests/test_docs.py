@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from docsnippets import CHECKED, ROOT, RUN, Snippet, all_snippets
+from docsnippets import ROOT, RUN, Snippet, all_snippets
 
 SNIPPETS = all_snippets()
 QUICKSTART = next(s for s in SNIPPETS if s.path.name == "README.md" and s.heading == "Quickstart")

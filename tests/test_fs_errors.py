@@ -136,17 +136,17 @@ def test_a_full_disk_leaves_no_partial_file(tmp_path, monkeypatch):
     assert target.read_text() == "old\n" and os.listdir(tmp_path) == ["run.json"]
 
 
-def test_a_full_disk_during_training_keeps_the_checkpoint(tmp_path, monkeypatch, capsys):
-    """The second episode's checkpoint cannot be written: exit 2, the first one stays loadable.
-    (Takes are not recorded here: a recorded take's FLAC would hit the full disk first.)"""
+def _resume_onto_a_full_disk(capsys, tmp_path, monkeypatch, *sets: str):
+    """Train one episode, then resume to two with every large file's fsync failing with
+    ENOSPC (small files such as run.json still fit): (run path, old checkpoint, stderr)."""
     code, _, err = zrob(capsys, "train", "--midi", MIDI, "--episodes", 1, "--steps", 3, "--seed", 7,
-                        "--runs-dir", tmp_path, "--quiet", "--set", "train.record=false")
+                        "--runs-dir", tmp_path, "--quiet", *sets)
     assert code == 0, err
     (path,) = tmp_path.glob("*")
     before = (path / "checkpoint.pt").read_bytes()
     real = os.fsync
 
-    def full_for_big_files(fd):  # small files (run.json, config.yaml) still fit
+    def full_for_big_files(fd):
         if os.fstat(fd).st_size > 100_000:
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
         return real(fd)
@@ -155,6 +155,13 @@ def test_a_full_disk_during_training_keeps_the_checkpoint(tmp_path, monkeypatch,
     code, _, err = zrob(capsys, "train", "--resume", path, "--episodes", 2, "--quiet")
     monkeypatch.setattr(os, "fsync", real)
     assert code == 2
+    return path, before, err
+
+
+def test_a_full_disk_during_training_keeps_the_checkpoint(tmp_path, monkeypatch, capsys):
+    """The second episode's checkpoint cannot be written: exit 2, the first one stays loadable.
+    (Takes are not recorded here: a recorded take's FLAC would hit the full disk first.)"""
+    path, before, err = _resume_onto_a_full_disk(capsys, tmp_path, monkeypatch, "--set", "train.record=false")
     one_error_line(err, f"cannot write '{path / 'checkpoint.pt'}': No space left on device")
     assert (path / "checkpoint.pt").read_bytes() == before
     assert load_state(path / "checkpoint.pt", "zrob-run")["episode"] == 1
@@ -260,22 +267,7 @@ def test_main_maps_a_stray_file_system_error_and_keeps_other_os_errors(monkeypat
 
 def test_a_full_disk_while_recording_a_take_is_one_line_and_keeps_the_checkpoint(tmp_path, monkeypatch, capsys):
     """The recorder's FLAC cannot be written: the same one line and exit 2, the checkpoint stays."""
-    code, _, err = zrob(capsys, "train", "--midi", MIDI, "--episodes", 1, "--steps", 3, "--seed", 7,
-                        "--runs-dir", tmp_path, "--quiet")
-    assert code == 0, err
-    (path,) = tmp_path.glob("*")
-    before = (path / "checkpoint.pt").read_bytes()
-    real = os.fsync
-
-    def full_for_big_files(fd):
-        if os.fstat(fd).st_size > 100_000:
-            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-        return real(fd)
-
-    monkeypatch.setattr(os, "fsync", full_for_big_files)
-    code, _, err = zrob(capsys, "train", "--resume", path, "--episodes", 2, "--quiet")
-    monkeypatch.setattr(os, "fsync", real)
-    assert code == 2
+    path, before, err = _resume_onto_a_full_disk(capsys, tmp_path, monkeypatch)
     one_error_line(err, f"cannot write '{path / 'audio' / 'e0002_s001.flac'}': No space left on device")
     assert (path / "checkpoint.pt").read_bytes() == before
     code, _, err = zrob(capsys, "train", "--resume", path, "--quiet")

@@ -220,7 +220,7 @@ def test_onset_model_refuses_another_feature_layout(tmp_path):
 
 def test_training_script_makes_a_model_that_loads(tmp_path):
     """scripts/train_onset_model.py end to end on a few scenes (the shipped model used 3200)."""
-    onset_scenes = pytest.importorskip("onset_scenes")
+    pytest.importorskip("onset_scenes")  # benchmarks/ on the path
     require_system("hydrogen")
     import runpy
 
