@@ -11,10 +11,10 @@ set -euo pipefail
 
 # libportaudio2, libasound2-plugins, alsa-utils: audio capture through PortAudio and ALSA
 # (tests/test_capture.py); libsndfile1: WAV/FLAC; hydrogen-drumkits: recorded snare hits
-# for the onset tests on real recordings.
-packages=(libportaudio2 libsndfile1 libasound2-plugins alsa-utils hydrogen-drumkits)
+# for the onset tests on real recordings; make: the docs' firmware commands are dry-run.
+packages=(libportaudio2 libsndfile1 libasound2-plugins alsa-utils hydrogen-drumkits make)
 if [[ "${1:-}" == "firmware" ]]; then
-    packages+=(g++ make gcc-avr avr-libc arduino-core-avr libsimavr-dev libelf-dev)
+    packages+=(g++ gcc-avr avr-libc arduino-core-avr libsimavr-dev libelf-dev)
 fi
 
 missing=()

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ctypes.util
 import os
+import shutil
 import sys
 from pathlib import Path
 from typing import Callable
@@ -36,6 +37,7 @@ def cfg():
 SYSTEM: dict[str, tuple[str, Callable[[], bool]]] = {
     "portaudio": ("libportaudio2", lambda: ctypes.util.find_library("portaudio") is not None),
     "hydrogen": ("hydrogen-drumkits", lambda: Path("/usr/share/hydrogen/data/drumkits").is_dir()),
+    "make": ("make", lambda: shutil.which("make") is not None),
 }
 
 

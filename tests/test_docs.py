@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pytest
 
+from conftest import require_system
 from docsnippets import ROOT, RUN, Snippet, all_snippets
 
 SNIPPETS = all_snippets()
@@ -168,7 +169,7 @@ def test_rig_snippet_parses_and_its_files_exist(snippet: Snippet):
             _check_zrob_line(words[1:], where)
         elif words[0] == "make":
             if shutil.which("make") is None:
-                pytest.skip("make is not installed")
+                require_system("make")
             p = subprocess.run(["make", "-n", *words[1:]], cwd=ROOT, capture_output=True, text=True)
             assert p.returncode == 0, f"{where}: make -n {shlex.join(words[1:])}: {p.stderr}"
         elif words[:2] == ["sudo", "apt-get"] or words[0] == "apt-get":
