@@ -5,8 +5,9 @@ No test here touches a network address: ``interface="virtual"`` is a queue in th
 
 from __future__ import annotations
 
-import _thread
 import math
+import os
+import signal
 import threading
 import time
 import uuid
@@ -189,17 +190,23 @@ def test_exception_in_the_receiver_reaches_the_caller(channel, sim, monkeypatch)
 
 
 def test_ctrl_c_stops_the_motors(channel, sim):
+    """A real SIGINT once the motors are receiving setpoints (not _thread.interrupt_main,
+    whose flag a starved main thread may see only after a short plan has ended)."""
+    fired = threading.Event()
+
     def interrupt_once_streaming():
         if settle(lambda: len(sim[1].commands) > 10):
-            _thread.interrupt_main()
+            fired.set()
+            os.kill(os.getpid(), signal.SIGINT)
 
     drv = CanDriver(make_cfg(channel)).open()
     try:
         with pytest.raises(KeyboardInterrupt):
-            drv.perform(short_plan(3.0), -0.1, 3.0,
+            drv.perform(short_plan(10.0), -0.1, 10.0,
                         on_start=lambda start: threading.Thread(target=interrupt_once_streaming).start())
+        assert fired.is_set()
         assert settle(lambda: sim[1].specials[-1] == "exit" and sim[2].specials[-1] == "exit")
-        assert len(sim[1].commands) < 3.1 * 500 / 2   # stopped early, not at the plan's end
+        assert len(sim[1].commands) < 10.1 * 500 / 2   # stopped early, not at the plan's end
     finally:
         drv.close()
 
