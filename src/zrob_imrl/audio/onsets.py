@@ -154,9 +154,17 @@ def onset_envelope(y: np.ndarray, sr: int, p: OnsetConfig) -> Envelope:
     return Envelope(env, P, np.maximum(floor, level), n_fft, hop)
 
 
+def _window_max(x: np.ndarray, idx: np.ndarray, width: int) -> np.ndarray:
+    """``x[..., i:i + width].max(axis=-1)`` for every ``i`` in ``idx`` (the window cut at the
+    end of ``x``), as one vectorised gather: the same values as the loop over ``idx``."""
+    pad = np.full((*x.shape[:-1], width - 1), -np.inf, dtype=x.dtype)
+    windows = np.lib.stride_tricks.sliding_window_view(np.concatenate([x, pad], axis=-1), width, axis=-1)
+    return windows[..., idx, :].max(axis=-1)
+
+
 def _snr(P: np.ndarray, background: np.ndarray, idx: np.ndarray, p: OnsetConfig) -> np.ndarray:
     """Per onset: mean over the ``top`` bands of the percussive power over the background, dB."""
-    after = np.stack([P[:, i:i + p.lag + 2].max(axis=1) for i in idx], axis=1)
+    after = _window_max(P, idx, p.lag + 2)
     ratio = 10.0 * np.log10((after + 1e-20) / (background[:, idx] + 1e-20))
     k = max(1, int(round(p.top * ratio.shape[0])))
     return np.partition(ratio, ratio.shape[0] - k, axis=0)[-k:].mean(axis=0)
@@ -217,19 +225,35 @@ LEARNED_SEARCH = 0.006
 
 
 class Waveform(NamedTuple):
-    """What the timing step needs of the signal, computed once per call."""
+    """What the timing step needs of the signal: the signal, and its high-passed envelope
+    where it is looked at."""
 
     y: np.ndarray       # the mono signal
-    y_hp: np.ndarray    # high-passed envelope: 0.5 ms max filter of |diff(y)|
     sr: int
+
+    def hp(self, a: int, b: int) -> np.ndarray:
+        """The high-passed envelope (0.5 ms max filter of ``|diff(y)|``) on samples ``[a, b)``.
+
+        Computed on the segment and a filter width either side of it only: the timing
+        step looks at a few windows of 12 ms, not at the whole take (0.8 ms a take
+        saved).  Equal to the whole-signal filter sliced at ``[a, b)``, bit for bit: a
+        maximum is exact, and inside the margin no sample sees the segment's ends.
+        """
+        import scipy.ndimage as ndi
+
+        n = len(self.y)
+        a, b = max(0, a), min(n, b)
+        width = max(1, int(round(0.0005 * self.sr)))
+        lo, hi = max(0, a - width), min(n, b + width)
+        if lo == 0:
+            d = np.abs(np.diff(self.y[:hi], prepend=self.y[:1]))
+        else:  # |y[i] - y[i-1]| from i = lo on
+            d = np.abs(np.diff(self.y[lo - 1:hi]))
+        return ndi.maximum_filter1d(d, width, mode="nearest")[a - lo:b - lo]
 
 
 def _waveform(y: np.ndarray, sr: int) -> Waveform:
-    import scipy.ndimage as ndi
-
-    y_hp = np.abs(np.diff(y, prepend=y[:1]))
-    y_hp = ndi.maximum_filter1d(y_hp, max(1, int(round(0.0005 * sr))), mode="nearest")
-    return Waveform(y, y_hp, sr)
+    return Waveform(y, sr)
 
 
 def _fine_peak(w: Waveform, a: int, b: int, p: OnsetConfig) -> tuple[int, float] | None:
@@ -260,17 +284,17 @@ def _fine_peak(w: Waveform, a: int, b: int, p: OnsetConfig) -> tuple[int, float]
     return int(centres[lag:][best]), float(env[best])
 
 
-def _attack(y_hp: np.ndarray, a: int, b: int, contrast: float) -> int | None:
+def _attack(w: Waveform, a: int, b: int, contrast: float) -> int | None:
     """Sample in ``[a, b)`` where the high-passed envelope first climbs past 20 % of its rise.
 
     Searched backwards from the envelope's maximum.  None if that maximum stands less
     than ``contrast`` dB above the lowest level before it: then the attack is not
     visible in the waveform (a quiet rebound on a loud tail, a hit in noise).
     """
-    a, b = max(0, a), min(len(y_hp), b)
+    a, b = max(0, a), min(len(w.y), b)
     if b - a < 8:
         return None
-    seg = y_hp[a:b]
+    seg = w.hp(a, b)
     k = int(np.argmax(seg))
     peak = float(seg[k])
     base = float(np.min(seg[: k + 1]))
@@ -284,7 +308,7 @@ def _visible_attack(w: Waveform, a: int, b: int, rise: float, p: OnsetConfig) ->
     """The attack's sample in ``[a, b)`` if the waveform shows it (``attack_contrast``), or
     wherever the fine flux rose by ``sharp_rise`` or more: a sharp rise is an attack even
     where noise hides it in the waveform's contrast."""
-    return _attack(w.y_hp, a, b, 0.0 if rise >= p.sharp_rise else p.attack_contrast)
+    return _attack(w, a, b, 0.0 if rise >= p.sharp_rise else p.attack_contrast)
 
 
 def _refine(w: Waveform, centre: int, n_fft: int, hop: int, p: OnsetConfig) -> int:
@@ -302,7 +326,7 @@ def _refine(w: Waveform, centre: int, n_fft: int, hop: int, p: OnsetConfig) -> i
     b = centre + n_fft // 2
     found = _fine_peak(w, max(0, a), min(len(w.y), b), p)
     if found is None:
-        exact = _attack(w.y_hp, a, b, 0.0)
+        exact = _attack(w, a, b, 0.0)
         return centre if exact is None else exact
     fine, rise = found
     search = int(round(ATTACK_SEARCH * w.sr))
@@ -341,8 +365,7 @@ def detect_onsets(y: np.ndarray, sr: int, cfg=None) -> Onsets:
 def _strengths(env: np.ndarray, P: np.ndarray, idx: np.ndarray, n_fft: int, lag: int) -> np.ndarray:
     """The square root of the power each onset added: its frame power less what a rise of
     env dB implies was there before (the tail of an earlier hit, noise)."""
-    total = P.sum(axis=0)
-    after = np.array([total[i:i + lag + 2].max() for i in idx])
+    after = _window_max(P.sum(axis=0), idx, lag + 2) if len(idx) else np.zeros(0)
     added = after * (1.0 - 10.0 ** (-env[idx] / 10.0))
     return np.sqrt(np.maximum(added, 0.0) / (n_fft * n_fft / 8.0))
 
