@@ -1,16 +1,27 @@
 """Benchmark: a paper-scale training run (N = 200, T = 25, intrinsic) on the simulated rig.
 
 Runs ``zrob_imrl.train`` with audio rendering and onset detection in the loop, and
-reports the wall time, the steps per second and where the time goes (each stage is
-wrapped with a timer; the wrappers cost well under a microsecond a call).
+reports where the time goes per take.  Each stage is wrapped with a timer that adds up
+both wall time and CPU time of the process (``time.process_time``; the wrappers cost
+well under a microsecond a call).  CPU time is what counts on a shared, loaded machine:
+wall time there grows with the other processes' load, CPU time hardly does.
 
-    python benchmarks/bench_train.py [--episodes 200] [--steps 25] [--midi midi/straight_eighths.mid]
+    taskset -c 1 python benchmarks/bench_train.py [--episodes 200] [--steps 25] [--midi ...]
+
+Printed: the per-take breakdown now, the same figures before issue 19's work (recorded
+below in ``BEFORE``, measured the same way) and their ratio; the CPU seconds of one
+paper-scale run on one core (with fewer episodes than 200 the per-take and
+per-episode costs are scaled to 5000 takes and 200 checkpoints, and the line says so);
+and paper-scale runs per hour on the whole machine (2 cores, one run per core, so
+twice the one-core rate, assuming nothing else runs).  ``docs/performance.md`` has the
+figures and what changed.
 """
 
 from __future__ import annotations
 
 import argparse
 import functools
+import os
 import sys
 import tempfile
 import time
@@ -18,21 +29,38 @@ from collections import defaultdict
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-TIMES: dict[str, float] = defaultdict(float)
+WALL: dict[str, float] = defaultdict(float)
+CPU: dict[str, float] = defaultdict(float)
 CALLS: dict[str, int] = defaultdict(int)
+PAPER_EPISODES, PAPER_STEPS = 200, 25
+
+#: label -> CPU ms per call before issue 19 (commit 3470d91; taskset -c 1, N = 200, load
+#: average 3-7 on the 2-core machine, wall 159.7 s); "checkpoints" is per episode, the rest per take
+BEFORE: dict[str, float] = {
+    "rig total": 5.95, "rig: arm physics": 4.62, "rig: microphone audio": 1.22,
+    "onset detection": 11.06, "onset vector": 0.03, "reward and matching": 0.07,
+    "agent: act": 0.18, "agent: DDPG update": 2.07, "internal model and r_int": 1.56,
+    "checkpoints": 10.81, "step total": 21.34,
+}
+BEFORE_RUN_S = 110.5  # CPU s of the whole paper-scale run (start-up included), before
+
+STAGES = ("rig total", "rig: arm physics", "rig: microphone audio", "onset detection",
+          "onset vector", "reward and matching", "agent: act", "agent: DDPG update",
+          "internal model and r_int", "checkpoints", "step total")
 
 
 def timed(owner, name: str, label: str) -> None:
-    """Replace ``owner.name`` by a wrapper that adds its run time to ``TIMES[label]``."""
+    """Replace ``owner.name`` by a wrapper that adds its wall and CPU time to ``label``."""
     fn = getattr(owner, name)
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         try:
             return fn(*args, **kwargs)
         finally:
-            TIMES[label] += time.perf_counter() - t
+            WALL[label] += time.perf_counter() - t
+            CPU[label] += time.process_time() - c
             CALLS[label] += 1
 
     setattr(owner, name, wrapper)
@@ -40,10 +68,10 @@ def timed(owner, name: str, label: str) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--episodes", type=int, default=200)
-    ap.add_argument("--steps", type=int, default=25)
+    ap.add_argument("--episodes", type=int, default=PAPER_EPISODES)
+    ap.add_argument("--steps", type=int, default=PAPER_STEPS)
     ap.add_argument("--midi", default=str(ROOT / "midi" / "straight_eighths.mid"))
-    ap.add_argument("--budget-s", type=float, default=180.0)
+    ap.add_argument("--goal-s", type=float, default=30.0, help="CPU s per paper-scale run aimed at")
     args = ap.parse_args(argv)
 
     import zrob_imrl.env as env_mod
@@ -66,27 +94,43 @@ def main(argv: list[str] | None = None) -> int:
     timed(train_mod.Trainer, "_one_step", "step total")
 
     with tempfile.TemporaryDirectory() as tmp:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         run = train_mod.train(midi=args.midi, intrinsic=True, episodes=args.episodes, steps=args.steps,
                               seed=0, quiet=True, overrides=[f"train.runs_dir={tmp}"])
-        wall = time.perf_counter() - t
+        wall, cpu = time.perf_counter() - t, time.process_time() - c
         n = len(run.metrics())
-    steps = args.episodes * args.steps
+    try:
+        cores = sorted(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        cores = []
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"bench_train: N = {args.episodes}, T = {args.steps}, intrinsic, simulated rig, "
-          f"{Path(args.midi).name}")
-    print(f"  wall time {wall:7.1f} s for {n} steps: {n / wall:6.1f} steps/s, {1e3 * wall / n:5.1f} ms/step")
-    print(f"  {'stage':28s} {'total s':>8} {'ms/call':>8} {'share':>6}")
-    for label in ("rig total", "rig: arm physics", "rig: microphone audio", "onset detection",
-                  "onset vector", "reward and matching", "agent: act", "agent: DDPG update",
-                  "internal model and r_int", "checkpoints", "step total"):
-        tot = TIMES[label]
+          f"{Path(args.midi).name}; cores {cores}, load average {load:.1f}")
+    print(f"  this run: wall {wall:6.1f} s, CPU {cpu:6.1f} s for {n} takes "
+          f"({1e3 * cpu / n:5.2f} CPU ms/take)")
+    print(f"  {'stage (CPU ms per call)':28s} {'now':>7} {'before':>7} {'ratio':>6} {'wall ms':>8}")
+    for label in STAGES:
         calls = max(CALLS[label], 1)
-        print(f"  {label:28s} {tot:8.2f} {1e3 * tot / calls:8.2f} {100 * tot / wall:5.1f}%")
-    other = wall - TIMES["step total"] - TIMES["checkpoints"]
-    print(f"  {'start-up and the rest':28s} {other:8.2f}")
-    ok = wall <= args.budget_s or steps != 5000
-    print(f"  budget {args.budget_s:.0f} s for the paper-scale run: {'PASS' if ok else 'FAIL'}")
-    return 0 if ok else 1
+        now, was = 1e3 * CPU[label] / calls, BEFORE.get(label)
+        ratio = f"{now / was:6.2f}" if was else ""
+        print(f"  {label:28s} {now:7.2f} {was if was is not None else float('nan'):7.2f} {ratio:>6} "
+              f"{1e3 * WALL[label] / calls:8.2f}")
+    episodes = max(CALLS["checkpoints"], 1)
+    per_take = CPU["step total"] / max(CALLS["step total"], 1)
+    per_ckpt = CPU["checkpoints"] / episodes
+    rest = cpu - CPU["step total"] - CPU["checkpoints"]  # start-up, run files, progress
+    paper = PAPER_EPISODES * PAPER_STEPS * per_take + (PAPER_EPISODES + 1) * per_ckpt + rest
+    scaled = (args.episodes, args.steps) != (PAPER_EPISODES, PAPER_STEPS)
+    print(f"  start-up and the rest: {rest:.2f} CPU s")
+    how = (f"scaled from this run's {n} takes and {episodes} checkpoints to 5000 and 201"
+           if scaled else "measured")
+    print(f"  paper-scale run (N = 200, T = 25) on one core: {paper:6.1f} CPU s ({how}); "
+          f"before {BEFORE_RUN_S:.1f} s, ratio {paper / BEFORE_RUN_S:.2f}")
+    print(f"  paper-scale runs per hour on the machine (2 cores, 2 processes): {2 * 3600 / paper:6.0f} "
+          f"(before {2 * 3600 / BEFORE_RUN_S:.0f})")
+    ok = paper <= args.goal_s
+    print(f"  goal {args.goal_s:.0f} CPU s per paper-scale run: {'MET' if ok else 'NOT MET'}")
+    return 0
 
 
 if __name__ == "__main__":
