@@ -8,6 +8,7 @@ A run directory ``runs/<date-time>-<midi>-<ext|int>/`` holds:
 ``metrics.jsonl``  one line per step            ``checkpoint.pt`` the complete state
 ``policy.pt``      the final agent              ``best.json``    the best action found
 ``run.json``       what was asked for and how far it got; ``audio/`` optional takes
+``replay.bin``     the replay buffer's rows, appended at each checkpoint (it counts them)
 ``lock``           the PID of the process training in it (see :class:`RunLock`)
 
 Episodes and steps are counted from 1 wherever a person reads them: the progress bar's
@@ -61,6 +62,7 @@ except ImportError:  # pragma: no cover - Windows: no advisory lock, the run is 
     fcntl = None  # type: ignore[assignment]
 
 RUN_FILES = ("config.yaml", "pattern.mid", "metrics.jsonl", "checkpoint.pt", "run.json")
+REPLAY_FILE = "replay.bin"
 LOCK_FILE = "lock"
 
 
@@ -309,6 +311,17 @@ class Trainer:
     def checkpoint_path(self) -> Path:
         return self.run.path / "checkpoint.pt"
 
+    @property
+    def replay_log(self):
+        """The run's ``replay.bin``: the replay buffer's rows, appended per checkpoint
+        (:mod:`zrob_imrl.agent.replaylog`), so the checkpoint itself stays small."""
+        from .agent.replaylog import ReplayLog
+
+        log = getattr(self, "_replay_log", None)
+        if log is None:
+            log = self._replay_log = ReplayLog(self.run.path / REPLAY_FILE, self.agent.buffer)
+        return log
+
     def save_checkpoint(self) -> None:
         from .agent import save_state
 
@@ -318,8 +331,10 @@ class Trainer:
             else:
                 self.recorder.flush()
 
+        rows = self.replay_log.append(self.agent.buffer, self.agent.steps)  # fsync-ed before the checkpoint
         save_state(self.checkpoint_path, "zrob-run", {
-            "agent": self.agent.state_dict(), "curiosity": self.curiosity.state_dict(),
+            "agent": self.agent.state_dict(buffer=False), "replay_rows": rows,
+            "curiosity": self.curiosity.state_dict(),
             "episode": self.episode, "step": self.step, "obs": self.obs.tolist(),
             "rig_takes": int(getattr(self.env.rig, "takes", 0)), "metrics_bytes": self.metrics_bytes,
             "best": json.dumps(self.best), "elapsed": self.elapsed,
@@ -338,6 +353,9 @@ class Trainer:
         if episodes is not None:
             self._check_length(episodes, int(state["episode"]), int(state["step"]))
         self.agent = DDPG.from_state_dict(state["agent"])
+        self._replay_log = None
+        if "replay_rows" in state:  # else a checkpoint that holds the buffer (written before replay.bin)
+            self.replay_log.restore(self.agent.buffer, int(state["replay_rows"]))
         self.curiosity = Curiosity.from_state_dict(state["curiosity"])
         self.episode, self.step = int(state["episode"]), int(state["step"])
         self.obs = np.asarray(state["obs"], np.float32)

@@ -125,18 +125,26 @@ class ReplayBuffer:
         """``(obs, act, rew, next_obs, done)`` at the int64 indices ``idx``."""
         return tuple(v.index_select(0, idx) for v in self._views)
 
-    def state_dict(self) -> dict[str, Any]:
+    def state_dict(self, rows: bool = True) -> dict[str, Any]:
+        """Pointer, size and the filled rows; ``rows=False``: without the rows (``external``),
+        for a caller that keeps them elsewhere (``agent.replaylog``) and fills them on load."""
         n = self.size
         names = ("obs", "act", "rew", "next_obs", "done")
-        return {"ptr": self.ptr, "size": n, "capacity": self.capacity,
-                **{k: torch.from_numpy(a[:n].copy()) for k, a in zip(names, self._arrays)}}
+        meta = {"ptr": self.ptr, "size": n, "capacity": self.capacity}
+        if not rows:
+            return {**meta, "external": True}
+        return {**meta, **{k: torch.from_numpy(a[:n].copy()) for k, a in zip(names, self._arrays)}}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`; an ``external`` one sets pointer and size, the rows stay zero."""
         n, ptr = int(state["size"]), int(state["ptr"])
         if int(state["capacity"]) != self.capacity or not (0 <= n <= self.capacity) or not (0 <= ptr < self.capacity):
             raise CheckpointError("replay buffer in the checkpoint does not match its config")
         if n < self.capacity and ptr != n % self.capacity:
             raise CheckpointError("replay buffer pointer is inconsistent with its size")
+        if state.get("external"):
+            self.ptr, self.size = ptr, n
+            return
         for k, a in zip(("obs", "act", "rew", "next_obs", "done"), self._arrays):
             src = state[k].numpy()
             if src.shape != (n, *a.shape[1:]):
@@ -331,8 +339,12 @@ class DDPG:
 
     # -------------------------------------------------------------- checkpoints
 
-    def state_dict(self) -> dict[str, Any]:
-        """Everything needed for an exact resume, as plain tensors and builtins."""
+    def state_dict(self, buffer: bool = True) -> dict[str, Any]:
+        """Everything needed for an exact resume, as plain tensors and builtins.
+
+        ``buffer=False`` leaves the replay buffer's rows out (its pointer and size stay):
+        the caller keeps them itself (:class:`~zrob_imrl.agent.replaylog.ReplayLog`).
+        """
         def bounds(x: np.ndarray | None) -> list[float] | None:
             return None if x is None else [float(v) for v in x]
 
@@ -344,7 +356,7 @@ class DDPG:
             "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
             "actor_target": self.actor_target.state_dict(), "critic_target": self.critic_target.state_dict(),
             "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
-            "buffer": self.buffer.state_dict(), "noise": torch.from_numpy(self.noise.x.copy()),
+            "buffer": self.buffer.state_dict(rows=buffer), "noise": torch.from_numpy(self.noise.x.copy()),
             "rng": self.rng.bit_generator.state, "steps": self.steps, "n_updates": self.n_updates,
         }
 
