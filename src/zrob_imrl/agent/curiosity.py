@@ -139,7 +139,7 @@ class Curiosity:
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(self.seed)
             self.model = InternalModel(self.obs_dim, self.act_dim, **self.hidden)
-        self.opt = torch.optim.Adam(self.model.parameters(), lr=cfg.lr)
+        self.opt = torch.optim.Adam(self.model.parameters(), lr=cfg.lr, foreach=True)
         self.stats = RunningStd()
         self.history: list[float] = []   # iac: the newest transitions' errors, the last 2 * window
         self._s: list[np.ndarray] = []
