@@ -264,24 +264,48 @@ def _fine_peak(w: Waveform, a: int, b: int, p: OnsetConfig) -> tuple[int, float]
     snare's tail where the broadband waveform shows nothing, to a few milliseconds.
     None if the signal is too short for it.
     """
+    return _fine_peaks(w, [(a, b)], p)[0]
+
+
+def _fine_peaks(w: Waveform, spans: list[tuple[int, int]], p: OnsetConfig) -> list[tuple[int, float] | None]:
+    """:func:`_fine_peak` for each span ``(a, b)``, with one FFT and one filter-bank product
+    for the frames of all spans (a take's onsets are refined together).
+
+    Each frame's spectrum, mel power and level are computed on their own (row by row,
+    column by column), so batching changes no value; the flux and its peak are taken
+    per span as before.
+    """
     import scipy.fft
     import scipy.ndimage as ndi
 
     n_fft, hop, fb, window = _frame_setup(w.sr, p.frame / 2.0, FINE_HOP, p.n_mels // 2, p.fmin, p.fmax)
     lag = max(1, int(round(FINE_LAG / FINE_HOP)))
-    centres = np.arange(a - lag * hop, b + 1, hop)
-    centres = centres[(centres >= n_fft // 2) & (centres + n_fft // 2 <= len(w.y))]
-    if len(centres) <= lag:
-        return None
-    frames = w.y[centres[:, None] + np.arange(-(n_fft // 2), n_fft // 2)[None, :]]
+    per_span = []
+    for a, b in spans:
+        centres = np.arange(a - lag * hop, b + 1, hop)
+        per_span.append(centres[(centres >= n_fft // 2) & (centres + n_fft // 2 <= len(w.y))])
+    used = [c for c in per_span if len(c) > lag]
+    if not used:
+        return [None] * len(spans)
+    centres_all = np.concatenate(used)
+    frames = w.y[centres_all[:, None] + np.arange(-(n_fft // 2), n_fft // 2)[None, :]]
     spec = scipy.fft.rfft(frames * window, axis=1, workers=1)
-    L = 10.0 * np.log10(np.asarray(fb @ (spec.real ** 2 + spec.imag ** 2).T) + 1e-10 * n_fft)
-    Lmax = ndi.maximum_filter1d(L, 3, axis=0, mode="nearest")
-    rise = np.maximum(L[:, lag:] - Lmax[:, :-lag], 0.0)
-    k = max(1, int(round(p.top * rise.shape[0])))
-    env = np.partition(rise, rise.shape[0] - k, axis=0)[-k:].mean(axis=0)
-    best = int(np.argmax(env))
-    return int(centres[lag:][best]), float(env[best])
+    L_all = 10.0 * np.log10(np.asarray(fb @ (spec.real ** 2 + spec.imag ** 2).T) + 1e-10 * n_fft)
+    out: list[tuple[int, float] | None] = []
+    start = 0
+    for centres in per_span:
+        if len(centres) <= lag:
+            out.append(None)
+            continue
+        L = L_all[:, start:start + len(centres)]
+        start += len(centres)
+        Lmax = ndi.maximum_filter1d(L, 3, axis=0, mode="nearest")
+        rise = np.maximum(L[:, lag:] - Lmax[:, :-lag], 0.0)
+        k = max(1, int(round(p.top * rise.shape[0])))
+        env = np.partition(rise, rise.shape[0] - k, axis=0)[-k:].mean(axis=0)
+        best = int(np.argmax(env))
+        out.append((int(centres[lag:][best]), float(env[best])))
+    return out
 
 
 def _attack(w: Waveform, a: int, b: int, contrast: float) -> int | None:
@@ -427,9 +451,9 @@ def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background:
     if p.refine:
         w = _waveform(y, sr)
         search = int(round(LEARNED_SEARCH * sr))
-        for k, c in enumerate(samples):
-            a, b = int(c) - search, int(c) + search
-            found = _fine_peak(w, max(0, a), min(len(y), b), p)
+        spans = [(int(c) - search, int(c) + search) for c in samples]
+        fine = _fine_peaks(w, [(max(0, a), min(len(y), b)) for a, b in spans], p)
+        for k, ((a, b), found) in enumerate(zip(spans, fine)):
             exact = _visible_attack(w, a, b, 0.0 if found is None else found[1], p)
             if exact is not None:
                 samples[k] = exact
