@@ -82,3 +82,36 @@ if __name__ == "__main__":
         sys.exit("usage: python tests/test_step_reference.py --write   (only with the plain path checked out)")
     REFERENCE.write_text(json.dumps(steps(), indent=1) + "\n")
     print(f"wrote {REFERENCE}")
+
+
+def test_fast_pieces_equal_their_plain_forms_on_the_same_audio():
+    """The pieces behind the speed-ups against the plain computations they replace."""
+    import scipy.ndimage as ndi
+
+    from zrob_imrl.audio import onsets as O
+
+    cfg = load_config(overrides=["sim.jitter=0.004", "sim.param_noise=0.05"])
+    env = DrumEnv(cfg, midi=ROOT / "midi" / "syncopated.mid")
+    take = env.step(np.array([0.5, -0.5, 0.2, 0.9], np.float32))[4]["take"]
+    y, sr, p = take.audio, take.sr, cfg.onsets
+    n = len(y)
+    # the whole take's high-passed envelope, as the timing step made it before
+    plain = ndi.maximum_filter1d(np.abs(np.diff(y, prepend=y[:1])), max(1, int(round(0.0005 * sr))),
+                                 mode="nearest")
+    w = O._waveform(y, sr)
+    rng = np.random.default_rng(0)
+    spans = [(0, 30), (0, n), (n - 40, n), (-50, 100), (n - 100, n + 50), (5, 6), (1, 23)]
+    spans += [(int(a), int(a) + int(rng.integers(1, 600))) for a in rng.integers(0, n, 200)]
+    for a, b in spans:
+        assert np.array_equal(w.hp(a, b), plain[max(0, a):min(n, b)]), (a, b)
+    # a take's fine flux peaks in one batch, and one by one
+    o = O.detect_onsets(y, sr, p)
+    centres = np.round(o.times * sr).astype(int)
+    fine_spans = [(max(0, c - 265), min(n, c + 265)) for c in centres] + [(0, 10), (n - 5, n)]
+    assert O._fine_peaks(w, fine_spans, p) == [O._fine_peak(w, a, b, p) for a, b in fine_spans]
+    # window maxima as one gather, and as the loop over candidates
+    e = O.onset_envelope(y, sr, p)
+    idx = np.array([0, 3, len(e.env) - 2, len(e.env) - 1, 100])
+    assert np.array_equal(O._window_max(e.power, idx, p.lag + 2),
+                          np.stack([e.power[:, i:i + p.lag + 2].max(axis=1) for i in idx], axis=1))
+    env.close()
