@@ -2,11 +2,12 @@
 
 Runs ``zrob_imrl.train`` with audio rendering and onset detection in the loop, and
 reports where the time goes per take.  Each stage is wrapped with a timer that adds up
-both wall time and CPU time of the process (``time.process_time``; the wrappers cost
-well under a microsecond a call).  CPU time is what counts on a shared, loaded machine:
+both wall time and CPU time of the loop's thread (``time.thread_time``; the wrappers
+cost well under a microsecond a call); the run's total is the process's CPU time, the
+take recorder's writer thread included.  CPU time is what counts on a shared, loaded machine:
 wall time there grows with the other processes' load, CPU time hardly does.
 
-    taskset -c 1 python benchmarks/bench_train.py [--episodes 200] [--steps 25] [--midi ...]
+    taskset -c 1 python benchmarks/bench_train.py [--episodes 200] [--steps 25] [--midi ...] [--set k=v]
 
 Printed: the per-take breakdown now, the same figures before issue 19's work (recorded
 below in ``BEFORE``, measured the same way) and their ratio; the CPU seconds of one
@@ -50,17 +51,21 @@ STAGES = ("rig total", "rig: arm physics", "rig: microphone audio", "onset detec
 
 
 def timed(owner, name: str, label: str) -> None:
-    """Replace ``owner.name`` by a wrapper that adds its wall and CPU time to ``label``."""
+    """Replace ``owner.name`` by a wrapper that adds its wall and CPU time to ``label``.
+
+    CPU time of the calling thread: the take recorder's writer thread (``train.record``)
+    runs beside the loop, and its work is counted once, as "other threads".
+    """
     fn = getattr(owner, name)
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
-        t, c = time.perf_counter(), time.process_time()
+        t, c = time.perf_counter(), time.thread_time()
         try:
             return fn(*args, **kwargs)
         finally:
             WALL[label] += time.perf_counter() - t
-            CPU[label] += time.process_time() - c
+            CPU[label] += time.thread_time() - c
             CALLS[label] += 1
 
     setattr(owner, name, wrapper)
@@ -72,6 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=PAPER_STEPS)
     ap.add_argument("--midi", default=str(ROOT / "midi" / "straight_eighths.mid"))
     ap.add_argument("--goal-s", type=float, default=30.0, help="CPU s per paper-scale run aimed at")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="config override, e.g. train.record=false (repeatable)")
     args = ap.parse_args(argv)
 
     import zrob_imrl.env as env_mod
@@ -94,10 +101,10 @@ def main(argv: list[str] | None = None) -> int:
     timed(train_mod.Trainer, "_one_step", "step total")
 
     with tempfile.TemporaryDirectory() as tmp:
-        t, c = time.perf_counter(), time.process_time()
+        t, c, c_main = time.perf_counter(), time.process_time(), time.thread_time()
         run = train_mod.train(midi=args.midi, intrinsic=True, episodes=args.episodes, steps=args.steps,
-                              seed=0, quiet=True, overrides=[f"train.runs_dir={tmp}"])
-        wall, cpu = time.perf_counter() - t, time.process_time() - c
+                              seed=0, quiet=True, overrides=[f"train.runs_dir={tmp}", *args.set])
+        wall, cpu, cpu_main = time.perf_counter() - t, time.process_time() - c, time.thread_time() - c_main
         n = len(run.metrics())
     try:
         cores = sorted(os.sched_getaffinity(0))
@@ -105,7 +112,8 @@ def main(argv: list[str] | None = None) -> int:
         cores = []
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"bench_train: N = {args.episodes}, T = {args.steps}, intrinsic, simulated rig, "
-          f"{Path(args.midi).name}; cores {cores}, load average {load:.1f}")
+          f"{Path(args.midi).name}; cores {cores}, load average {load:.1f}"
+          + (f"; --set {' '.join(args.set)}" if args.set else ""))
     print(f"  this run: wall {wall:6.1f} s, CPU {cpu:6.1f} s for {n} takes "
           f"({1e3 * cpu / n:5.2f} CPU ms/take)")
     print(f"  {'stage (CPU ms per call)':28s} {'now':>7} {'before':>7} {'ratio':>6} {'wall ms':>8}")
@@ -118,10 +126,13 @@ def main(argv: list[str] | None = None) -> int:
     episodes = max(CALLS["checkpoints"], 1)
     per_take = CPU["step total"] / max(CALLS["step total"], 1)
     per_ckpt = CPU["checkpoints"] / episodes
-    rest = cpu - CPU["step total"] - CPU["checkpoints"]  # start-up, run files, progress
-    paper = PAPER_EPISODES * PAPER_STEPS * per_take + (PAPER_EPISODES + 1) * per_ckpt + rest
+    threads = cpu - cpu_main  # the take recorder's writer (Parquet, FLAC), if recording
+    rest = cpu_main - CPU["step total"] - CPU["checkpoints"]  # start-up, run files, progress
+    per_take_threads = threads / max(CALLS["step total"], 1)
+    paper = PAPER_EPISODES * PAPER_STEPS * (per_take + per_take_threads) + (PAPER_EPISODES + 1) * per_ckpt + rest
     scaled = (args.episodes, args.steps) != (PAPER_EPISODES, PAPER_STEPS)
-    print(f"  start-up and the rest: {rest:.2f} CPU s")
+    print(f"  other threads (take recording): {1e3 * per_take_threads:.2f} CPU ms/take; "
+          f"start-up and the rest: {rest:.2f} CPU s")
     how = (f"scaled from this run's {n} takes and {episodes} checkpoints to 5000 and 201"
            if scaled else "measured")
     print(f"  paper-scale run (N = 200, T = 25) on one core: {paper:6.1f} CPU s ({how}); "
