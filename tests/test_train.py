@@ -84,9 +84,19 @@ def test_sigkill_then_resume_gives_the_same_metrics(tmp_path, reference, kill_af
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert Run(path).info["status"] != "done"
+    from zrob_imrl.data import read_takes
+
+    # every take the last checkpoint covers reads back (later ones, if their write finished)
+    killed = read_takes(path).to_pylist() if (path / "takes").exists() else []
+    logged = Run(path).metrics()
+    assert [(t["episode"], t["step"]) for t in killed] == [(x["episode"], x["step"]) for x in logged[:len(killed)]]
+    assert len(killed) >= 4 * (kill_after // 4)     # at least the takes the last checkpoint covers
     resumed = train(resume=path, quiet=True)
     assert resumed.metrics() == reference
     assert resumed.info["status"] == "done"
+    takes = read_takes(path).to_pylist()           # after resume: each take once, as logged
+    assert [(t["episode"], t["step"], t["r_ext"]) for t in takes] == [
+        (x["episode"], x["step"], x["r_ext"]) for x in reference]
 
 
 def test_ctrl_c_checkpoints_and_says_how_to_resume(tmp_path, reference):
