@@ -190,8 +190,10 @@ def test_exception_in_the_receiver_reaches_the_caller(channel, sim, monkeypatch)
 
 
 def test_ctrl_c_stops_the_motors(channel, sim):
-    """A real SIGINT once the motors are receiving setpoints (not _thread.interrupt_main,
-    whose flag a starved main thread may see only after a short plan has ended)."""
+    """A real SIGINT once the motors are receiving setpoints.  Python's own handler is put
+    in place for it: a test run started in the background by a non-interactive shell
+    inherits SIGINT ignored, and Ctrl-C then raises nothing (that is the shell's doing,
+    not the driver's)."""
     fired = threading.Event()
 
     def interrupt_once_streaming():
@@ -199,16 +201,20 @@ def test_ctrl_c_stops_the_motors(channel, sim):
             fired.set()
             os.kill(os.getpid(), signal.SIGINT)
 
-    drv = CanDriver(make_cfg(channel)).open()
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        with pytest.raises(KeyboardInterrupt):
-            drv.perform(short_plan(10.0), -0.1, 10.0,
-                        on_start=lambda start: threading.Thread(target=interrupt_once_streaming).start())
-        assert fired.is_set()
-        assert settle(lambda: sim[1].specials[-1] == "exit" and sim[2].specials[-1] == "exit")
-        assert len(sim[1].commands) < 10.1 * 500 / 2   # stopped early, not at the plan's end
+        drv = CanDriver(make_cfg(channel)).open()
+        try:
+            with pytest.raises(KeyboardInterrupt):
+                drv.perform(short_plan(10.0), -0.1, 10.0,
+                            on_start=lambda start: threading.Thread(target=interrupt_once_streaming).start())
+            assert fired.is_set()
+            assert settle(lambda: sim[1].specials[-1] == "exit" and sim[2].specials[-1] == "exit")
+            assert len(sim[1].commands) < 10.1 * 500 / 2   # stopped early, not at the plan's end
+        finally:
+            drv.close()
     finally:
-        drv.close()
+        signal.signal(signal.SIGINT, old)
 
 
 def test_limits_are_checked_before_anything_is_sent(channel, sim):
