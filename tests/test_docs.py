@@ -158,6 +158,21 @@ def _check_zrob_line(words: list[str], where: str) -> None:
             assert (ROOT / value).is_file(), f"{where}: {value} does not exist"
 
 
+def _check_make_line(args: list[str], where: str) -> None:
+    """Every target the line names is a rule of its Makefile (read from make's database,
+    which needs none of the toolchain: a dry run would need the Arduino core's files)."""
+    directory, targets, it = ROOT, [], iter(args)
+    for a in it:
+        if a == "-C":
+            directory = ROOT / next(it)
+        elif "=" not in a and not a.startswith("-"):
+            targets.append(a)
+    db = subprocess.run(["make", "-pRrq", "-C", str(directory), ":"], capture_output=True, text=True).stdout
+    rules = {line.split(":", 1)[0] for line in db.splitlines() if ":" in line and not line.startswith(("#", "\t"))}
+    missing = [t for t in targets if t not in rules]
+    assert not missing, f"{where}: {directory.relative_to(ROOT)}/Makefile has no target {missing}"
+
+
 @pytest.mark.parametrize("snippet", _by({"bash rig"}))
 def test_rig_snippet_parses_and_its_files_exist(snippet: Snippet):
     for n, line in enumerate(snippet.code.splitlines()):
@@ -170,8 +185,7 @@ def test_rig_snippet_parses_and_its_files_exist(snippet: Snippet):
         elif words[0] == "make":
             if shutil.which("make") is None:
                 require_system("make")
-            p = subprocess.run(["make", "-n", *words[1:]], cwd=ROOT, capture_output=True, text=True)
-            assert p.returncode == 0, f"{where}: make -n {shlex.join(words[1:])}: {p.stderr}"
+            _check_make_line(words[1:], where)
         elif words[:2] == ["sudo", "apt-get"] or words[0] == "apt-get":
             continue  # installs system packages: not done from a test
         else:

@@ -216,12 +216,26 @@ def test_sigkill_of_the_driver_then_restart_matches_an_uninterrupted_sweep(refer
     grid, out = write_grid(tmp_path / "grid.yaml"), tmp_path / "sweep"
     proc = subprocess.Popen([*ZROB, "sweep", str(grid), "--out", str(out), "--quiet"], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, start_new_session=True)
+    def signal_session(sig: int) -> None:
+        for pid in [proc.pid, *session_pids(proc.pid)]:
+            try:
+                os.kill(pid, sig)
+            except ProcessLookupError:
+                pass
+
     try:
         deadline = time.time() + 300
         while time.time() < deadline:
             done, midway = _interrupted(out)
             if done and midway:
-                break
+                # freeze the whole session, then look again: a run seen mid-way may have
+                # finished between the look and the kill
+                signal_session(signal.SIGSTOP)
+                time.sleep(0.2)
+                done, midway = _interrupted(out)
+                if done and midway:
+                    break
+                signal_session(signal.SIGCONT)
             if proc.poll() is not None:
                 pytest.fail(f"the sweep ended before it could be killed mid-way: {proc.stderr.read().decode()}")
             time.sleep(0.005)
