@@ -350,3 +350,16 @@ def test_the_shipped_experiment_grids_are_the_protocols(name, seeds, tmp_path):
                     "merged-progress": "merged-ext"}
     specs = plan(grid, tmp_path / "sweep")     # every setting's overrides load as a config
     assert len(specs) == 5 * 12 * 10 and not (tmp_path / "sweep").exists()
+
+
+def test_runs_start_seed_by_seed_so_a_partial_sweep_holds_whole_pairs(tmp_path):
+    from zrob_imrl.sweep import execution_order, grid_from_dict, plan
+
+    grid = grid_from_dict({**GRID, "seeds": [5, 3]}, ROOT)
+    specs = plan(grid, tmp_path / "sweep")
+    order = [s.key for s in execution_order(specs)]
+    assert sorted(order) == sorted(s.key for s in specs)            # every run, once
+    # the first half is every (pattern, setting) on the grid's first seed, settings side by side
+    assert order[:4] == ["straight_eighths/ext/seed-5", "straight_eighths/int/seed-5",
+                         "triplets/ext/seed-5", "triplets/int/seed-5"]
+    assert {k.rsplit("-", 1)[1] for k in order[4:]} == {"3"}

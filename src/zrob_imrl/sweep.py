@@ -251,6 +251,17 @@ def plan(grid: Grid, out: str | Path, config: str | Path | None = None,
     return specs
 
 
+def execution_order(specs: Sequence[RunSpec]) -> list[RunSpec]:
+    """The runs in the order they are started: seed by seed, and within a seed pattern by
+    pattern, every setting.  A sweep stopped part-way (a session that ends, a machine that
+    is needed) then holds whole paired comparisons, every setting on the same first seeds,
+    instead of every seed of the first settings and nothing of the last ones."""
+    seeds = {s: i for i, s in enumerate(dict.fromkeys(x.seed for x in specs))}
+    patterns = {p: i for i, p in enumerate(dict.fromkeys(x.pattern for x in specs))}
+    settings = {n: i for i, n in enumerate(dict.fromkeys(x.setting for x in specs))}
+    return sorted(specs, key=lambda x: (seeds[x.seed], patterns[x.pattern], settings[x.setting]))
+
+
 def _flat(tree: Any, prefix: str = "") -> dict[str, Any]:
     if isinstance(tree, dict):
         out: dict[str, Any] = {}
@@ -456,7 +467,7 @@ def run_sweep(grid: Grid, out: str | Path | None = None, address: str | None = N
     ray = _ray(local=not address)
     result = SweepResult(out, len(specs))
     todo = []
-    for s in specs:
+    for s in execution_order(specs):
         if run_state(s.path) == "done" and _evaluated(s.path, s.takes):
             result.skipped.append(s.key)
         else:
