@@ -254,3 +254,42 @@ def test_iac_rewards_a_falling_error_across_episodes_and_survives_a_checkpoint(t
     back = Curiosity.load(path)
     assert back.history == cur.history
     assert back.reward(s, a, s2) == pytest.approx(cur.reward(s, a, s2), rel=1e-12)
+
+
+def test_reward_equals_the_plain_implementation_bit_for_bit():
+    """Algorithm 2 as it was before the speed-ups (lists stacked per call, opt.zero_grad,
+    opt.step, module layers): the same rewards, errors and model, bit for bit, over
+    episodes longer than the memory's first allocation."""
+    fast = Curiosity(11, 3, CuriosityConfig(lr=0.003), seed=4)
+    plain = Curiosity.from_state_dict(fast.state_dict())
+    model, opt = plain.model, plain.opt
+
+    def predict(S, A):
+        h = torch.cat((torch.relu(model.state_path[1](torch.relu(model.state_path[0](S)))),
+                       torch.relu(model.action_path[0](A))), dim=-1)
+        return model.out(h)
+
+    rng = np.random.default_rng(2)
+    for episode in range(3):
+        fast.reset()
+        memory: list[tuple[np.ndarray, ...]] = []
+        for step in range(40):
+            s, a = ((rng.random(11) < 0.3) * rng.random(11)).astype(np.float32), rng.uniform(-1, 1, 3).astype(np.float32)
+            s2 = ((rng.random(11) < 0.3) * rng.random(11)).astype(np.float32)
+            r = fast.reward(s, a, s2)
+            memory.append((s, a, s2))
+            S, A, S2 = (torch.from_numpy(np.stack(x)) for x in zip(*memory))
+            with torch.no_grad():
+                rows = (predict(S, A).double() - S2.double()).pow(2).sum(-1)
+            before, surprise = float(rows.sum()), float(rows[-1])
+            loss = (predict(S[-1:], A[-1:]) - S2[-1:]).pow(2).sum()
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            with torch.no_grad():
+                after = float((predict(S, A).double() - S2.double()).pow(2).sum(-1).sum())
+            assert (r, fast.last.error_before, fast.last.error_after, fast.last.surprise) == (
+                before - after, before, after, surprise), (episode, step)
+        assert all(np.array_equal(x, np.stack(y)) for x, y in zip(fast.memory(), zip(*memory)))
+    for p, q in zip(fast.model.parameters(), model.parameters()):
+        assert torch.equal(p.view(-1).view(torch.int32), q.view(-1).view(torch.int32))

@@ -403,3 +403,117 @@ def test_start_offset_spreads_the_seeds_and_leaves_the_random_stream_alone():
     w = dict(a.actor.named_parameters())
     for name, p in b.actor.named_parameters():
         assert torch.equal(p, w[name]) == (name != "out.bias")    # only the output bias moved
+
+
+# ------------------------------------------------------ speed-ups, bit for bit
+
+
+def same_bits(a: torch.Tensor, b: torch.Tensor) -> bool:
+    """Equal bit for bit (``torch.equal`` takes -0.0 for 0.0)."""
+    return a.dtype == b.dtype and a.shape == b.shape and torch.equal(
+        a.reshape(-1).contiguous().view(torch.uint8), b.reshape(-1).contiguous().view(torch.uint8))
+
+
+def same_state(x, y) -> bool:
+    """Nested state dicts equal, tensors bit for bit."""
+    if isinstance(x, torch.Tensor):
+        return isinstance(y, torch.Tensor) and same_bits(x, y)
+    if isinstance(x, dict):
+        return isinstance(y, dict) and x.keys() == y.keys() and all(same_state(x[k], y[k]) for k in x)
+    if isinstance(x, (list, tuple)):
+        return type(x) is type(y) and len(x) == len(y) and all(same_state(a, b) for a, b in zip(x, y))
+    return x == y
+
+
+@pytest.mark.parametrize("kind", ["fused", "foreach"])
+def test_adam_step_is_opt_step_bit_for_bit(kind):
+    from zrob_imrl.agent.adam import adam_step
+    from zrob_imrl.agent.nets import TwoPathNet
+
+    torch.manual_seed(0)
+    nets = [TwoPathNet(12, 3, 5), None]
+    nets[1] = copy.deepcopy(nets[0])
+    opts = [torch.optim.Adam(n.parameters(), lr=3e-3, betas=(0.5, 0.99), eps=1e-7, **{kind: True})
+            for n in nets]
+    gen = torch.Generator().manual_seed(1)
+    # entries whose gradient stops, so that their moments decay into subnormal numbers
+    # (as those of an onset vector's always-empty bins do in a run)
+    dead = [torch.rand(p.shape, generator=gen) < 0.5 for p in nets[0].parameters()]
+    for i in range(300):
+        grads = [torch.randn(p.shape, generator=gen) * (torch.rand(p.shape, generator=gen) < 0.7)
+                 * 10.0 ** -float(torch.randint(0, 6, (), generator=gen)) * ~(d & (i > 170))
+                 for p, d in zip(nets[0].parameters(), dead)]
+        skip = i == 150  # a parameter without a gradient: both fall back on torch's own step
+        for n in nets:
+            for j, (p, g) in enumerate(zip(n.parameters(), grads)):
+                p.grad = None if (skip and j == 2) else g.clone()
+        opts[0].step()
+        adam_step(opts[1])
+        assert all(same_bits(p, q) for p, q in zip(nets[0].parameters(), nets[1].parameters())), i
+    assert same_state(opts[0].state_dict(), opts[1].state_dict())
+    subnormal = [((v != 0) & (v.abs() < torch.finfo(v.dtype).tiny)).any().item()
+                 for s in opts[1].state.values() for v in (s["exp_avg"],)]
+    assert any(subnormal)
+    # after a load_state_dict the state tensors are new: adam_step follows them
+    opts[1].load_state_dict(copy.deepcopy(opts[0].state_dict()))
+    for n in nets:
+        for p, g in zip(n.parameters(), grads):
+            p.grad = g.clone()
+    opts[0].step()
+    adam_step(opts[1])
+    assert same_state(opts[0].state_dict(), opts[1].state_dict())
+    assert all(same_bits(p, q) for p, q in zip(nets[0].parameters(), nets[1].parameters()))
+
+
+def plain_gradient_step(agent: DDPG):
+    """DDPG._gradient_step as it was before the speed-ups: nn.Module layers, opt.zero_grad, opt.step."""
+    import torch.nn.functional as F
+
+    def mlp(layers, x):
+        for layer in layers:
+            x = torch.relu(layer(x))
+        return x
+
+    def actor(net, s):
+        return torch.tanh(net.out(mlp(net.hidden, s)))
+
+    def critic(net, s, a):
+        h = torch.cat((mlp(net.state_path, s), mlp(net.action_path, a)), dim=-1)
+        return net.out(mlp(net.merged, h)).squeeze(-1)
+
+    idx = torch.from_numpy(agent.rng.integers(0, agent.buffer.size, agent.cfg.batch_size))
+    obs, act, rew, next_obs, done = (torch.from_numpy(a[idx.numpy()]) for a in agent.buffer._arrays)
+    with torch.no_grad():
+        y = rew + agent.cfg.gamma * (1.0 - done) * critic(agent.critic_target, next_obs,
+                                                          actor(agent.actor_target, next_obs))
+    q = critic(agent.critic, obs, act)
+    critic_loss = F.mse_loss(q, y)
+    agent.critic_opt.zero_grad(set_to_none=True)
+    critic_loss.backward()
+    agent.critic_opt.step()
+    actor_loss = -critic(agent.critic, obs, actor(agent.actor, obs)).mean()
+    agent.actor_opt.zero_grad(set_to_none=True)
+    actor_loss.backward(inputs=list(agent.actor.parameters()))
+    agent.actor_opt.step()
+    with torch.no_grad():
+        for t, p in zip([*agent.actor_target.parameters(), *agent.critic_target.parameters()],
+                        [*agent.actor.parameters(), *agent.critic.parameters()]):
+            t.lerp_(p, agent.cfg.tau)
+    agent.n_updates += 1
+    return critic_loss.item(), actor_loss.item(), q.detach().mean().item()
+
+
+def test_gradient_steps_equal_the_plain_implementation_bit_for_bit():
+    fast = DDPG(9, 3, AgentConfig(batch_size=48, buffer_size=200), seed=3)
+    plain = DDPG.from_state_dict(fast.state_dict())
+    rng = np.random.default_rng(5)
+    for i in range(250):  # the ring wraps; sparse observations as the onset vectors are
+        s = (rng.random(9) < 0.3) * rng.random(9)
+        s2 = (rng.random(9) < 0.3) * rng.random(9)
+        a, r = rng.uniform(-1, 1, 3), float(rng.standard_normal())
+        for ag in (fast, plain):
+            ag.store(s, a, r, s2, False)
+        got = fast.update()
+        want = plain_gradient_step(plain)
+        assert (got["critic_loss"], got["actor_loss"], got["q"]) == want, i
+    assert same_state(fast.state_dict(), plain.state_dict())

@@ -50,6 +50,7 @@ import numpy as np
 import torch
 
 from ..config import CuriosityConfig
+from .adam import adam_step, zero_grad
 from .errors import AgentError, CheckpointError
 from .nets import TwoPathNet
 from .state import load_state, save_state
@@ -139,12 +140,14 @@ class Curiosity:
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(self.seed)
             self.model = InternalModel(self.obs_dim, self.act_dim, **self.hidden)
-        self.opt = torch.optim.Adam(self.model.parameters(), lr=cfg.lr, foreach=True)
+        self._params = list(self.model.parameters())
+        self.opt = torch.optim.Adam(self._params, lr=cfg.lr, foreach=True)
         self.stats = RunningStd()
         self.history: list[float] = []   # iac: the newest transitions' errors, the last 2 * window
-        self._s: list[np.ndarray] = []
-        self._a: list[np.ndarray] = []
-        self._s2: list[np.ndarray] = []
+        # the episode memory: rows 0 .. n - 1 of preallocated arrays (grown by doubling), with
+        # torch views of the same memory and s' also in float64 (the errors are summed in it)
+        self._n = 0
+        self._grow(32)
         self.last: IntrinsicStep | None = None
 
     # ------------------------------------------------------------------ basics
@@ -162,13 +165,22 @@ class Curiosity:
         return float(r_ext) + self.cfg.beta * float(r_int)
 
     def __len__(self) -> int:
-        return len(self._s)
+        return self._n
 
     def reset(self) -> None:
         """Clear the episode memory (Algorithm 1: once per episode)."""
-        self._s.clear()
-        self._a.clear()
-        self._s2.clear()
+        self._n = 0
+
+    def _grow(self, capacity: int) -> None:
+        """Room for ``capacity`` transitions in the memory, the rows held so far kept."""
+        n, k, d = self._n, self.obs_dim, self.act_dim
+        arrays = (np.zeros((capacity, k), np.float32), np.zeros((capacity, d), np.float32),
+                  np.zeros((capacity, k), np.float32), np.zeros((capacity, k), np.float64))
+        if n:
+            for new, old in zip(arrays, (self._S, self._A, self._S2, self._S2d)):
+                new[:n] = old[:n]
+        self._S, self._A, self._S2, self._S2d = arrays
+        self._views = tuple(torch.from_numpy(x) for x in arrays)
 
     def _check(self, x: Any, dim: int, what: str) -> np.ndarray:
         v = np.asarray(x, np.float32)
@@ -187,17 +199,17 @@ class Curiosity:
         s_, a_, s2 = (self._check(s, self.obs_dim, "s"), self._check(a, self.act_dim, "a"),
                       self._check(s_next, self.obs_dim, "s_next"))
         with torch.no_grad():
-            return float(self._row_errors(torch.from_numpy(s_), torch.from_numpy(a_), torch.from_numpy(s2)).sum())
+            return float(self._row_errors(torch.from_numpy(s_), torch.from_numpy(a_),
+                                          torch.from_numpy(s2).double()).sum())
 
-    def _row_errors(self, S: torch.Tensor, A: torch.Tensor, S2: torch.Tensor) -> torch.Tensor:
-        return (self.model(S, A).double() - S2.double()).pow(2).sum(-1)
+    def _row_errors(self, S: torch.Tensor, A: torch.Tensor, S2d: torch.Tensor) -> torch.Tensor:
+        """Each row's squared error, in float64; ``S2d`` is s' as float64 (``S2.double()``)."""
+        return (self.model(S, A).double() - S2d).pow(2).sum(-1)
 
     def memory(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The episode memory as arrays ``(S, A, S')``."""
-        if not self._s:
-            return (np.zeros((0, self.obs_dim), np.float32), np.zeros((0, self.act_dim), np.float32),
-                    np.zeros((0, self.obs_dim), np.float32))
-        return np.stack(self._s), np.stack(self._a), np.stack(self._s2)
+        n = self._n
+        return self._S[:n].copy(), self._A[:n].copy(), self._S2[:n].copy()
 
     def remember(self, s: Any, a: Any, s_next: Any) -> None:
         """Append a transition to the episode memory without training or rewarding."""
@@ -205,27 +217,30 @@ class Curiosity:
                       self._check(s_next, self.obs_dim, "s_next"))
         if s_.ndim != 1 or a_.ndim != 1 or s2.ndim != 1:
             raise AgentError("remember/reward take one transition, not a batch")
-        self._s.append(s_.copy())
-        self._a.append(a_.copy())
-        self._s2.append(s2.copy())
+        n = self._n
+        if n == len(self._S):
+            self._grow(2 * n)
+        self._S[n], self._A[n], self._S2[n], self._S2d[n] = s_, a_, s2, s2
+        self._n = n + 1
 
     # ------------------------------------------------------------------ reward
 
     def reward(self, s: Any, a: Any, s_next: Any) -> float:
         """Algorithm 2 for the newest transition; returns r_int (``self.last`` has details)."""
         self.remember(s, a, s_next)
-        S, A, S2 = (torch.from_numpy(x) for x in self.memory())
+        n = self._n
+        S, A, S2, S2d = (v[:n] for v in self._views)  # the memory, newest row last
         with torch.no_grad():
-            rows = self._row_errors(S, A, S2)
+            rows = self._row_errors(S, A, S2d)
         error_before, surprise = float(rows.sum()), float(rows[-1])
 
         loss = (self.model(S[-1:], A[-1:]) - S2[-1:]).pow(2).sum()  # the newest transition only
-        self.opt.zero_grad(set_to_none=True)
+        zero_grad(self._params)   # opt.zero_grad(set_to_none=True)
         loss.backward()
-        self.opt.step()
+        adam_step(self.opt)       # opt.step(), bit for bit (agent.adam)
 
         with torch.no_grad():
-            error_after = float(self._row_errors(S, A, S2).sum())
+            error_after = float(self._row_errors(S, A, S2d).sum())
         raw = self._raw(error_before, error_after, surprise, len(self))
         r = raw
         if self.cfg.normalize and self.cfg.kind != "none":

@@ -43,6 +43,7 @@ import torch
 import torch.nn.functional as F
 
 from ..config import AgentConfig
+from .adam import adam_step, zero_grad
 from .errors import AgentError, CheckpointError
 from .nets import Actor, Critic
 from .state import load_state, save_state
@@ -208,6 +209,7 @@ class DDPG:
         for p in (*self.actor_target.parameters(), *self.critic_target.parameters()):
             p.requires_grad_(False)
         self._actor_params = list(self.actor.parameters())
+        self._critic_params = list(self.critic.parameters())
         self._online = [*self._actor_params, *self.critic.parameters()]
         self._targets = [*self.actor_target.parameters(), *self.critic_target.parameters()]
         self.actor_opt = torch.optim.Adam(self._actor_params, lr=cfg.actor_lr, fused=True)
@@ -311,15 +313,15 @@ class DDPG:
         y = self.td_target(rew, next_obs, done)
         q = self.critic(obs, act)
         critic_loss = F.mse_loss(q, y)
-        self.critic_opt.zero_grad(set_to_none=True)
+        zero_grad(self._critic_params)    # critic_opt.zero_grad(set_to_none=True)
         critic_loss.backward()
-        self.critic_opt.step()
+        adam_step(self.critic_opt)        # critic_opt.step(), bit for bit (agent.adam)
 
         # gradients only into the actor: the critic's weight gradients are never computed
         actor_loss = -self.critic(obs, self.actor(obs)).mean()
-        self.actor_opt.zero_grad(set_to_none=True)
+        zero_grad(self._actor_params)
         actor_loss.backward(inputs=self._actor_params)
-        self.actor_opt.step()
+        adam_step(self.actor_opt)
 
         with torch.no_grad():  # theta' <- theta' + tau (theta - theta')
             torch._foreach_lerp_(self._targets, self._online, self.cfg.tau)

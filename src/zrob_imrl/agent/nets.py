@@ -2,7 +2,12 @@
 
 The forward passes call ``F.linear`` on the layers' parameters directly instead of
 going through ``nn.Sequential``: same math, less Python per layer (this matters for the
-paper's tiny networks, where the per-call overhead is most of the time).
+paper's tiny networks, where the per-call overhead is most of the time).  Each network
+keeps its layers' ``(weight, bias)`` pairs in a tuple built at the first forward pass
+(:class:`_Net`), so a pass does not look each parameter up through ``nn.Module``'s
+attribute machinery (15 us of a 40 us critic pass); the parameters are the same tensors
+(``load_state_dict`` copies into them), and a copy or a pickle of the network drops the
+tuple and builds its own.
 
 Critic architecture (paper section 4.1)::
 
@@ -18,7 +23,7 @@ The internal model uses the same class with ``out_dim = obs_dim``.
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Any, Sequence
 
 import torch
 import torch.nn.functional as F
@@ -30,13 +35,44 @@ def _layers(in_dim: int, sizes: Sequence[int]) -> nn.ModuleList:
     return nn.ModuleList(nn.Linear(a, b) for a, b in zip(dims[:-1], dims[1:]))
 
 
-def _relu_stack(x: torch.Tensor, layers: nn.ModuleList) -> torch.Tensor:
-    for layer in layers:
-        x = torch.relu(F.linear(x, layer.weight, layer.bias))
+Pairs = tuple[tuple[torch.Tensor, torch.Tensor], ...]
+
+
+def _pairs(layers: Sequence[nn.Linear]) -> Pairs:
+    return tuple((layer.weight, layer.bias) for layer in layers)
+
+
+def _relu_stack(x: torch.Tensor, pairs: Pairs) -> torch.Tensor:
+    for w, b in pairs:
+        x = torch.relu(F.linear(x, w, b))
     return x
 
 
-class Actor(nn.Module):
+class _Net(nn.Module):
+    """A module whose forward pass reads its parameters from a cached tuple (:meth:`_wb`)."""
+
+    _wb_cache: Any = None
+
+    def _wb(self) -> Any:
+        c = self._wb_cache
+        if c is None:
+            c = self._wb_cache = self._build_wb()
+        return c
+
+    def _build_wb(self) -> Any:  # pragma: no cover - each network defines its own
+        raise NotImplementedError
+
+    def __getstate__(self) -> dict:
+        state = super().__getstate__()
+        state.pop("_wb_cache", None)  # a copy builds its own from its own parameters
+        return state
+
+    def _apply(self, fn, recurse: bool = True):  # .to(), .double(), ... may replace parameters
+        self._wb_cache = None
+        return super()._apply(fn, recurse)
+
+
+class Actor(_Net):
     """obs -> hidden (ReLU) -> act_dim with tanh: actions in [-1, 1]."""
 
     def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int] = (150, 100)):
@@ -44,12 +80,15 @@ class Actor(nn.Module):
         self.hidden = _layers(obs_dim, hidden)
         self.out = nn.Linear(hidden[-1] if hidden else obs_dim, act_dim)
 
+    def _build_wb(self) -> tuple[Pairs, tuple[torch.Tensor, torch.Tensor]]:
+        return _pairs(self.hidden), (self.out.weight, self.out.bias)
+
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        h = _relu_stack(obs, self.hidden)
-        return torch.tanh(F.linear(h, self.out.weight, self.out.bias))
+        hidden, (w, b) = self._wb()
+        return torch.tanh(F.linear(_relu_stack(obs, hidden), w, b))
 
 
-class TwoPathNet(nn.Module):
+class TwoPathNet(_Net):
     """The critic's architecture: a state path and an action path merged to ``out_dim``."""
 
     def __init__(self, obs_dim: int, act_dim: int, out_dim: int = 1,
@@ -63,10 +102,14 @@ class TwoPathNet(nn.Module):
         self.merged = _layers(merged_in, merged_hidden)
         self.out = nn.Linear(merged_hidden[-1] if merged_hidden else merged_in, out_dim)
 
+    def _build_wb(self) -> tuple[Pairs, Pairs, Pairs, tuple[torch.Tensor, torch.Tensor]]:
+        return (_pairs(self.state_path), _pairs(self.action_path), _pairs(self.merged),
+                (self.out.weight, self.out.bias))
+
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
-        h = torch.cat((_relu_stack(obs, self.state_path), _relu_stack(act, self.action_path)), dim=-1)
-        h = _relu_stack(h, self.merged)
-        return F.linear(h, self.out.weight, self.out.bias)
+        state_path, action_path, merged, (w, b) = self._wb()
+        h = torch.cat((_relu_stack(obs, state_path), _relu_stack(act, action_path)), dim=-1)
+        return F.linear(_relu_stack(h, merged), w, b)
 
 
 class Critic(TwoPathNet):
