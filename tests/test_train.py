@@ -67,12 +67,14 @@ def _spawn(runs: Path) -> subprocess.Popen:
 def _wait_lines(runs: Path, n: int, proc: subprocess.Popen, timeout: float = 120.0) -> Path:
     t = time.time()
     while time.time() - t < timeout:
+        ended = proc.poll() is not None  # looked at before the lines: a run may finish in between
         dirs = list(runs.glob("*"))
         if dirs and (dirs[0] / "metrics.jsonl").exists():
             if (dirs[0] / "metrics.jsonl").read_bytes().count(b"\n") >= n:
                 return dirs[0]
-        if proc.poll() is not None:
-            pytest.fail(f"training ended early: {proc.stderr.read().decode()}")
+        if ended:
+            err = proc.stderr.read()
+            pytest.fail(f"training ended early: {err.decode() if isinstance(err, bytes) else err}")
         time.sleep(0.005)
     pytest.fail("training did not progress")
 
