@@ -15,7 +15,11 @@ paper-scale run on one core (with fewer episodes than 200 the per-take and
 per-episode costs are scaled to 5000 takes and 200 checkpoints, and the line says so);
 and paper-scale runs per hour on the whole machine (2 cores, one run per core, so
 twice the one-core rate, assuming nothing else runs).  ``docs/performance.md`` has the
-figures and what changed.
+figures and what changed.  To compare two versions fairly on a shared machine, run
+both at once, one per core (``PYTHONPATH=OTHER/src taskset -c 0 python
+benchmarks/bench_train.py`` beside ``taskset -c 1 python benchmarks/bench_train.py``);
+``benchmarks/proto_batched_seeds.py`` measures what batching several seeds' learning
+would save.
 """
 
 from __future__ import annotations
