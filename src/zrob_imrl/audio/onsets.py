@@ -100,8 +100,12 @@ def _frame_setup(sr: int, frame: float, hop: float, n_mels: int, fmin: float, fm
     return n_fft, hop_length, scipy.sparse.csr_matrix(fb), window
 
 
-def _mel_power(y: np.ndarray, n_fft: int, hop: int, fb: np.ndarray, window: np.ndarray) -> np.ndarray:
-    """Centred-frame mel power spectrogram, (n_mels, frames); frame i is centred at i * hop."""
+def _mel_power(y: np.ndarray, n_fft: int, hop: int, fb, window: np.ndarray, plain: bool = False) -> np.ndarray:
+    """Centred-frame mel power spectrogram, (n_mels, frames); frame i is centred at i * hop.
+
+    ``plain=False`` squares the spectrum and applies the filter bank in one compiled pass
+    (``kernels.mel_power``), the same operations in the same order as the plain form.
+    """
     pad = n_fft // 2
     # reflect, not zeros: a recording that starts in the middle of a noise or a whine
     # must not "rise" out of silence at its first sample
@@ -112,9 +116,29 @@ def _mel_power(y: np.ndarray, n_fft: int, hop: int, fb: np.ndarray, window: np.n
     import scipy.fft
 
     spec = scipy.fft.rfft(frames * window, axis=1, workers=1)  # float32 stays complex64
+    if not plain:
+        from .kernels import mel_power
+
+        return mel_power(spec, fb.indptr, fb.indices, fb.data, fb.shape[0])
     power = spec.real ** 2 + spec.imag ** 2
     # the mel filter bank is sparse: no BLAS call (whose threads only cost time here)
     return np.asarray(fb @ power.T)
+
+
+def _flux(L: np.ndarray, lag: int, top: float, plain: bool = False) -> np.ndarray:
+    """Per frame from ``lag`` on: the mean rise (dB) of the ``top`` fraction of bands rising
+    most, each band against the 3-band maximum ``lag`` frames before (SuperFlux)."""
+    if plain:
+        import scipy.ndimage as ndi
+
+        Lmax = ndi.maximum_filter1d(L, 3, axis=0, mode="nearest")
+        rise = np.maximum(L[:, lag:] - Lmax[:, :-lag], 0.0)
+    else:
+        from .kernels import band_rise
+
+        rise = band_rise(L, lag)
+    k = max(1, int(round(top * rise.shape[0])))
+    return np.partition(rise, rise.shape[0] - k, axis=0)[-k:].mean(axis=0)
 
 
 class Envelope(NamedTuple):
@@ -127,30 +151,41 @@ class Envelope(NamedTuple):
     hop: int
 
 
-def onset_envelope(y: np.ndarray, sr: int, p: OnsetConfig) -> Envelope:
-    """Onset strength (mean dB rise per frame), the percussive mel power and its background."""
+def onset_envelope(y: np.ndarray, sr: int, p: OnsetConfig, plain: bool = False) -> Envelope:
+    """Onset strength (mean dB rise per frame), the percussive mel power and its background.
+
+    ``plain=True`` computes it with numpy and scipy only (the reference); the default
+    runs the running minimum, the band flux and the band medians as compiled kernels
+    (``kernels.py``) that give the same bits.
+    """
     import scipy.ndimage as ndi
 
     n_fft, hop, fb, window = _frame_setup(int(sr), p.frame, p.hop, p.n_mels, p.fmin, p.fmax)
-    S = _mel_power(y, n_fft, hop, fb, window)
+    S = _mel_power(y, n_fft, hop, fb, window, plain)
     # stationary part of each band: running minimum, smoothed, over `background` seconds
     width = max(3, int(round(p.background * sr / hop)) | 1)
-    floor = ndi.minimum_filter1d(S, width, axis=1, mode="nearest")
+    if plain:
+        floor = ndi.minimum_filter1d(S, width, axis=1, mode="nearest")
+    else:
+        from .kernels import running_min
+
+        floor = running_min(S, width)
     floor = ndi.uniform_filter1d(floor, width, axis=1, mode="nearest")
     P = np.maximum(S - floor, 0.0)
     # dB over the background (what stays steady rises by nothing), with an absolute
     # floor far below any audible signal (full scale = 0 dB)
     L = 10.0 * np.log10(P + floor + 1e-10 * n_fft)
-    Lmax = ndi.maximum_filter1d(L, 3, axis=0, mode="nearest")
-    lag = p.lag
     env = np.zeros(S.shape[1], dtype=np.float32)
-    if S.shape[1] > lag:
-        rise = np.maximum(L[:, lag:] - Lmax[:, :-lag], 0.0)
-        k = max(1, int(round(p.top * rise.shape[0])))
-        env[lag:] = np.partition(rise, rise.shape[0] - k, axis=0)[-k:].mean(axis=0)
+    if S.shape[1] > p.lag:
+        env[p.lag:] = _flux(L, p.lag, p.top, plain)
     # the level the stationary background sits at (a running minimum sits below the
     # mean of a fluctuating noise): each band's median over the whole signal
-    level = np.median(S, axis=1, keepdims=True)
+    if plain:
+        level = np.median(S, axis=1, keepdims=True)
+    else:
+        from .kernels import row_median
+
+        level = row_median(S)
     return Envelope(env, P, np.maximum(floor, level), n_fft, hop)
 
 
@@ -256,7 +291,7 @@ def _waveform(y: np.ndarray, sr: int) -> Waveform:
     return Waveform(y, sr)
 
 
-def _fine_peak(w: Waveform, a: int, b: int, p: OnsetConfig) -> tuple[int, float] | None:
+def _fine_peak(w: Waveform, a: int, b: int, p: OnsetConfig, plain: bool = False) -> tuple[int, float] | None:
     """Sample (a fine frame's centre) in ``[a, b]`` where the fine multiband flux peaks, and its rise (dB).
 
     The same measure as the coarse envelope (mean dB rise of the most rising mel bands)
@@ -264,19 +299,21 @@ def _fine_peak(w: Waveform, a: int, b: int, p: OnsetConfig) -> tuple[int, float]
     snare's tail where the broadband waveform shows nothing, to a few milliseconds.
     None if the signal is too short for it.
     """
-    return _fine_peaks(w, [(a, b)], p)[0]
+    return _fine_peaks(w, [(a, b)], p, plain)[0]
 
 
-def _fine_peaks(w: Waveform, spans: list[tuple[int, int]], p: OnsetConfig) -> list[tuple[int, float] | None]:
-    """:func:`_fine_peak` for each span ``(a, b)``, with one FFT and one filter-bank product
-    for the frames of all spans (a take's onsets are refined together).
+def _fine_peaks(w: Waveform, spans: list[tuple[int, int]], p: OnsetConfig,
+                plain: bool = False) -> list[tuple[int, float] | None]:
+    """:func:`_fine_peak` for each span ``(a, b)``, with one FFT, one filter-bank product
+    and one flux for the frames of all spans (a take's onsets are refined together).
 
     Each frame's spectrum, mel power and level are computed on their own (row by row,
-    column by column), so batching changes no value; the flux and its peak are taken
-    per span as before.
+    column by column), and each flux column compares a frame with the one ``lag``
+    before it in the same span (a span's first ``lag`` columns, which would reach into
+    the span before, are not used), so batching changes no value; the peak is taken
+    per span.
     """
     import scipy.fft
-    import scipy.ndimage as ndi
 
     n_fft, hop, fb, window = _frame_setup(w.sr, p.frame / 2.0, FINE_HOP, p.n_mels // 2, p.fmin, p.fmax)
     lag = max(1, int(round(FINE_LAG / FINE_HOP)))
@@ -290,19 +327,21 @@ def _fine_peaks(w: Waveform, spans: list[tuple[int, int]], p: OnsetConfig) -> li
     centres_all = np.concatenate(used)
     frames = w.y[centres_all[:, None] + np.arange(-(n_fft // 2), n_fft // 2)[None, :]]
     spec = scipy.fft.rfft(frames * window, axis=1, workers=1)
-    L_all = 10.0 * np.log10(np.asarray(fb @ (spec.real ** 2 + spec.imag ** 2).T) + 1e-10 * n_fft)
+    if plain:
+        mel = np.asarray(fb @ (spec.real ** 2 + spec.imag ** 2).T)
+    else:
+        from .kernels import mel_power
+
+        mel = mel_power(spec, fb.indptr, fb.indices, fb.data, fb.shape[0])
+    env_all = _flux(10.0 * np.log10(mel + 1e-10 * n_fft), lag, p.top, plain)
     out: list[tuple[int, float] | None] = []
     start = 0
     for centres in per_span:
         if len(centres) <= lag:
             out.append(None)
             continue
-        L = L_all[:, start:start + len(centres)]
+        env = env_all[start:start + len(centres) - lag]
         start += len(centres)
-        Lmax = ndi.maximum_filter1d(L, 3, axis=0, mode="nearest")
-        rise = np.maximum(L[:, lag:] - Lmax[:, :-lag], 0.0)
-        k = max(1, int(round(p.top * rise.shape[0])))
-        env = np.partition(rise, rise.shape[0] - k, axis=0)[-k:].mean(axis=0)
         best = int(np.argmax(env))
         out.append((int(centres[lag:][best]), float(env[best])))
     return out
@@ -335,7 +374,7 @@ def _visible_attack(w: Waveform, a: int, b: int, rise: float, p: OnsetConfig) ->
     return _attack(w, a, b, 0.0 if rise >= p.sharp_rise else p.attack_contrast)
 
 
-def _refine(w: Waveform, centre: int, n_fft: int, hop: int, p: OnsetConfig) -> int:
+def _refine(w: Waveform, centre: int, n_fft: int, hop: int, p: OnsetConfig, plain: bool = False) -> int:
     """Sample where the attack starts, for the envelope peak at the frame centred at ``centre``.
 
     Two steps.  The fine flux peak places the onset within the frame's window (a sharp
@@ -348,7 +387,7 @@ def _refine(w: Waveform, centre: int, n_fft: int, hop: int, p: OnsetConfig) -> i
     """
     a = centre - n_fft // 2 - p.lag * hop
     b = centre + n_fft // 2
-    found = _fine_peak(w, max(0, a), min(len(w.y), b), p)
+    found = _fine_peak(w, max(0, a), min(len(w.y), b), p, plain)
     if found is None:
         exact = _attack(w, a, b, 0.0)
         return centre if exact is None else exact
@@ -360,12 +399,14 @@ def _refine(w: Waveform, centre: int, n_fft: int, hop: int, p: OnsetConfig) -> i
     return max(0, fine - int(round(p.soft_lead * w.sr)))
 
 
-def detect_onsets(y: np.ndarray, sr: int, cfg=None) -> Onsets:
+def detect_onsets(y: np.ndarray, sr: int, cfg=None, *, plain: bool = False) -> Onsets:
     """Detect drum onsets in ``y`` (mono or multichannel) sampled at ``sr`` Hz.
 
     ``cfg`` may be a full :class:`~zrob_imrl.config.Config`, an
     :class:`~zrob_imrl.config.OnsetConfig` or None (defaults).  Returns
-    :class:`Onsets` with times in seconds from the first sample.
+    :class:`Onsets` with times in seconds from the first sample.  ``plain=True`` runs
+    the numpy/scipy reference forms of the pieces that otherwise run as compiled
+    kernels (``kernels.py``): the same onsets, bit for bit, about twice the time.
     """
     if cfg is None:
         p = OnsetConfig()  # the defaults, without building a whole config per call
@@ -378,11 +419,11 @@ def detect_onsets(y: np.ndarray, sr: int, cfg=None) -> Onsets:
     y = to_mono(y)
     if len(y) == 0:
         return EMPTY
-    env, P, background, n_fft, hop = onset_envelope(y, int(sr), p)
+    env, P, background, n_fft, hop = onset_envelope(y, int(sr), p, plain)
     if p.method == "learned":
-        samples, strengths = _learned(y, int(sr), env, P, background, n_fft, hop, p)
+        samples, strengths = _learned(y, int(sr), env, P, background, n_fft, hop, p, plain)
     else:
-        samples, strengths = _rules(y, int(sr), env, P, background, n_fft, hop, p)
+        samples, strengths = _rules(y, int(sr), env, P, background, n_fft, hop, p, plain)
     return Onsets(samples.astype(float) / sr, strengths.astype(float))
 
 
@@ -395,7 +436,7 @@ def _strengths(env: np.ndarray, P: np.ndarray, idx: np.ndarray, n_fft: int, lag:
 
 
 def _rules(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background: np.ndarray,
-           n_fft: int, hop: int, p: OnsetConfig) -> tuple[np.ndarray, np.ndarray]:
+           n_fft: int, hop: int, p: OnsetConfig, plain: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Hand-set peak picking (``method: rules``): thresholds, then the two-step timing."""
     min_frames = max(1, int(round(p.min_gap * sr / hop)))
     idx = _peaks(env, min_frames, _threshold(env, p))
@@ -410,7 +451,7 @@ def _rules(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background: n
     if not p.refine:
         return idx * hop, strengths
     w = _waveform(y, sr)
-    samples = np.array([_refine(w, int(i) * hop, n_fft, hop, p) for i in idx])
+    samples = np.array([_refine(w, int(i) * hop, n_fft, hop, p, plain) for i in idx])
     keep = _dedupe(samples, strengths, max(1, int(round(p.min_gap * sr))))
     return samples[keep], strengths[keep]
 
@@ -432,7 +473,7 @@ def candidates(n: int, env: np.ndarray, P: np.ndarray, background: np.ndarray, n
 
 
 def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background: np.ndarray,
-             n_fft: int, hop: int, p: OnsetConfig) -> tuple[np.ndarray, np.ndarray]:
+             n_fft: int, hop: int, p: OnsetConfig, plain: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Every envelope peak over ``candidate_threshold`` is a candidate; the onset model keeps
     the strokes' and says when each began (``audio/onset_model.py``), the waveform's attack
     gives the exact sample where it is visible."""
@@ -441,7 +482,7 @@ def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background:
     idx, strengths, snr, f = candidates(len(y), env, P, background, n_fft, hop, p)
     if len(idx) == 0:
         return np.zeros(0, dtype=int), np.zeros(0)
-    prob, offset = default_model().predict(f)
+    prob, offset = default_model().predict(f, plain)
     # as in the rules: a stroke stands out of the stationary background (noise, hum)
     keep = (prob >= p.min_prob) & (snr >= p.min_snr)
     if not keep.any():
@@ -452,7 +493,7 @@ def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background:
         w = _waveform(y, sr)
         search = int(round(LEARNED_SEARCH * sr))
         spans = [(int(c) - search, int(c) + search) for c in samples]
-        fine = _fine_peaks(w, [(max(0, a), min(len(y), b)) for a, b in spans], p)
+        fine = _fine_peaks(w, [(max(0, a), min(len(y), b)) for a, b in spans], p, plain)
         for k, ((a, b), found) in enumerate(zip(spans, fine)):
             exact = _visible_attack(w, a, b, 0.0 if found is None else found[1], p)
             if exact is not None:

@@ -1,0 +1,198 @@
+"""Compiled pieces of onset detection that give the same bits as the numpy/scipy forms.
+
+Onset detection works on small arrays (a take's mel spectrogram is 64 x 621), where most
+of numpy's and scipy's time is call overhead, temporaries and strided copies.  Each
+kernel here does one piece in one pass and performs exactly the same floating-point
+operations, in the same order, as the form it replaces (``onsets.py`` keeps those as
+the ``plain=True`` path): maxima, minima and order statistics are exact, and every sum
+adds its terms in the plain form's order, in float32.  No ``fastmath``: it would let
+LLVM reorder sums and fuse multiply-adds.  ``tests/test_onsets_fast.py`` compares the
+two paths on simulated takes and recorded snares.
+
+Compiled with ``cache=True``: once per install, like the simulator (``sim/arm.py``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def running_min(x, width):
+    """``scipy.ndimage.minimum_filter1d(x, width, axis=1, mode="nearest")`` for a 2-D array.
+
+    Van Herk / Gil-Werman: block-wise prefix and suffix minima of the edge-padded row,
+    three comparisons per sample whatever the width.  A minimum is exact.
+    """
+    rows, n = x.shape
+    before = width // 2
+    m = n + width - 1
+    out = np.empty_like(x)
+    padded = np.empty(m, dtype=x.dtype)
+    pre = np.empty(m, dtype=x.dtype)
+    suf = np.empty(m, dtype=x.dtype)
+    for r in range(rows):
+        for k in range(m):
+            src = k - before
+            if src < 0:
+                src = 0
+            elif src > n - 1:
+                src = n - 1
+            padded[k] = x[r, src]
+        for start in range(0, m, width):
+            stop = min(start + width, m)
+            v = padded[start]
+            pre[start] = v
+            for k in range(start + 1, stop):
+                if padded[k] < v:
+                    v = padded[k]
+                pre[k] = v
+            v = padded[stop - 1]
+            suf[stop - 1] = v
+            for k in range(stop - 2, start - 1, -1):
+                if padded[k] < v:
+                    v = padded[k]
+                suf[k] = v
+        for t in range(n):
+            # the window on the padded row is [t, t + width - 1]
+            a = suf[t]
+            b = pre[t + width - 1]
+            out[r, t] = a if a < b else b
+    return out
+
+
+@njit(cache=True)
+def band_rise(L, lag):
+    """``np.maximum(L[:, lag:] - Lmax[:, :-lag], 0)`` with ``Lmax`` the 3-band maximum filter
+    of ``L`` (``mode="nearest"`` at the lowest and highest band): the flux per band and frame."""
+    bands, n = L.shape
+    out = np.empty((bands, n - lag), dtype=L.dtype)
+    for b in range(bands):
+        lo = b - 1 if b > 0 else 0
+        hi = b + 1 if b < bands - 1 else bands - 1
+        for t in range(n - lag):
+            m = L[lo, t]
+            if L[b, t] > m:
+                m = L[b, t]
+            if L[hi, t] > m:
+                m = L[hi, t]
+            d = L[b, t + lag] - m
+            out[b, t] = d if (d >= 0.0 or d != d) else 0.0
+    return out
+
+
+@njit(cache=True)
+def im2col(x, k, stride):
+    """The right operand of the ``matmul`` that numpy's ``einsum("hck,nctk->nht")`` does for a
+    strided 1-D convolution: ``A[c * k + j, i * T + t] = x[i, c, t * stride + j]``, a
+    C-contiguous (C * k, n * T) array."""
+    n, c, length = x.shape
+    t_out = (length - k) // stride + 1
+    out = np.empty((c * k, n * t_out), dtype=x.dtype)
+    for ci in range(c):
+        for j in range(k):
+            row = ci * k + j
+            for i in range(n):
+                for t in range(t_out):
+                    out[row, i * t_out + t] = x[i, ci, t * stride + j]
+    return out
+
+
+@njit(cache=True)
+def bias_relu(ab, n, bias):
+    """``np.maximum(ab.reshape(H, n, T).transpose(1, 0, 2) + bias[None, :, None], 0)`` as a
+    C-contiguous (n, H, T) array: the convolution's output, biased and rectified."""
+    h, cols = ab.shape
+    t_out = cols // n
+    out = np.empty((n, h, t_out), dtype=ab.dtype)
+    for i in range(n):
+        for c in range(h):
+            for t in range(t_out):
+                v = ab[c, i * t_out + t] + bias[c]
+                out[i, c, t] = v if (v >= 0.0 or v != v) else 0.0
+    return out
+
+
+@njit(cache=True)
+def mel_power(spec, indptr, indices, data, n_mels):
+    """``fb @ (spec.real ** 2 + spec.imag ** 2).T`` for a CSR filter bank ``fb``: (n_mels, frames), float32.
+
+    Each bin's power is ``re * re + im * im``; per band and frame the band's weights
+    times the bins' power are added in CSR order, starting from zero, as scipy's
+    ``csr_matvecs`` does.
+    """
+    n_frames, n_bins = spec.shape
+    power = np.empty((n_bins, n_frames), dtype=np.float32)
+    for f in range(n_frames):
+        for j in range(n_bins):
+            re = spec[f, j].real
+            im = spec[f, j].imag
+            power[j, f] = re * re + im * im
+    out = np.zeros((n_mels, n_frames), dtype=np.float32)
+    for i in range(n_mels):
+        for jj in range(indptr[i], indptr[i + 1]):
+            a = data[jj]
+            row = power[indices[jj]]
+            for f in range(n_frames):
+                out[i, f] += a * row[f]
+    return out
+
+
+@njit(cache=True)
+def _select(a, k):
+    """Rearrange ``a`` so that ``a[k]`` is its k-th smallest value (quickselect, in place)."""
+    lo, hi = 0, len(a) - 1
+    while hi > lo:
+        mid = (lo + hi) // 2
+        # median of three as pivot
+        if a[mid] < a[lo]:
+            a[mid], a[lo] = a[lo], a[mid]
+        if a[hi] < a[lo]:
+            a[hi], a[lo] = a[lo], a[hi]
+        if a[hi] < a[mid]:
+            a[hi], a[mid] = a[mid], a[hi]
+        pivot = a[mid]
+        i, j = lo, hi
+        while i <= j:
+            while a[i] < pivot:
+                i += 1
+            while a[j] > pivot:
+                j -= 1
+            if i <= j:
+                a[i], a[j] = a[j], a[i]
+                i += 1
+                j -= 1
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            return
+
+
+@njit(cache=True)
+def row_median(x):
+    """``np.median(x, axis=1, keepdims=True)`` for a 2-D float array without NaN.
+
+    The middle order statistic is exact; for an even row length the two middle ones are
+    averaged as numpy does, ``(a + b) / 2`` in the array's precision.
+    """
+    rows, n = x.shape
+    out = np.empty((rows, 1), dtype=x.dtype)
+    half = n // 2
+    buf = np.empty(n, dtype=x.dtype)
+    for r in range(rows):
+        for k in range(n):
+            buf[k] = x[r, k]
+        _select(buf, half)
+        hi = buf[half]
+        if n % 2 == 1:
+            out[r, 0] = hi
+        else:
+            lo = buf[0]
+            for k in range(1, half):
+                if buf[k] > lo:
+                    lo = buf[k]
+            out[r, 0] = (lo + hi) / np.float32(2.0)
+    return out
