@@ -196,3 +196,40 @@ def row_median(x):
                     lo = buf[k]
             out[r, 0] = (lo + hi) / np.float32(2.0)
     return out
+
+
+@njit(cache=True)
+def window_max(x, idx, width):
+    """``x[:, i:i + width].max(axis=1)`` for every ``i`` in ``idx`` (the window cut at the
+    end of ``x``), (rows, len(idx)): a maximum is exact."""
+    rows, n = x.shape
+    out = np.empty((rows, len(idx)), dtype=x.dtype)
+    for r in range(rows):
+        for q in range(len(idx)):
+            i = idx[q]
+            stop = min(i + width, n)
+            m = x[r, i]
+            for t in range(i + 1, stop):
+                if x[r, t] > m:
+                    m = x[r, t]
+            out[r, q] = m
+    return out
+
+
+@njit(cache=True)
+def percussive(S, floor, eps):
+    """``P = np.maximum(S - floor, 0)`` and ``P + floor + eps`` (what the log level is taken
+    of), both float32, in one pass."""
+    rows, n = S.shape
+    P = np.empty_like(S)
+    arg = np.empty_like(S)
+    eps = np.float32(eps)  # as numpy casts a Python float added to a float32 array
+    zero = np.float32(0.0)
+    for r in range(rows):
+        for t in range(n):
+            d = S[r, t] - floor[r, t]
+            if not (d >= zero or d != d):
+                d = zero
+            P[r, t] = d
+            arg[r, t] = d + floor[r, t] + eps
+    return P, arg

@@ -171,10 +171,16 @@ def onset_envelope(y: np.ndarray, sr: int, p: OnsetConfig, plain: bool = False) 
 
         floor = running_min(S, width)
     floor = ndi.uniform_filter1d(floor, width, axis=1, mode="nearest")
-    P = np.maximum(S - floor, 0.0)
     # dB over the background (what stays steady rises by nothing), with an absolute
     # floor far below any audible signal (full scale = 0 dB)
-    L = 10.0 * np.log10(P + floor + 1e-10 * n_fft)
+    if plain:
+        P = np.maximum(S - floor, 0.0)
+        L = 10.0 * np.log10(P + floor + 1e-10 * n_fft)
+    else:
+        from .kernels import percussive
+
+        P, L = percussive(S, floor, 1e-10 * n_fft)
+        L = 10.0 * np.log10(L, out=L)
     env = np.zeros(S.shape[1], dtype=np.float32)
     if S.shape[1] > p.lag:
         env[p.lag:] = _flux(L, p.lag, p.top, plain)
@@ -189,17 +195,24 @@ def onset_envelope(y: np.ndarray, sr: int, p: OnsetConfig, plain: bool = False) 
     return Envelope(env, P, np.maximum(floor, level), n_fft, hop)
 
 
-def _window_max(x: np.ndarray, idx: np.ndarray, width: int) -> np.ndarray:
+def _window_max(x: np.ndarray, idx: np.ndarray, width: int, plain: bool = False) -> np.ndarray:
     """``x[..., i:i + width].max(axis=-1)`` for every ``i`` in ``idx`` (the window cut at the
-    end of ``x``), as one vectorised gather: the same values as the loop over ``idx``."""
+    end of ``x``), as one vectorised gather (or a compiled loop): the same values as the
+    loop over ``idx``."""
+    if not plain:
+        from .kernels import window_max
+
+        x2 = x.reshape(-1, x.shape[-1])
+        return window_max(x2, np.asarray(idx, dtype=np.int64), width).reshape(*x.shape[:-1], len(idx))
     pad = np.full((*x.shape[:-1], width - 1), -np.inf, dtype=x.dtype)
     windows = np.lib.stride_tricks.sliding_window_view(np.concatenate([x, pad], axis=-1), width, axis=-1)
     return windows[..., idx, :].max(axis=-1)
 
 
-def _snr(P: np.ndarray, background: np.ndarray, idx: np.ndarray, p: OnsetConfig) -> np.ndarray:
+def _snr(P: np.ndarray, background: np.ndarray, idx: np.ndarray, p: OnsetConfig,
+         plain: bool = False) -> np.ndarray:
     """Per onset: mean over the ``top`` bands of the percussive power over the background, dB."""
-    after = _window_max(P, idx, p.lag + 2)
+    after = _window_max(P, idx, p.lag + 2, plain)
     ratio = 10.0 * np.log10((after + 1e-20) / (background[:, idx] + 1e-20))
     k = max(1, int(round(p.top * ratio.shape[0])))
     return np.partition(ratio, ratio.shape[0] - k, axis=0)[-k:].mean(axis=0)
@@ -427,10 +440,11 @@ def detect_onsets(y: np.ndarray, sr: int, cfg=None, *, plain: bool = False) -> O
     return Onsets(samples.astype(float) / sr, strengths.astype(float))
 
 
-def _strengths(env: np.ndarray, P: np.ndarray, idx: np.ndarray, n_fft: int, lag: int) -> np.ndarray:
+def _strengths(env: np.ndarray, P: np.ndarray, idx: np.ndarray, n_fft: int, lag: int,
+               plain: bool = False) -> np.ndarray:
     """The square root of the power each onset added: its frame power less what a rise of
     env dB implies was there before (the tail of an earlier hit, noise)."""
-    after = _window_max(P.sum(axis=0), idx, lag + 2) if len(idx) else np.zeros(0)
+    after = _window_max(P.sum(axis=0), idx, lag + 2, plain) if len(idx) else np.zeros(0)
     added = after * (1.0 - 10.0 ** (-env[idx] / 10.0))
     return np.sqrt(np.maximum(added, 0.0) / (n_fft * n_fft / 8.0))
 
@@ -443,10 +457,10 @@ def _rules(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background: n
     idx = idx[_inside(idx, hop, n_fft, len(y))]
     if len(idx) == 0:
         return np.zeros(0, dtype=int), np.zeros(0)
-    strengths = _strengths(env, P, idx, n_fft, p.lag)
+    strengths = _strengths(env, P, idx, n_fft, p.lag, plain)
     # an onset stands out of the stationary background (noise, hum) by min_snr dB in the
     # bands where it stands out most (a hit under a whine is still clear in the others)
-    keep = (strengths >= p.relative * strengths.max()) & (_snr(P, background, idx, p) >= p.min_snr)
+    keep = (strengths >= p.relative * strengths.max()) & (_snr(P, background, idx, p, plain) >= p.min_snr)
     idx, strengths = idx[keep], strengths[keep]
     if not p.refine:
         return idx * hop, strengths
@@ -457,7 +471,7 @@ def _rules(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background: n
 
 
 def candidates(n: int, env: np.ndarray, P: np.ndarray, background: np.ndarray, n_fft: int, hop: int,
-               p: OnsetConfig):
+               p: OnsetConfig, plain: bool = False):
     """The onset model's candidates in a signal of ``n`` samples: every envelope peak over
     ``candidate_threshold`` whose window lies inside the signal, with its strength, SNR
     and the model's features (``onset_model.features``); the training script uses the same."""
@@ -466,8 +480,8 @@ def candidates(n: int, env: np.ndarray, P: np.ndarray, background: np.ndarray, n
     idx = _peaks(env, 1, p.candidate_threshold)
     # nor before the first sample: the reflected padding has the same kink there
     idx = idx[_inside(idx, hop, n_fft, n) & ((idx * hop >= n_fft // 2) | (n <= n_fft))]
-    strengths = _strengths(env, P, idx, n_fft, p.lag)
-    snr = _snr(P, background, idx, p) if len(idx) else np.zeros(0)
+    strengths = _strengths(env, P, idx, n_fft, p.lag, plain)
+    snr = _snr(P, background, idx, p, plain) if len(idx) else np.zeros(0)
     f = features(env, P, background, n_fft, idx, strengths, snr, p.lag) if len(idx) else None
     return idx, strengths, snr, f
 
@@ -479,7 +493,7 @@ def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background:
     gives the exact sample where it is visible."""
     from .onset_model import default_model, vote
 
-    idx, strengths, snr, f = candidates(len(y), env, P, background, n_fft, hop, p)
+    idx, strengths, snr, f = candidates(len(y), env, P, background, n_fft, hop, p, plain)
     if len(idx) == 0:
         return np.zeros(0, dtype=int), np.zeros(0)
     prob, offset = default_model().predict(f, plain)
