@@ -90,27 +90,28 @@ def im2col(x, k, stride):
     n, c, length = x.shape
     t_out = (length - k) // stride + 1
     out = np.empty((c * k, n * t_out), dtype=x.dtype)
-    for ci in range(c):
-        for j in range(k):
-            row = ci * k + j
-            for i in range(n):
+    for i in range(n):
+        base = i * t_out
+        for ci in range(c):
+            src = x[i, ci]
+            for j in range(k):
+                dst = out[ci * k + j]
                 for t in range(t_out):
-                    out[row, i * t_out + t] = x[i, ci, t * stride + j]
+                    dst[base + t] = src[t * stride + j]
     return out
 
 
 @njit(cache=True)
-def bias_relu(ab, n, bias):
-    """``np.maximum(ab.reshape(H, n, T).transpose(1, 0, 2) + bias[None, :, None], 0)`` as a
-    C-contiguous (n, H, T) array: the convolution's output, biased and rectified."""
+def conv_bias(ab, n, bias):
+    """``ab.reshape(H, n, T).transpose(1, 0, 2) + bias[None, :, None]`` as a C-contiguous
+    (n, H, T) array: the convolution's output from its matrix product, biased."""
     h, cols = ab.shape
     t_out = cols // n
     out = np.empty((n, h, t_out), dtype=ab.dtype)
     for i in range(n):
         for c in range(h):
             for t in range(t_out):
-                v = ab[c, i * t_out + t] + bias[c]
-                out[i, c, t] = v if (v >= 0.0 or v != v) else 0.0
+                out[i, c, t] = ab[c, i * t_out + t] + bias[c]
     return out
 
 
@@ -233,3 +234,24 @@ def percussive(S, floor, eps):
             P[r, t] = d
             arg[r, t] = d + floor[r, t] + eps
     return P, arg
+
+
+@njit(cache=True)
+def high_pass_envelope(y, a, b, lo, hi, width):
+    """``maximum_filter1d(d, width, mode="nearest")[a - lo:b - lo]`` where ``d[i - lo] =
+    |y[i] - y[i - 1]|`` (0 at ``i = 0``) on samples ``[lo, hi)``: the waveform's high-passed
+    envelope on ``[a, b)``.  The window of sample ``t`` is ``[t - width // 2,
+    t + width - width // 2 - 1]``, clamped to ``[lo, hi)`` as scipy's ``nearest`` mode does."""
+    out = np.empty(b - a, dtype=y.dtype)
+    before = width // 2
+    after = width - before - 1
+    for t in range(a, b):
+        s = max(lo, t - before)
+        e = min(hi - 1, t + after)
+        m = np.float32(0.0)
+        for i in range(s, e + 1):
+            d = abs(y[i] - y[i - 1]) if i > 0 else np.float32(0.0)
+            if i == s or d > m:
+                m = d
+        out[t - a] = m
+    return out

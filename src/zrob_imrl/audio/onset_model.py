@@ -88,6 +88,18 @@ def _conv(x: np.ndarray, w: np.ndarray, b: np.ndarray, stride: int = 1) -> np.nd
     return np.einsum("nctk,hck->nht", v, w, optimize=True) + b[None, :, None]
 
 
+def _conv_compiled(x: np.ndarray, w: np.ndarray, b: np.ndarray, stride: int = 1) -> np.ndarray:
+    """:func:`_conv` by the one ``matmul`` that its ``einsum`` comes down to (numpy's
+    ``bmm_einsum`` of ``"hck,nctk->nht"``: the C-contiguous ``(H, C * k) @ (C * k, n * T)``),
+    with the right operand copied and the bias added by compiled loops (``kernels.py``)
+    instead of einsum's transposes, reshapes and temporaries: the same product of the
+    same numbers, so the same bits."""
+    from .kernels import conv_bias, im2col
+
+    left = np.ascontiguousarray(w).reshape(w.shape[0], -1)
+    return conv_bias(np.matmul(left, im2col(x, w.shape[2], stride)), len(x), b)
+
+
 class OnsetModel:
     """The trained network: ``predict(features) -> (probability, offset in s)`` per candidate."""
 
@@ -101,7 +113,6 @@ class OnsetModel:
         self.w = {k: np.asarray(v, dtype=np.float32) for k, v in weights.items()
                   if np.issubdtype(np.asarray(v).dtype, np.number)}
         self.offset_scale = float(weights["offset_scale"])
-        self._cols: dict[str, np.ndarray] = {}  # the convolutions' weights as matmul operands
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> "OnsetModel":
@@ -117,8 +128,8 @@ class OnsetModel:
 
     def predict(self, f: Features, plain: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Probability and onset offset (s) per candidate.  ``plain=True`` runs the
-        convolutions through ``einsum`` (the reference form); the default does the same
-        matrix products with the operands laid out by compiled copies (``kernels.py``),
+        convolutions as ``einsum`` (:func:`_conv`, the reference form); the default does the
+        same matrix products on operands laid out by compiled copies (:func:`_conv_compiled`),
         which gives the same bits."""
         # a few small matrix products: BLAS threads only cost time here, and much more
         # so with two training processes side by side (benchmarks/bench_onsets_sim.py)
@@ -129,31 +140,15 @@ class OnsetModel:
         w = self.w
         x = f.patch / w["patch_scale"]
         z = (f.scalars - w["scalar_mean"]) / w["scalar_std"]
-        for name, stride in (("c1", 1), ("c2", 2), ("c3", 2)):
-            if plain:
-                x = np.maximum(_conv(x, w[name + "_weight"], w[name + "_bias"], stride), 0.0)
-            else:
-                x = self._conv_relu(x, name, stride)
+        conv = _conv if plain else _conv_compiled
+        x = np.maximum(conv(x, w["c1_weight"], w["c1_bias"]), 0.0)
+        x = np.maximum(conv(x, w["c2_weight"], w["c2_bias"], 2), 0.0)
+        x = np.maximum(conv(x, w["c3_weight"], w["c3_bias"], 2), 0.0)
         h = np.concatenate([x.reshape(len(x), -1), z], axis=1)
         h = np.maximum(h @ w["f1_weight"].T + w["f1_bias"], 0.0)
         out = h @ w["f2_weight"].T + w["f2_bias"]
         prob = 1.0 / (1.0 + np.exp(-np.clip(out[:, 0], -50.0, 50.0)))
         return prob, out[:, 1] * self.offset_scale
-
-    def _conv_relu(self, x: np.ndarray, name: str, stride: int) -> np.ndarray:
-        """``max(_conv(x, w, b, stride), 0)`` by the one ``matmul`` that ``einsum`` reduces the
-        convolution to (numpy's ``bmm_einsum`` of ``"hck,nctk->nht"``: the C-contiguous
-        ``(H, C * k) @ (C * k, n * T)``), with the right operand copied and the output
-        biased by compiled loops instead of einsum's transposes, reshapes and temporaries:
-        the same product of the same numbers, so the same bits."""
-        from .kernels import bias_relu, im2col
-
-        weight = self.w[name + "_weight"]
-        left = self._cols.get(name)
-        if left is None:
-            left = self._cols[name] = np.ascontiguousarray(weight).reshape(weight.shape[0], -1)
-        ab = np.matmul(left, im2col(x, weight.shape[2], stride))
-        return bias_relu(ab, len(x), self.w[name + "_bias"])
 
 
 @lru_cache(maxsize=1)

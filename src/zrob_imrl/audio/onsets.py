@@ -278,6 +278,7 @@ class Waveform(NamedTuple):
 
     y: np.ndarray       # the mono signal
     sr: int
+    plain: bool = False  # the envelope by numpy and scipy (the reference), or compiled
 
     def hp(self, a: int, b: int) -> np.ndarray:
         """The high-passed envelope (0.5 ms max filter of ``|diff(y)|``) on samples ``[a, b)``.
@@ -293,6 +294,10 @@ class Waveform(NamedTuple):
         a, b = max(0, a), min(n, b)
         width = max(1, int(round(0.0005 * self.sr)))
         lo, hi = max(0, a - width), min(n, b + width)
+        if not self.plain:
+            from .kernels import high_pass_envelope
+
+            return high_pass_envelope(self.y, a, max(a, b), lo, hi, width)
         if lo == 0:
             d = np.abs(np.diff(self.y[:hi], prepend=self.y[:1]))
         else:  # |y[i] - y[i-1]| from i = lo on
@@ -300,8 +305,8 @@ class Waveform(NamedTuple):
         return ndi.maximum_filter1d(d, width, mode="nearest")[a - lo:b - lo]
 
 
-def _waveform(y: np.ndarray, sr: int) -> Waveform:
-    return Waveform(y, sr)
+def _waveform(y: np.ndarray, sr: int, plain: bool = False) -> Waveform:
+    return Waveform(y, sr, plain)
 
 
 def _fine_peak(w: Waveform, a: int, b: int, p: OnsetConfig, plain: bool = False) -> tuple[int, float] | None:
@@ -464,7 +469,7 @@ def _rules(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background: n
     idx, strengths = idx[keep], strengths[keep]
     if not p.refine:
         return idx * hop, strengths
-    w = _waveform(y, sr)
+    w = _waveform(y, sr, plain)
     samples = np.array([_refine(w, int(i) * hop, n_fft, hop, p, plain) for i in idx])
     keep = _dedupe(samples, strengths, max(1, int(round(p.min_gap * sr))))
     return samples[keep], strengths[keep]
@@ -504,7 +509,7 @@ def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background:
     times, votes, strengths = vote(idx[keep] * hop / sr + offset[keep], prob[keep], strengths[keep])
     samples = np.clip(np.round(times * sr).astype(int), 0, len(y) - 1)
     if p.refine:
-        w = _waveform(y, sr)
+        w = _waveform(y, sr, plain)
         search = int(round(LEARNED_SEARCH * sr))
         spans = [(int(c) - search, int(c) + search) for c in samples]
         fine = _fine_peaks(w, [(max(0, a), min(len(y), b)) for a, b in spans], p, plain)
