@@ -6,6 +6,10 @@ tests/test_step_reference.py --write``) with the code *before* issue 19's speed-
 actions with timing jitter and parameter noise on, the SHA-256 of every take's audio,
 the onsets of both detection methods (times and strengths, exact float values), the
 observation and the extrinsic reward.  The current code must give the same, bit for bit.
+
+The compiled path of onset detection (``audio/kernels.py``, the default) is also run
+against the plain numpy/scipy path (``detect_onsets(..., plain=True)``) on simulated
+takes and on recorded snares, and each kernel against the form it replaces.
 """
 
 from __future__ import annotations
@@ -18,11 +22,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import require_system
+
 from zrob_imrl import load_config
-from zrob_imrl.audio.onsets import detect_onsets
+from zrob_imrl.audio.onsets import Onsets, detect_onsets
+from zrob_imrl.config import OnsetConfig
 from zrob_imrl.env import DrumEnv
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "benchmarks"))
 REFERENCE = ROOT / "tests" / "data" / "step_reference.json"
 #: (MIDI file, config overrides, seed): 4 takes each, with the actions below
 CASES = [
@@ -115,3 +123,106 @@ def test_fast_pieces_equal_their_plain_forms_on_the_same_audio():
     assert np.array_equal(O._window_max(e.power, idx, p.lag + 2),
                           np.stack([e.power[:, i:i + p.lag + 2].max(axis=1) for i in idx], axis=1))
     env.close()
+
+
+def _bits(o: Onsets) -> tuple:
+    return o.times.dtype, o.times.tobytes(), o.strengths.dtype, o.strengths.tobytes()
+
+
+def _both_paths_agree(y: np.ndarray, sr: int, p: OnsetConfig) -> int:
+    """Asserts the compiled and the plain path give the same onsets, bit for bit; their number."""
+    fast, plain = detect_onsets(y, sr, p), detect_onsets(y, sr, p, plain=True)
+    assert _bits(fast) == _bits(plain)
+    return len(fast)
+
+
+METHODS = pytest.mark.parametrize("method", ["learned", "rules"])
+
+
+@METHODS
+def test_compiled_path_equals_the_plain_path_on_simulated_takes(method):
+    found = 0
+    for midi, overrides, seed in CASES:
+        cfg = load_config(overrides=[*overrides, f"seed={seed + 100}", f"onsets.method={method}"])
+        env = DrumEnv(cfg, midi=ROOT / "midi" / midi)
+        env.reset()
+        for a in ACTIONS[1:]:
+            take = env.step(np.array(a, np.float32))[4]["take"]
+            found += _both_paths_agree(take.audio, take.sr, cfg.onsets)
+        env.close()
+    assert found > 40  # takes with onsets of every kind, not silence
+
+
+@METHODS
+def test_compiled_path_equals_the_plain_path_on_recorded_snares(method):
+    """Debian's hydrogen-drumkits snares: the benchmark's scenes (clean, white noise, motor
+    whine, reverb), every recorded hit alone under noise at three levels and at other
+    sample rates, and signals shorter than a frame."""
+    onset_scenes = pytest.importorskip("onset_scenes")
+    require_system("hydrogen")
+    p = OnsetConfig(method=method)
+    found = 0
+    for cond in onset_scenes.CONDITIONS:
+        sc = onset_scenes.make_scene(7100, cond, duration=2.0)
+        found += _both_paths_agree(sc.audio, sc.sr, p)
+    rng = np.random.default_rng(5)
+    for sr in (44100, 22050, 48000):
+        samples = onset_scenes.load_samples(sr)
+        y = np.zeros(int(sr * (0.3 * len(samples) + 0.5)), np.float32)
+        for i, smp in enumerate(samples):
+            start = int((0.1 + 0.3 * i) * sr)
+            y[start:start + len(smp.audio)] += rng.uniform(0.05, 0.8) * smp.audio
+        for noise in (0.0, 0.003, 0.03):
+            found += _both_paths_agree(y + (noise * rng.standard_normal(len(y))).astype(np.float32), sr, p)
+    smp = onset_scenes.load_samples()[0].audio
+    for n in (300, 1100, 2000, 4100):  # shorter than the frame, about one frame, a few
+        _both_paths_agree(smp[:n], 44100, p)
+    _both_paths_agree(np.zeros(5000, np.float32), 44100, p)
+    assert found > 150
+
+
+def test_each_kernel_equals_the_form_it_replaces():
+    """The compiled kernels against numpy and scipy on a take's spectrogram, at widths,
+    lengths (odd and even) and batch sizes the detector does not use by default."""
+    import scipy.ndimage as ndi
+
+    from zrob_imrl.audio import kernels as K
+    from zrob_imrl.audio import onset_model as M
+    from zrob_imrl.audio import onsets as O
+
+    cfg = load_config(overrides=["sim.jitter=0.004", "acoustics.noise_level=0.01"])
+    env = DrumEnv(cfg, midi=ROOT / "midi" / "syncopated.mid")
+    take = env.step(np.array([0.2, 0.5, -0.4, 0.6], np.float32))[4]["take"]
+    env.close()
+    y, sr, p = take.audio, take.sr, cfg.onsets
+    n_fft, hop, fb, window = O._frame_setup(sr, p.frame, p.hop, p.n_mels, p.fmin, p.fmax)
+    S = O._mel_power(y, n_fft, hop, fb, window, plain=True)
+    assert np.array_equal(O._mel_power(y, n_fft, hop, fb, window), S)
+    for X in (S, S[:, 1:], S[:7, :40], S[:, :1]):
+        assert np.array_equal(K.row_median(X), np.median(X, axis=1, keepdims=True))
+        for width in (1, 2, 3, 4, 53, 54, X.shape[1] + 9):
+            assert np.array_equal(K.running_min(X, width), ndi.minimum_filter1d(X, width, axis=1, mode="nearest"))
+    L = 10.0 * np.log10(S + 1e-7)
+    for lag in (1, 2, 5):
+        assert np.array_equal(O._flux(L, lag, p.top), O._flux(L, lag, p.top, plain=True))
+        assert np.array_equal(O._flux(L[:9], lag, 0.3), O._flux(L[:9], lag, 0.3, plain=True))
+    e, plain = O.onset_envelope(y, sr, p), O.onset_envelope(y, sr, p, plain=True)
+    for a, b in zip(e, plain):
+        assert np.array_equal(a, b)
+    idx = np.array([0, 3, len(e.env) - 2, len(e.env) - 1, 100])
+    for x in (e.power, e.power.sum(axis=0)):
+        assert np.array_equal(O._window_max(x, idx, p.lag + 2), O._window_max(x, idx, p.lag + 2, plain=True))
+    # the onset model on every batch size up to a take's candidates, and on shuffled ones
+    f = O.candidates(len(y), e.env, e.power, e.background, e.n_fft, e.hop, p)[3]
+    model = M.default_model()
+    order = np.random.default_rng(0).permutation(len(f.patch))
+    batches = [M.Features(f.patch[:m], f.scalars[:m]) for m in range(1, len(f.patch) + 1)]
+    batches.append(M.Features(f.patch[order], f.scalars[order]))
+    for batch in batches:
+        for a, b in zip(model.predict(batch), model.predict(batch, plain=True)):
+            assert a.dtype == b.dtype and np.array_equal(a, b), len(batch.patch)
+    # the attack search's high-passed envelope near the ends and across the take
+    w, wp = O._waveform(y, sr), O._waveform(y, sr, plain=True)
+    for a, b in [(0, 30), (0, len(y)), (len(y) - 40, len(y)), (-50, 100), (len(y) - 100, len(y) + 50), (5, 6),
+                 (9, 9), (300, 200), (20000, 20530)]:
+        assert np.array_equal(w.hp(a, b), wp.hp(a, b)), (a, b)

@@ -6,7 +6,7 @@ kernel here does one piece in one pass and performs exactly the same floating-po
 operations, in the same order, as the form it replaces (``onsets.py`` keeps those as
 the ``plain=True`` path): maxima, minima and order statistics are exact, and every sum
 adds its terms in the plain form's order, in float32.  No ``fastmath``: it would let
-LLVM reorder sums and fuse multiply-adds.  ``tests/test_onsets_fast.py`` compares the
+LLVM reorder sums and fuse multiply-adds.  ``tests/test_step_reference.py`` compares the
 two paths on simulated takes and recorded snares.
 
 Compiled with ``cache=True``: once per install, like the simulator (``sim/arm.py``).
