@@ -116,28 +116,36 @@ def conv_bias(ab, n, bias):
 
 
 @njit(cache=True)
-def mel_power(spec, indptr, indices, data, n_mels):
-    """``fb @ (spec.real ** 2 + spec.imag ** 2).T`` for a CSR filter bank ``fb``: (n_mels, frames), float32.
+def windowed_frames(yp, first, count, n_fft, hop, window, out):
+    """``out[i] = yp[(first + i) * hop:][:n_fft] * window`` for ``i < count``: a block of the
+    STFT's windowed frames, written into ``out`` (reused from block to block)."""
+    for i in range(count):
+        s = (first + i) * hop
+        for j in range(n_fft):
+            out[i, j] = yp[s + j] * window[j]
+
+
+@njit(cache=True)
+def mel_power(spec, indptr, indices, data, out, first):
+    """``out[:, first:first + len(spec)] = fb @ (spec.real ** 2 + spec.imag ** 2).T`` for a CSR
+    filter bank ``fb`` (float32).
 
     Each bin's power is ``re * re + im * im``; per band and frame the band's weights
     times the bins' power are added in CSR order, starting from zero, as scipy's
     ``csr_matvecs`` does.
     """
     n_frames, n_bins = spec.shape
-    power = np.empty((n_bins, n_frames), dtype=np.float32)
+    power = np.empty(n_bins, dtype=np.float32)
     for f in range(n_frames):
         for j in range(n_bins):
             re = spec[f, j].real
             im = spec[f, j].imag
-            power[j, f] = re * re + im * im
-    out = np.zeros((n_mels, n_frames), dtype=np.float32)
-    for i in range(n_mels):
-        for jj in range(indptr[i], indptr[i + 1]):
-            a = data[jj]
-            row = power[indices[jj]]
-            for f in range(n_frames):
-                out[i, f] += a * row[f]
-    return out
+            power[j] = re * re + im * im
+        for i in range(out.shape[0]):
+            acc = np.float32(0.0)
+            for jj in range(indptr[i], indptr[i + 1]):
+                acc += data[jj] * power[indices[jj]]
+            out[i, first + f] = acc
 
 
 @njit(cache=True)

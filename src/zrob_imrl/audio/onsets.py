@@ -100,26 +100,39 @@ def _frame_setup(sr: int, frame: float, hop: float, n_mels: int, fmin: float, fm
     return n_fft, hop_length, scipy.sparse.csr_matrix(fb), window
 
 
+# frames per block of the compiled STFT: a block's frames and spectrum (2 x 256 kB at
+# 1024 points) stay in the cache from the windowing to the filter bank
+STFT_BLOCK = 64
+
+
 def _mel_power(y: np.ndarray, n_fft: int, hop: int, fb, window: np.ndarray, plain: bool = False) -> np.ndarray:
     """Centred-frame mel power spectrogram, (n_mels, frames); frame i is centred at i * hop.
 
-    ``plain=False`` squares the spectrum and applies the filter bank in one compiled pass
-    (``kernels.mel_power``), the same operations in the same order as the plain form.
+    ``plain=False`` windows, transforms and filters ``STFT_BLOCK`` frames at a time, with
+    the power and the filter bank in one compiled pass (``kernels.mel_power``): each
+    frame's spectrum is computed on its own either way, and the kernels do the plain
+    form's operations in its order, so the values are the same.
     """
+    import scipy.fft
+
     pad = n_fft // 2
     # reflect, not zeros: a recording that starts in the middle of a noise or a whine
     # must not "rise" out of silence at its first sample
     yp = np.pad(y, (pad, pad), mode="reflect") if len(y) > pad else np.pad(y, (pad, pad))
     n_frames = 1 + (len(yp) - n_fft) // hop
+    if not plain:
+        from .kernels import mel_power, windowed_frames
+
+        S = np.empty((fb.shape[0], n_frames), dtype=np.float32)
+        block = np.empty((min(STFT_BLOCK, n_frames), n_fft), dtype=np.float32)
+        for first in range(0, n_frames, STFT_BLOCK):
+            count = min(STFT_BLOCK, n_frames - first)
+            windowed_frames(yp, first, count, n_fft, hop, window, block)
+            mel_power(scipy.fft.rfft(block[:count], axis=1, workers=1), fb.indptr, fb.indices, fb.data, S, first)
+        return S
     frames = np.lib.stride_tricks.as_strided(
         yp, shape=(n_frames, n_fft), strides=(yp.strides[0] * hop, yp.strides[0]))
-    import scipy.fft
-
     spec = scipy.fft.rfft(frames * window, axis=1, workers=1)  # float32 stays complex64
-    if not plain:
-        from .kernels import mel_power
-
-        return mel_power(spec, fb.indptr, fb.indices, fb.data, fb.shape[0])
     power = spec.real ** 2 + spec.imag ** 2
     # the mel filter bank is sparse: no BLAS call (whose threads only cost time here)
     return np.asarray(fb @ power.T)
@@ -350,7 +363,8 @@ def _fine_peaks(w: Waveform, spans: list[tuple[int, int]], p: OnsetConfig,
     else:
         from .kernels import mel_power
 
-        mel = mel_power(spec, fb.indptr, fb.indices, fb.data, fb.shape[0])
+        mel = np.empty((fb.shape[0], len(spec)), dtype=np.float32)
+        mel_power(spec, fb.indptr, fb.indices, fb.data, mel, 0)
     env_all = _flux(10.0 * np.log10(mel + 1e-10 * n_fft), lag, p.top, plain)
     out: list[tuple[int, float] | None] = []
     start = 0
