@@ -121,8 +121,7 @@ def windowed_frames(yp, first, count, n_fft, hop, window, out):
     STFT's windowed frames, written into ``out`` (reused from block to block)."""
     for i in range(count):
         s = (first + i) * hop
-        for j in range(n_fft):
-            out[i, j] = yp[s + j] * window[j]
+        np.multiply(yp[s:s + n_fft], window, out[i])
 
 
 @njit(cache=True)
@@ -262,4 +261,14 @@ def high_pass_envelope(y, a, b, lo, hi, width):
             if i == s or d > m:
                 m = d
         out[t - a] = m
+    return out
+
+
+@njit(cache=True)
+def frames_at(y, starts, window):
+    """``y[s:s + len(window)] * window`` for every ``s`` in ``starts``, (len(starts), len(window))."""
+    n = len(window)
+    out = np.empty((len(starts), n), dtype=np.float32)
+    for i in range(len(starts)):
+        np.multiply(y[starts[i]:starts[i] + n], window, out[i])
     return out

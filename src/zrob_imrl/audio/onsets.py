@@ -356,13 +356,14 @@ def _fine_peaks(w: Waveform, spans: list[tuple[int, int]], p: OnsetConfig,
     if not used:
         return [None] * len(spans)
     centres_all = np.concatenate(used)
-    frames = w.y[centres_all[:, None] + np.arange(-(n_fft // 2), n_fft // 2)[None, :]]
-    spec = scipy.fft.rfft(frames * window, axis=1, workers=1)
     if plain:
+        frames = w.y[centres_all[:, None] + np.arange(-(n_fft // 2), n_fft // 2)[None, :]]
+        spec = scipy.fft.rfft(frames * window, axis=1, workers=1)
         mel = np.asarray(fb @ (spec.real ** 2 + spec.imag ** 2).T)
     else:
-        from .kernels import mel_power
+        from .kernels import frames_at, mel_power
 
+        spec = scipy.fft.rfft(frames_at(w.y, centres_all - n_fft // 2, window), axis=1, workers=1)
         mel = np.empty((fb.shape[0], len(spec)), dtype=np.float32)
         mel_power(spec, fb.indptr, fb.indices, fb.data, mel, 0)
     env_all = _flux(10.0 * np.log10(mel + 1e-10 * n_fft), lag, p.top, plain)
