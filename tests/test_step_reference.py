@@ -226,3 +226,8 @@ def test_each_kernel_equals_the_form_it_replaces():
     for a, b in [(0, 30), (0, len(y)), (len(y) - 40, len(y)), (-50, 100), (len(y) - 100, len(y) + 50), (5, 6),
                  (9, 9), (300, 200), (20000, 20530)]:
         assert np.array_equal(w.hp(a, b), wp.hp(a, b)), (a, b)
+    rng = np.random.default_rng(1)
+    for a in rng.integers(-100, len(y), 300):
+        b = int(a) + int(rng.integers(0, 900))
+        for contrast in (0.0, 6.0, 15.0, 30.0):
+            assert O._attack(w, int(a), b, contrast) == O._attack(wp, int(a), b, contrast), (a, b, contrast)

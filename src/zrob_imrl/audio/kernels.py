@@ -272,3 +272,28 @@ def frames_at(y, starts, window):
     for i in range(len(starts)):
         np.multiply(y[starts[i]:starts[i] + n], window, out[i])
     return out
+
+
+@njit(cache=True)
+def attack_levels(seg):
+    """For the attack search on the high-passed envelope ``seg``: ``k = argmax(seg)`` (the
+    first maximum), ``base = min(seg[:k + 1])`` and the last ``i <= k`` with ``seg[i]`` below
+    20 % of the rise (``base + 0.2 * (peak - base)`` in float64, compared as numpy compares
+    a float32 array with a Python float: in float32), or -1."""
+    k = 0
+    for i in range(1, len(seg)):
+        if seg[i] > seg[k]:
+            k = i
+    base = seg[0]
+    for i in range(1, k + 1):
+        if seg[i] < base:
+            base = seg[i]
+    peak64 = np.float64(seg[k])
+    base64 = np.float64(base)
+    threshold = np.float32(base64 + 0.2 * (peak64 - base64))
+    last = -1
+    for i in range(k, -1, -1):
+        if seg[i] < threshold:
+            last = i
+            break
+    return k, base, last

@@ -391,6 +391,14 @@ def _attack(w: Waveform, a: int, b: int, contrast: float) -> int | None:
     if b - a < 8:
         return None
     seg = w.hp(a, b)
+    if not w.plain:
+        from .kernels import attack_levels
+
+        k, base32, last = attack_levels(seg)
+        peak, base = float(seg[k]), float(base32)
+        if 20.0 * math.log10((peak + 1e-12) / (base + 1e-12)) < contrast:
+            return None
+        return a + last + 1
     k = int(np.argmax(seg))
     peak = float(seg[k])
     base = float(np.min(seg[: k + 1]))
