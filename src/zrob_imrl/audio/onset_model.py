@@ -13,7 +13,8 @@ keeps its own.
 The weights (``onset_model.npz``, 26 946 numbers) were trained by
 ``scripts/train_onset_model.py`` on scenes made from recorded snare hits that the
 benchmark does not use; ``docs/onsets.md`` gives the training set and the figures.
-Inference is plain numpy: no torch at import or run time.
+Inference is numpy (the convolutions' operands laid out by the compiled copies of
+``kernels.py``): no torch at import or run time.
 """
 
 from __future__ import annotations

@@ -31,7 +31,10 @@ wait) merge or miss rebound strokes 35-80 ms apart and quantise time to 23 ms, s
    frame power times ``1 - 10^(-rise/10)``), so it grows linearly with the hit's
    amplitude and leaves out the tail of the hit before.
 
-``docs/onsets.md`` gives the reasoning and the benchmark figures.
+``docs/onsets.md`` gives the reasoning and the benchmark figures.  The pieces that work
+on small arrays run as compiled kernels (``kernels.py``) that do the same floating-point
+operations in the same order as their numpy/scipy forms, which ``plain=True`` runs
+instead (``docs/performance.md``).
 """
 
 from __future__ import annotations
@@ -168,8 +171,9 @@ def onset_envelope(y: np.ndarray, sr: int, p: OnsetConfig, plain: bool = False) 
     """Onset strength (mean dB rise per frame), the percussive mel power and its background.
 
     ``plain=True`` computes it with numpy and scipy only (the reference); the default
-    runs the running minimum, the band flux and the band medians as compiled kernels
-    (``kernels.py``) that give the same bits.
+    runs the STFT's power and filter bank, the running minimum, the percussive level,
+    the band flux and the band medians as compiled kernels (``kernels.py``) that give
+    the same bits.
     """
     import scipy.ndimage as ndi
 
