@@ -101,6 +101,18 @@ def _conv_compiled(x: np.ndarray, w: np.ndarray, b: np.ndarray, stride: int = 1)
     return conv_bias(np.matmul(left, im2col(x, w.shape[2], stride)), len(x), b)
 
 
+@lru_cache(maxsize=1)
+def _einsum_is_one_matmul() -> bool:
+    """True where numpy's ``einsum`` contracts two operands by ``bmm_einsum`` (numpy 2.4 here),
+    the product :func:`_conv_compiled` reproduces; an older numpy's ``einsum`` goes through
+    ``tensordot`` or its own loops instead, so there the plain :func:`_conv` runs."""
+    try:
+        from numpy._core import einsumfunc
+    except ImportError:  # numpy 1.x
+        return False
+    return hasattr(einsumfunc, "bmm_einsum")
+
+
 class OnsetModel:
     """The trained network: ``predict(features) -> (probability, offset in s)`` per candidate."""
 
@@ -141,7 +153,7 @@ class OnsetModel:
         w = self.w
         x = f.patch / w["patch_scale"]
         z = (f.scalars - w["scalar_mean"]) / w["scalar_std"]
-        conv = _conv if plain else _conv_compiled
+        conv = _conv if plain or not _einsum_is_one_matmul() else _conv_compiled
         x = np.maximum(conv(x, w["c1_weight"], w["c1_bias"]), 0.0)
         x = np.maximum(conv(x, w["c2_weight"], w["c2_bias"], 2), 0.0)
         x = np.maximum(conv(x, w["c3_weight"], w["c3_bias"], 2), 0.0)
