@@ -13,7 +13,8 @@ keeps its own.
 The weights (``onset_model.npz``, 26 946 numbers) were trained by
 ``scripts/train_onset_model.py`` on scenes made from recorded snare hits that the
 benchmark does not use; ``docs/onsets.md`` gives the training set and the figures.
-Inference is plain numpy: no torch at import or run time.
+Inference is numpy (the convolutions' operands laid out by the compiled copies of
+``kernels.py``): no torch at import or run time.
 """
 
 from __future__ import annotations
@@ -88,6 +89,30 @@ def _conv(x: np.ndarray, w: np.ndarray, b: np.ndarray, stride: int = 1) -> np.nd
     return np.einsum("nctk,hck->nht", v, w, optimize=True) + b[None, :, None]
 
 
+def _conv_compiled(x: np.ndarray, w: np.ndarray, b: np.ndarray, stride: int = 1) -> np.ndarray:
+    """:func:`_conv` by the one ``matmul`` that its ``einsum`` comes down to (numpy's
+    ``bmm_einsum`` of ``"hck,nctk->nht"``: the C-contiguous ``(H, C * k) @ (C * k, n * T)``),
+    with the right operand copied and the bias added by compiled loops (``kernels.py``)
+    instead of einsum's transposes, reshapes and temporaries: the same product of the
+    same numbers, so the same bits."""
+    from .kernels import conv_bias, im2col
+
+    left = np.ascontiguousarray(w).reshape(w.shape[0], -1)
+    return conv_bias(np.matmul(left, im2col(x, w.shape[2], stride)), len(x), b)
+
+
+@lru_cache(maxsize=1)
+def _einsum_is_one_matmul() -> bool:
+    """True where numpy's ``einsum`` contracts two operands by ``bmm_einsum`` (numpy 2.4 here),
+    the product :func:`_conv_compiled` reproduces; an older numpy's ``einsum`` goes through
+    ``tensordot`` or its own loops instead, so there the plain :func:`_conv` runs."""
+    try:
+        from numpy._core import einsumfunc
+    except ImportError:  # numpy 1.x
+        return False
+    return hasattr(einsumfunc, "bmm_einsum")
+
+
 class OnsetModel:
     """The trained network: ``predict(features) -> (probability, offset in s)`` per candidate."""
 
@@ -114,19 +139,24 @@ class OnsetModel:
             raise AudioError(f"cannot read the onset model {path or MODEL_FILE}: {e}") from e
         return cls(data)
 
-    def predict(self, f: Features) -> tuple[np.ndarray, np.ndarray]:
+    def predict(self, f: Features, plain: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Probability and onset offset (s) per candidate.  ``plain=True`` runs the
+        convolutions as ``einsum`` (:func:`_conv`, the reference form); the default does the
+        same matrix products on operands laid out by compiled copies (:func:`_conv_compiled`),
+        which gives the same bits."""
         # a few small matrix products: BLAS threads only cost time here, and much more
         # so with two training processes side by side (benchmarks/bench_onsets_sim.py)
         with _blas().limit(limits=1, user_api="blas"):
-            return self._predict(f)
+            return self._predict(f, plain)
 
-    def _predict(self, f: Features) -> tuple[np.ndarray, np.ndarray]:
+    def _predict(self, f: Features, plain: bool = False) -> tuple[np.ndarray, np.ndarray]:
         w = self.w
         x = f.patch / w["patch_scale"]
         z = (f.scalars - w["scalar_mean"]) / w["scalar_std"]
-        x = np.maximum(_conv(x, w["c1_weight"], w["c1_bias"]), 0.0)
-        x = np.maximum(_conv(x, w["c2_weight"], w["c2_bias"], 2), 0.0)
-        x = np.maximum(_conv(x, w["c3_weight"], w["c3_bias"], 2), 0.0)
+        conv = _conv if plain or not _einsum_is_one_matmul() else _conv_compiled
+        x = np.maximum(conv(x, w["c1_weight"], w["c1_bias"]), 0.0)
+        x = np.maximum(conv(x, w["c2_weight"], w["c2_bias"], 2), 0.0)
+        x = np.maximum(conv(x, w["c3_weight"], w["c3_bias"], 2), 0.0)
         h = np.concatenate([x.reshape(len(x), -1), z], axis=1)
         h = np.maximum(h @ w["f1_weight"].T + w["f1_bias"], 0.0)
         out = h @ w["f2_weight"].T + w["f2_bias"]

@@ -31,7 +31,10 @@ wait) merge or miss rebound strokes 35-80 ms apart and quantise time to 23 ms, s
    frame power times ``1 - 10^(-rise/10)``), so it grows linearly with the hit's
    amplitude and leaves out the tail of the hit before.
 
-``docs/onsets.md`` gives the reasoning and the benchmark figures.
+``docs/onsets.md`` gives the reasoning and the benchmark figures.  The pieces that work
+on small arrays run as compiled kernels (``kernels.py``) that do the same floating-point
+operations in the same order as their numpy/scipy forms, which ``plain=True`` runs
+instead (``docs/performance.md``).
 """
 
 from __future__ import annotations
@@ -100,21 +103,58 @@ def _frame_setup(sr: int, frame: float, hop: float, n_mels: int, fmin: float, fm
     return n_fft, hop_length, scipy.sparse.csr_matrix(fb), window
 
 
-def _mel_power(y: np.ndarray, n_fft: int, hop: int, fb: np.ndarray, window: np.ndarray) -> np.ndarray:
-    """Centred-frame mel power spectrogram, (n_mels, frames); frame i is centred at i * hop."""
+# frames per block of the compiled STFT: a block's frames and spectrum (2 x 256 kB at
+# 1024 points) stay in the cache from the windowing to the filter bank
+STFT_BLOCK = 64
+
+
+def _mel_power(y: np.ndarray, n_fft: int, hop: int, fb, window: np.ndarray, plain: bool = False) -> np.ndarray:
+    """Centred-frame mel power spectrogram, (n_mels, frames); frame i is centred at i * hop.
+
+    ``plain=False`` windows, transforms and filters ``STFT_BLOCK`` frames at a time, with
+    the power and the filter bank in one compiled pass (``kernels.mel_power``): each
+    frame's spectrum is computed on its own either way, and the kernels do the plain
+    form's operations in its order, so the values are the same.
+    """
+    import scipy.fft
+
     pad = n_fft // 2
     # reflect, not zeros: a recording that starts in the middle of a noise or a whine
     # must not "rise" out of silence at its first sample
     yp = np.pad(y, (pad, pad), mode="reflect") if len(y) > pad else np.pad(y, (pad, pad))
     n_frames = 1 + (len(yp) - n_fft) // hop
+    if not plain:
+        from .kernels import mel_power, windowed_frames
+
+        S = np.empty((fb.shape[0], n_frames), dtype=np.float32)
+        block = np.empty((min(STFT_BLOCK, n_frames), n_fft), dtype=np.float32)
+        for first in range(0, n_frames, STFT_BLOCK):
+            count = min(STFT_BLOCK, n_frames - first)
+            windowed_frames(yp, first, count, n_fft, hop, window, block)
+            mel_power(scipy.fft.rfft(block[:count], axis=1, workers=1), fb.indptr, fb.indices, fb.data, S, first)
+        return S
     frames = np.lib.stride_tricks.as_strided(
         yp, shape=(n_frames, n_fft), strides=(yp.strides[0] * hop, yp.strides[0]))
-    import scipy.fft
-
     spec = scipy.fft.rfft(frames * window, axis=1, workers=1)  # float32 stays complex64
     power = spec.real ** 2 + spec.imag ** 2
     # the mel filter bank is sparse: no BLAS call (whose threads only cost time here)
     return np.asarray(fb @ power.T)
+
+
+def _flux(L: np.ndarray, lag: int, top: float, plain: bool = False) -> np.ndarray:
+    """Per frame from ``lag`` on: the mean rise (dB) of the ``top`` fraction of bands rising
+    most, each band against the 3-band maximum ``lag`` frames before (SuperFlux)."""
+    if plain:
+        import scipy.ndimage as ndi
+
+        Lmax = ndi.maximum_filter1d(L, 3, axis=0, mode="nearest")
+        rise = np.maximum(L[:, lag:] - Lmax[:, :-lag], 0.0)
+    else:
+        from .kernels import band_rise
+
+        rise = band_rise(L, lag)
+    k = max(1, int(round(top * rise.shape[0])))
+    return np.partition(rise, rise.shape[0] - k, axis=0)[-k:].mean(axis=0)
 
 
 class Envelope(NamedTuple):
@@ -127,44 +167,69 @@ class Envelope(NamedTuple):
     hop: int
 
 
-def onset_envelope(y: np.ndarray, sr: int, p: OnsetConfig) -> Envelope:
-    """Onset strength (mean dB rise per frame), the percussive mel power and its background."""
+def onset_envelope(y: np.ndarray, sr: int, p: OnsetConfig, plain: bool = False) -> Envelope:
+    """Onset strength (mean dB rise per frame), the percussive mel power and its background.
+
+    ``plain=True`` computes it with numpy and scipy only (the reference); the default
+    runs the STFT's power and filter bank, the running minimum, the percussive level,
+    the band flux and the band medians as compiled kernels (``kernels.py``) that give
+    the same bits.
+    """
     import scipy.ndimage as ndi
 
     n_fft, hop, fb, window = _frame_setup(int(sr), p.frame, p.hop, p.n_mels, p.fmin, p.fmax)
-    S = _mel_power(y, n_fft, hop, fb, window)
+    S = _mel_power(y, n_fft, hop, fb, window, plain)
     # stationary part of each band: running minimum, smoothed, over `background` seconds
     width = max(3, int(round(p.background * sr / hop)) | 1)
-    floor = ndi.minimum_filter1d(S, width, axis=1, mode="nearest")
+    if plain:
+        floor = ndi.minimum_filter1d(S, width, axis=1, mode="nearest")
+    else:
+        from .kernels import running_min
+
+        floor = running_min(S, width)
     floor = ndi.uniform_filter1d(floor, width, axis=1, mode="nearest")
-    P = np.maximum(S - floor, 0.0)
     # dB over the background (what stays steady rises by nothing), with an absolute
     # floor far below any audible signal (full scale = 0 dB)
-    L = 10.0 * np.log10(P + floor + 1e-10 * n_fft)
-    Lmax = ndi.maximum_filter1d(L, 3, axis=0, mode="nearest")
-    lag = p.lag
+    if plain:
+        P = np.maximum(S - floor, 0.0)
+        L = 10.0 * np.log10(P + floor + 1e-10 * n_fft)
+    else:
+        from .kernels import percussive
+
+        P, L = percussive(S, floor, 1e-10 * n_fft)
+        L = 10.0 * np.log10(L, out=L)
     env = np.zeros(S.shape[1], dtype=np.float32)
-    if S.shape[1] > lag:
-        rise = np.maximum(L[:, lag:] - Lmax[:, :-lag], 0.0)
-        k = max(1, int(round(p.top * rise.shape[0])))
-        env[lag:] = np.partition(rise, rise.shape[0] - k, axis=0)[-k:].mean(axis=0)
+    if S.shape[1] > p.lag:
+        env[p.lag:] = _flux(L, p.lag, p.top, plain)
     # the level the stationary background sits at (a running minimum sits below the
     # mean of a fluctuating noise): each band's median over the whole signal
-    level = np.median(S, axis=1, keepdims=True)
+    if plain:
+        level = np.median(S, axis=1, keepdims=True)
+    else:
+        from .kernels import row_median
+
+        level = row_median(S)
     return Envelope(env, P, np.maximum(floor, level), n_fft, hop)
 
 
-def _window_max(x: np.ndarray, idx: np.ndarray, width: int) -> np.ndarray:
+def _window_max(x: np.ndarray, idx: np.ndarray, width: int, plain: bool = False) -> np.ndarray:
     """``x[..., i:i + width].max(axis=-1)`` for every ``i`` in ``idx`` (the window cut at the
-    end of ``x``), as one vectorised gather: the same values as the loop over ``idx``."""
+    end of ``x``), as one vectorised gather (or a compiled loop): the same values as the
+    loop over ``idx``."""
+    if not plain:
+        from .kernels import window_max
+
+        x2 = x.reshape(-1, x.shape[-1])
+        return window_max(x2, np.asarray(idx, dtype=np.int64), width).reshape(*x.shape[:-1], len(idx))
     pad = np.full((*x.shape[:-1], width - 1), -np.inf, dtype=x.dtype)
     windows = np.lib.stride_tricks.sliding_window_view(np.concatenate([x, pad], axis=-1), width, axis=-1)
     return windows[..., idx, :].max(axis=-1)
 
 
-def _snr(P: np.ndarray, background: np.ndarray, idx: np.ndarray, p: OnsetConfig) -> np.ndarray:
+def _snr(P: np.ndarray, background: np.ndarray, idx: np.ndarray, p: OnsetConfig,
+         plain: bool = False) -> np.ndarray:
     """Per onset: mean over the ``top`` bands of the percussive power over the background, dB."""
-    after = _window_max(P, idx, p.lag + 2)
+    after = _window_max(P, idx, p.lag + 2, plain)
     ratio = 10.0 * np.log10((after + 1e-20) / (background[:, idx] + 1e-20))
     k = max(1, int(round(p.top * ratio.shape[0])))
     return np.partition(ratio, ratio.shape[0] - k, axis=0)[-k:].mean(axis=0)
@@ -230,6 +295,7 @@ class Waveform(NamedTuple):
 
     y: np.ndarray       # the mono signal
     sr: int
+    plain: bool = False  # the envelope by numpy and scipy (the reference), or compiled
 
     def hp(self, a: int, b: int) -> np.ndarray:
         """The high-passed envelope (0.5 ms max filter of ``|diff(y)|``) on samples ``[a, b)``.
@@ -245,6 +311,10 @@ class Waveform(NamedTuple):
         a, b = max(0, a), min(n, b)
         width = max(1, int(round(0.0005 * self.sr)))
         lo, hi = max(0, a - width), min(n, b + width)
+        if not self.plain:
+            from .kernels import high_pass_envelope
+
+            return high_pass_envelope(self.y, a, max(a, b), lo, hi, width)
         if lo == 0:
             d = np.abs(np.diff(self.y[:hi], prepend=self.y[:1]))
         else:  # |y[i] - y[i-1]| from i = lo on
@@ -252,11 +322,11 @@ class Waveform(NamedTuple):
         return ndi.maximum_filter1d(d, width, mode="nearest")[a - lo:b - lo]
 
 
-def _waveform(y: np.ndarray, sr: int) -> Waveform:
-    return Waveform(y, sr)
+def _waveform(y: np.ndarray, sr: int, plain: bool = False) -> Waveform:
+    return Waveform(y, sr, plain)
 
 
-def _fine_peak(w: Waveform, a: int, b: int, p: OnsetConfig) -> tuple[int, float] | None:
+def _fine_peak(w: Waveform, a: int, b: int, p: OnsetConfig, plain: bool = False) -> tuple[int, float] | None:
     """Sample (a fine frame's centre) in ``[a, b]`` where the fine multiband flux peaks, and its rise (dB).
 
     The same measure as the coarse envelope (mean dB rise of the most rising mel bands)
@@ -264,19 +334,21 @@ def _fine_peak(w: Waveform, a: int, b: int, p: OnsetConfig) -> tuple[int, float]
     snare's tail where the broadband waveform shows nothing, to a few milliseconds.
     None if the signal is too short for it.
     """
-    return _fine_peaks(w, [(a, b)], p)[0]
+    return _fine_peaks(w, [(a, b)], p, plain)[0]
 
 
-def _fine_peaks(w: Waveform, spans: list[tuple[int, int]], p: OnsetConfig) -> list[tuple[int, float] | None]:
-    """:func:`_fine_peak` for each span ``(a, b)``, with one FFT and one filter-bank product
-    for the frames of all spans (a take's onsets are refined together).
+def _fine_peaks(w: Waveform, spans: list[tuple[int, int]], p: OnsetConfig,
+                plain: bool = False) -> list[tuple[int, float] | None]:
+    """:func:`_fine_peak` for each span ``(a, b)``, with one FFT, one filter-bank product
+    and one flux for the frames of all spans (a take's onsets are refined together).
 
     Each frame's spectrum, mel power and level are computed on their own (row by row,
-    column by column), so batching changes no value; the flux and its peak are taken
-    per span as before.
+    column by column), and each flux column compares a frame with the one ``lag``
+    before it in the same span (a span's first ``lag`` columns, which would reach into
+    the span before, are not used), so batching changes no value; the peak is taken
+    per span.
     """
     import scipy.fft
-    import scipy.ndimage as ndi
 
     n_fft, hop, fb, window = _frame_setup(w.sr, p.frame / 2.0, FINE_HOP, p.n_mels // 2, p.fmin, p.fmax)
     lag = max(1, int(round(FINE_LAG / FINE_HOP)))
@@ -288,21 +360,25 @@ def _fine_peaks(w: Waveform, spans: list[tuple[int, int]], p: OnsetConfig) -> li
     if not used:
         return [None] * len(spans)
     centres_all = np.concatenate(used)
-    frames = w.y[centres_all[:, None] + np.arange(-(n_fft // 2), n_fft // 2)[None, :]]
-    spec = scipy.fft.rfft(frames * window, axis=1, workers=1)
-    L_all = 10.0 * np.log10(np.asarray(fb @ (spec.real ** 2 + spec.imag ** 2).T) + 1e-10 * n_fft)
+    if plain:
+        frames = w.y[centres_all[:, None] + np.arange(-(n_fft // 2), n_fft // 2)[None, :]]
+        spec = scipy.fft.rfft(frames * window, axis=1, workers=1)
+        mel = np.asarray(fb @ (spec.real ** 2 + spec.imag ** 2).T)
+    else:
+        from .kernels import frames_at, mel_power
+
+        spec = scipy.fft.rfft(frames_at(w.y, centres_all - n_fft // 2, window), axis=1, workers=1)
+        mel = np.empty((fb.shape[0], len(spec)), dtype=np.float32)
+        mel_power(spec, fb.indptr, fb.indices, fb.data, mel, 0)
+    env_all = _flux(10.0 * np.log10(mel + 1e-10 * n_fft), lag, p.top, plain)
     out: list[tuple[int, float] | None] = []
     start = 0
     for centres in per_span:
         if len(centres) <= lag:
             out.append(None)
             continue
-        L = L_all[:, start:start + len(centres)]
+        env = env_all[start:start + len(centres) - lag]
         start += len(centres)
-        Lmax = ndi.maximum_filter1d(L, 3, axis=0, mode="nearest")
-        rise = np.maximum(L[:, lag:] - Lmax[:, :-lag], 0.0)
-        k = max(1, int(round(p.top * rise.shape[0])))
-        env = np.partition(rise, rise.shape[0] - k, axis=0)[-k:].mean(axis=0)
         best = int(np.argmax(env))
         out.append((int(centres[lag:][best]), float(env[best])))
     return out
@@ -319,6 +395,14 @@ def _attack(w: Waveform, a: int, b: int, contrast: float) -> int | None:
     if b - a < 8:
         return None
     seg = w.hp(a, b)
+    if not w.plain:
+        from .kernels import attack_levels
+
+        k, base32, last = attack_levels(seg)
+        peak, base = float(seg[k]), float(base32)
+        if 20.0 * math.log10((peak + 1e-12) / (base + 1e-12)) < contrast:
+            return None
+        return a + last + 1
     k = int(np.argmax(seg))
     peak = float(seg[k])
     base = float(np.min(seg[: k + 1]))
@@ -335,7 +419,7 @@ def _visible_attack(w: Waveform, a: int, b: int, rise: float, p: OnsetConfig) ->
     return _attack(w, a, b, 0.0 if rise >= p.sharp_rise else p.attack_contrast)
 
 
-def _refine(w: Waveform, centre: int, n_fft: int, hop: int, p: OnsetConfig) -> int:
+def _refine(w: Waveform, centre: int, n_fft: int, hop: int, p: OnsetConfig, plain: bool = False) -> int:
     """Sample where the attack starts, for the envelope peak at the frame centred at ``centre``.
 
     Two steps.  The fine flux peak places the onset within the frame's window (a sharp
@@ -348,7 +432,7 @@ def _refine(w: Waveform, centre: int, n_fft: int, hop: int, p: OnsetConfig) -> i
     """
     a = centre - n_fft // 2 - p.lag * hop
     b = centre + n_fft // 2
-    found = _fine_peak(w, max(0, a), min(len(w.y), b), p)
+    found = _fine_peak(w, max(0, a), min(len(w.y), b), p, plain)
     if found is None:
         exact = _attack(w, a, b, 0.0)
         return centre if exact is None else exact
@@ -360,12 +444,14 @@ def _refine(w: Waveform, centre: int, n_fft: int, hop: int, p: OnsetConfig) -> i
     return max(0, fine - int(round(p.soft_lead * w.sr)))
 
 
-def detect_onsets(y: np.ndarray, sr: int, cfg=None) -> Onsets:
+def detect_onsets(y: np.ndarray, sr: int, cfg=None, *, plain: bool = False) -> Onsets:
     """Detect drum onsets in ``y`` (mono or multichannel) sampled at ``sr`` Hz.
 
     ``cfg`` may be a full :class:`~zrob_imrl.config.Config`, an
     :class:`~zrob_imrl.config.OnsetConfig` or None (defaults).  Returns
-    :class:`Onsets` with times in seconds from the first sample.
+    :class:`Onsets` with times in seconds from the first sample.  ``plain=True`` runs
+    the numpy/scipy reference forms of the pieces that otherwise run as compiled
+    kernels (``kernels.py``): the same onsets, bit for bit, about twice the time.
     """
     if cfg is None:
         p = OnsetConfig()  # the defaults, without building a whole config per call
@@ -378,45 +464,46 @@ def detect_onsets(y: np.ndarray, sr: int, cfg=None) -> Onsets:
     y = to_mono(y)
     if len(y) == 0:
         return EMPTY
-    env, P, background, n_fft, hop = onset_envelope(y, int(sr), p)
+    env, P, background, n_fft, hop = onset_envelope(y, int(sr), p, plain)
     if p.method == "learned":
-        samples, strengths = _learned(y, int(sr), env, P, background, n_fft, hop, p)
+        samples, strengths = _learned(y, int(sr), env, P, background, n_fft, hop, p, plain)
     else:
-        samples, strengths = _rules(y, int(sr), env, P, background, n_fft, hop, p)
+        samples, strengths = _rules(y, int(sr), env, P, background, n_fft, hop, p, plain)
     return Onsets(samples.astype(float) / sr, strengths.astype(float))
 
 
-def _strengths(env: np.ndarray, P: np.ndarray, idx: np.ndarray, n_fft: int, lag: int) -> np.ndarray:
+def _strengths(env: np.ndarray, P: np.ndarray, idx: np.ndarray, n_fft: int, lag: int,
+               plain: bool = False) -> np.ndarray:
     """The square root of the power each onset added: its frame power less what a rise of
     env dB implies was there before (the tail of an earlier hit, noise)."""
-    after = _window_max(P.sum(axis=0), idx, lag + 2) if len(idx) else np.zeros(0)
+    after = _window_max(P.sum(axis=0), idx, lag + 2, plain) if len(idx) else np.zeros(0)
     added = after * (1.0 - 10.0 ** (-env[idx] / 10.0))
     return np.sqrt(np.maximum(added, 0.0) / (n_fft * n_fft / 8.0))
 
 
 def _rules(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background: np.ndarray,
-           n_fft: int, hop: int, p: OnsetConfig) -> tuple[np.ndarray, np.ndarray]:
+           n_fft: int, hop: int, p: OnsetConfig, plain: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Hand-set peak picking (``method: rules``): thresholds, then the two-step timing."""
     min_frames = max(1, int(round(p.min_gap * sr / hop)))
     idx = _peaks(env, min_frames, _threshold(env, p))
     idx = idx[_inside(idx, hop, n_fft, len(y))]
     if len(idx) == 0:
         return np.zeros(0, dtype=int), np.zeros(0)
-    strengths = _strengths(env, P, idx, n_fft, p.lag)
+    strengths = _strengths(env, P, idx, n_fft, p.lag, plain)
     # an onset stands out of the stationary background (noise, hum) by min_snr dB in the
     # bands where it stands out most (a hit under a whine is still clear in the others)
-    keep = (strengths >= p.relative * strengths.max()) & (_snr(P, background, idx, p) >= p.min_snr)
+    keep = (strengths >= p.relative * strengths.max()) & (_snr(P, background, idx, p, plain) >= p.min_snr)
     idx, strengths = idx[keep], strengths[keep]
     if not p.refine:
         return idx * hop, strengths
-    w = _waveform(y, sr)
-    samples = np.array([_refine(w, int(i) * hop, n_fft, hop, p) for i in idx])
+    w = _waveform(y, sr, plain)
+    samples = np.array([_refine(w, int(i) * hop, n_fft, hop, p, plain) for i in idx])
     keep = _dedupe(samples, strengths, max(1, int(round(p.min_gap * sr))))
     return samples[keep], strengths[keep]
 
 
 def candidates(n: int, env: np.ndarray, P: np.ndarray, background: np.ndarray, n_fft: int, hop: int,
-               p: OnsetConfig):
+               p: OnsetConfig, plain: bool = False):
     """The onset model's candidates in a signal of ``n`` samples: every envelope peak over
     ``candidate_threshold`` whose window lies inside the signal, with its strength, SNR
     and the model's features (``onset_model.features``); the training script uses the same."""
@@ -425,23 +512,23 @@ def candidates(n: int, env: np.ndarray, P: np.ndarray, background: np.ndarray, n
     idx = _peaks(env, 1, p.candidate_threshold)
     # nor before the first sample: the reflected padding has the same kink there
     idx = idx[_inside(idx, hop, n_fft, n) & ((idx * hop >= n_fft // 2) | (n <= n_fft))]
-    strengths = _strengths(env, P, idx, n_fft, p.lag)
-    snr = _snr(P, background, idx, p) if len(idx) else np.zeros(0)
+    strengths = _strengths(env, P, idx, n_fft, p.lag, plain)
+    snr = _snr(P, background, idx, p, plain) if len(idx) else np.zeros(0)
     f = features(env, P, background, n_fft, idx, strengths, snr, p.lag) if len(idx) else None
     return idx, strengths, snr, f
 
 
 def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background: np.ndarray,
-             n_fft: int, hop: int, p: OnsetConfig) -> tuple[np.ndarray, np.ndarray]:
+             n_fft: int, hop: int, p: OnsetConfig, plain: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Every envelope peak over ``candidate_threshold`` is a candidate; the onset model keeps
     the strokes' and says when each began (``audio/onset_model.py``), the waveform's attack
     gives the exact sample where it is visible."""
     from .onset_model import default_model, vote
 
-    idx, strengths, snr, f = candidates(len(y), env, P, background, n_fft, hop, p)
+    idx, strengths, snr, f = candidates(len(y), env, P, background, n_fft, hop, p, plain)
     if len(idx) == 0:
         return np.zeros(0, dtype=int), np.zeros(0)
-    prob, offset = default_model().predict(f)
+    prob, offset = default_model().predict(f, plain)
     # as in the rules: a stroke stands out of the stationary background (noise, hum)
     keep = (prob >= p.min_prob) & (snr >= p.min_snr)
     if not keep.any():
@@ -449,10 +536,10 @@ def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background:
     times, votes, strengths = vote(idx[keep] * hop / sr + offset[keep], prob[keep], strengths[keep])
     samples = np.clip(np.round(times * sr).astype(int), 0, len(y) - 1)
     if p.refine:
-        w = _waveform(y, sr)
+        w = _waveform(y, sr, plain)
         search = int(round(LEARNED_SEARCH * sr))
         spans = [(int(c) - search, int(c) + search) for c in samples]
-        fine = _fine_peaks(w, [(max(0, a), min(len(y), b)) for a, b in spans], p)
+        fine = _fine_peaks(w, [(max(0, a), min(len(y), b)) for a, b in spans], p, plain)
         for k, ((a, b), found) in enumerate(zip(spans, fine)):
             exact = _visible_attack(w, a, b, 0.0 if found is None else found[1], p)
             if exact is not None:

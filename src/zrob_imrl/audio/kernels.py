@@ -1,0 +1,299 @@
+"""Compiled pieces of onset detection that give the same bits as the numpy/scipy forms.
+
+Onset detection works on small arrays (a take's mel spectrogram is 64 x 621), where most
+of numpy's and scipy's time is call overhead, temporaries and strided copies.  Each
+kernel here does one piece in one pass and performs exactly the same floating-point
+operations, in the same order, as the form it replaces (``onsets.py`` keeps those as
+the ``plain=True`` path): maxima, minima and order statistics are exact, and every sum
+adds its terms in the plain form's order, in float32.  No ``fastmath``: it would let
+LLVM reorder sums and fuse multiply-adds.  ``tests/test_step_reference.py`` compares the
+two paths on simulated takes and recorded snares.
+
+Compiled with ``cache=True``: once per install, like the simulator (``sim/arm.py``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def running_min(x, width):
+    """``scipy.ndimage.minimum_filter1d(x, width, axis=1, mode="nearest")`` for a 2-D array.
+
+    Van Herk / Gil-Werman: block-wise prefix and suffix minima of the edge-padded row,
+    three comparisons per sample whatever the width.  A minimum is exact.
+    """
+    rows, n = x.shape
+    before = width // 2
+    m = n + width - 1
+    out = np.empty_like(x)
+    padded = np.empty(m, dtype=x.dtype)
+    pre = np.empty(m, dtype=x.dtype)
+    suf = np.empty(m, dtype=x.dtype)
+    for r in range(rows):
+        for k in range(m):
+            src = k - before
+            if src < 0:
+                src = 0
+            elif src > n - 1:
+                src = n - 1
+            padded[k] = x[r, src]
+        for start in range(0, m, width):
+            stop = min(start + width, m)
+            v = padded[start]
+            pre[start] = v
+            for k in range(start + 1, stop):
+                if padded[k] < v:
+                    v = padded[k]
+                pre[k] = v
+            v = padded[stop - 1]
+            suf[stop - 1] = v
+            for k in range(stop - 2, start - 1, -1):
+                if padded[k] < v:
+                    v = padded[k]
+                suf[k] = v
+        for t in range(n):
+            # the window on the padded row is [t, t + width - 1]
+            a = suf[t]
+            b = pre[t + width - 1]
+            out[r, t] = a if a < b else b
+    return out
+
+
+@njit(cache=True)
+def band_rise(L, lag):
+    """``np.maximum(L[:, lag:] - Lmax[:, :-lag], 0)`` with ``Lmax`` the 3-band maximum filter
+    of ``L`` (``mode="nearest"`` at the lowest and highest band): the flux per band and frame."""
+    bands, n = L.shape
+    out = np.empty((bands, n - lag), dtype=L.dtype)
+    for b in range(bands):
+        lo = b - 1 if b > 0 else 0
+        hi = b + 1 if b < bands - 1 else bands - 1
+        for t in range(n - lag):
+            m = L[lo, t]
+            if L[b, t] > m:
+                m = L[b, t]
+            if L[hi, t] > m:
+                m = L[hi, t]
+            d = L[b, t + lag] - m
+            out[b, t] = d if (d >= 0.0 or d != d) else 0.0
+    return out
+
+
+@njit(cache=True)
+def im2col(x, k, stride):
+    """The right operand of the ``matmul`` that numpy's ``einsum("hck,nctk->nht")`` does for a
+    strided 1-D convolution: ``A[c * k + j, i * T + t] = x[i, c, t * stride + j]``, a
+    C-contiguous (C * k, n * T) array."""
+    n, c, length = x.shape
+    t_out = (length - k) // stride + 1
+    out = np.empty((c * k, n * t_out), dtype=x.dtype)
+    for i in range(n):
+        base = i * t_out
+        for ci in range(c):
+            src = x[i, ci]
+            for j in range(k):
+                dst = out[ci * k + j]
+                for t in range(t_out):
+                    dst[base + t] = src[t * stride + j]
+    return out
+
+
+@njit(cache=True)
+def conv_bias(ab, n, bias):
+    """``ab.reshape(H, n, T).transpose(1, 0, 2) + bias[None, :, None]`` as a C-contiguous
+    (n, H, T) array: the convolution's output from its matrix product, biased."""
+    h, cols = ab.shape
+    t_out = cols // n
+    out = np.empty((n, h, t_out), dtype=ab.dtype)
+    for i in range(n):
+        for c in range(h):
+            for t in range(t_out):
+                out[i, c, t] = ab[c, i * t_out + t] + bias[c]
+    return out
+
+
+@njit(cache=True)
+def windowed_frames(yp, first, count, n_fft, hop, window, out):
+    """``out[i] = yp[(first + i) * hop:][:n_fft] * window`` for ``i < count``: a block of the
+    STFT's windowed frames, written into ``out`` (reused from block to block)."""
+    for i in range(count):
+        s = (first + i) * hop
+        np.multiply(yp[s:s + n_fft], window, out[i])
+
+
+@njit(cache=True)
+def mel_power(spec, indptr, indices, data, out, first):
+    """``out[:, first:first + len(spec)] = fb @ (spec.real ** 2 + spec.imag ** 2).T`` for a CSR
+    filter bank ``fb`` (float32).
+
+    Each bin's power is ``re * re + im * im``; per band and frame the band's weights
+    times the bins' power are added in CSR order, starting from zero, as scipy's
+    ``csr_matvecs`` does.
+    """
+    n_frames, n_bins = spec.shape
+    power = np.empty(n_bins, dtype=np.float32)
+    for f in range(n_frames):
+        for j in range(n_bins):
+            re = spec[f, j].real
+            im = spec[f, j].imag
+            power[j] = re * re + im * im
+        for i in range(out.shape[0]):
+            acc = np.float32(0.0)
+            for jj in range(indptr[i], indptr[i + 1]):
+                acc += data[jj] * power[indices[jj]]
+            out[i, first + f] = acc
+
+
+@njit(cache=True)
+def _select(a, k):
+    """Rearrange ``a`` so that ``a[k]`` is its k-th smallest value (quickselect, in place)."""
+    lo, hi = 0, len(a) - 1
+    while hi > lo:
+        mid = (lo + hi) // 2
+        # median of three as pivot
+        if a[mid] < a[lo]:
+            a[mid], a[lo] = a[lo], a[mid]
+        if a[hi] < a[lo]:
+            a[hi], a[lo] = a[lo], a[hi]
+        if a[hi] < a[mid]:
+            a[hi], a[mid] = a[mid], a[hi]
+        pivot = a[mid]
+        i, j = lo, hi
+        while i <= j:
+            while a[i] < pivot:
+                i += 1
+            while a[j] > pivot:
+                j -= 1
+            if i <= j:
+                a[i], a[j] = a[j], a[i]
+                i += 1
+                j -= 1
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            return
+
+
+@njit(cache=True)
+def row_median(x):
+    """``np.median(x, axis=1, keepdims=True)`` for a 2-D float array without NaN.
+
+    The middle order statistic is exact; for an even row length the two middle ones are
+    averaged as numpy does, ``(a + b) / 2`` in the array's precision.
+    """
+    rows, n = x.shape
+    out = np.empty((rows, 1), dtype=x.dtype)
+    half = n // 2
+    buf = np.empty(n, dtype=x.dtype)
+    for r in range(rows):
+        for k in range(n):
+            buf[k] = x[r, k]
+        _select(buf, half)
+        hi = buf[half]
+        if n % 2 == 1:
+            out[r, 0] = hi
+        else:
+            lo = buf[0]
+            for k in range(1, half):
+                if buf[k] > lo:
+                    lo = buf[k]
+            out[r, 0] = (lo + hi) / np.float32(2.0)
+    return out
+
+
+@njit(cache=True)
+def window_max(x, idx, width):
+    """``x[:, i:i + width].max(axis=1)`` for every ``i`` in ``idx`` (the window cut at the
+    end of ``x``), (rows, len(idx)): a maximum is exact."""
+    rows, n = x.shape
+    out = np.empty((rows, len(idx)), dtype=x.dtype)
+    for r in range(rows):
+        for q in range(len(idx)):
+            i = idx[q]
+            stop = min(i + width, n)
+            m = x[r, i]
+            for t in range(i + 1, stop):
+                if x[r, t] > m:
+                    m = x[r, t]
+            out[r, q] = m
+    return out
+
+
+@njit(cache=True)
+def percussive(S, floor, eps):
+    """``P = np.maximum(S - floor, 0)`` and ``P + floor + eps`` (what the log level is taken
+    of), both float32, in one pass."""
+    rows, n = S.shape
+    P = np.empty_like(S)
+    arg = np.empty_like(S)
+    eps = np.float32(eps)  # as numpy casts a Python float added to a float32 array
+    zero = np.float32(0.0)
+    for r in range(rows):
+        for t in range(n):
+            d = S[r, t] - floor[r, t]
+            if not (d >= zero or d != d):
+                d = zero
+            P[r, t] = d
+            arg[r, t] = d + floor[r, t] + eps
+    return P, arg
+
+
+@njit(cache=True)
+def high_pass_envelope(y, a, b, lo, hi, width):
+    """``maximum_filter1d(d, width, mode="nearest")[a - lo:b - lo]`` where ``d[i - lo] =
+    |y[i] - y[i - 1]|`` (0 at ``i = 0``) on samples ``[lo, hi)``: the waveform's high-passed
+    envelope on ``[a, b)``.  The window of sample ``t`` is ``[t - width // 2,
+    t + width - width // 2 - 1]``, clamped to ``[lo, hi)`` as scipy's ``nearest`` mode does."""
+    out = np.empty(b - a, dtype=y.dtype)
+    before = width // 2
+    after = width - before - 1
+    for t in range(a, b):
+        s = max(lo, t - before)
+        e = min(hi - 1, t + after)
+        m = np.float32(0.0)
+        for i in range(s, e + 1):
+            d = abs(y[i] - y[i - 1]) if i > 0 else np.float32(0.0)
+            if i == s or d > m:
+                m = d
+        out[t - a] = m
+    return out
+
+
+@njit(cache=True)
+def frames_at(y, starts, window):
+    """``y[s:s + len(window)] * window`` for every ``s`` in ``starts``, (len(starts), len(window))."""
+    n = len(window)
+    out = np.empty((len(starts), n), dtype=np.float32)
+    for i in range(len(starts)):
+        np.multiply(y[starts[i]:starts[i] + n], window, out[i])
+    return out
+
+
+@njit(cache=True)
+def attack_levels(seg):
+    """For the attack search on the high-passed envelope ``seg``: ``k = argmax(seg)`` (the
+    first maximum), ``base = min(seg[:k + 1])`` and the last ``i <= k`` with ``seg[i]`` below
+    20 % of the rise (``base + 0.2 * (peak - base)`` in float64, compared as numpy compares
+    a float32 array with a Python float: in float32), or -1."""
+    k = 0
+    for i in range(1, len(seg)):
+        if seg[i] > seg[k]:
+            k = i
+    base = seg[0]
+    for i in range(1, k + 1):
+        if seg[i] < base:
+            base = seg[i]
+    peak64 = np.float64(seg[k])
+    base64 = np.float64(base)
+    threshold = np.float32(base64 + 0.2 * (peak64 - base64))
+    last = -1
+    for i in range(k, -1, -1):
+        if seg[i] < threshold:
+            last = i
+            break
+    return k, base, last
