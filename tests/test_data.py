@@ -206,3 +206,90 @@ def test_rescore_refuses_a_run_without_takes(tmp_path, capsys):
     assert cli.main(["rescore", str(run.path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "has no recorded takes" in err[0]
+
+
+# ------------------------------------------------------------ the writer process
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(")")[-1].split()[0] != "Z"   # a zombie is dead
+    except FileNotFoundError:
+        return False
+
+
+def _wait_until(cond, seconds: float = 60.0) -> bool:
+    import time
+
+    end = time.monotonic() + seconds
+    while not cond() and time.monotonic() < end:
+        time.sleep(0.02)
+    return cond()
+
+
+def test_the_writer_is_a_process_of_its_own_that_ignores_ctrl_c(tmp_path):
+    rec = TakeRecorder(tmp_path, ARMS)
+    pid = rec._proc.pid
+    assert pid != os.getpid() and os.getsid(pid) != os.getsid(0)   # a session of its own: no terminal Ctrl-C
+    audio = np.zeros(800, np.float32)
+    rec.add(row(1, 1, 0), audio, 8000, -0.3)
+    rec.flush()                                                     # it is up and running ...
+    os.kill(pid, signal.SIGINT)                                     # ... and a Ctrl-C sent to it anyway
+    rec.end_episode(1)
+    rec.close()
+    assert not _alive(pid) and rec._proc.returncode == 0
+    assert rec.stats()["takes"] == 1 and rec.stats()["writer_cpu"] > 0
+    assert len(read_takes(tmp_path, pending=False)) == 1
+    with pytest.raises(DataError, match="closed"):
+        rec.add(row(1, 2, 1))
+
+
+def test_a_writer_that_dies_is_reported_once_with_its_status(tmp_path):
+    rec = TakeRecorder(tmp_path, ARMS, audio=False)
+    rec.add(row(1, 1, 0))
+    rec.flush()
+    os.kill(rec._proc.pid, signal.SIGKILL)
+    rec.add(row(1, 2, 1))
+    with pytest.raises(DataError, match=r"writer process ended \(exit status -9\)"):
+        rec.flush()
+    with pytest.raises(DataError, match="closed"):
+        rec.add(row(1, 3, 2))
+    rec.close()
+    assert [t["step"] for t in read_takes(tmp_path).to_pylist()] == [1]   # the take before it is kept
+
+
+def test_a_file_error_in_the_writer_reaches_the_loop_as_itself(tmp_path):
+    from zrob_imrl.errors import FileError
+
+    (tmp_path / TAKES).write_text("a file where the takes' directory goes")
+    rec = TakeRecorder(tmp_path, ARMS, audio=False)
+    rec.add(row(1, 1, 0))
+    with pytest.raises(FileError, match=r"cannot create directory .*takes.* is a file"):
+        rec.flush()
+    rec.close()
+
+
+def test_sigkill_of_the_loop_takes_the_writer_with_it(tmp_path):
+    code = textwrap.dedent(f"""
+        import sys, threading
+        sys.path.insert(0, {str(os.path.dirname(__file__))!r})
+        from test_data import row
+        from zrob_imrl.data import TakeRecorder
+        box = []
+        t = threading.Thread(target=lambda: box.append(TakeRecorder({str(tmp_path)!r}, ("right", "left"))))
+        t.start(); t.join()           # made on a thread that has ended: the writer stays
+        rec = box[0]
+        rec.add(row(1, 1, 0)); rec.flush()
+        print(rec._proc.pid, flush=True)
+        sys.stdin.read()
+    """)
+    p = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        pid = int(p.stdout.readline())
+        assert _alive(pid)
+    finally:
+        p.kill()
+        p.wait()
+    assert _wait_until(lambda: not _alive(pid))
+    assert len(read_takes(tmp_path)) == 1

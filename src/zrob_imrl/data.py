@@ -18,17 +18,22 @@ once per episode, when the episode is merged, before the checkpoint); takes reco
 run's last checkpoint are moved to ``takes/_interrupted/`` when the run resumes (they
 are redone), never deleted.
 
-:class:`TakeRecorder` writes on a thread of its own: the training loop hands a take
-over (a queue put) and goes on; :meth:`TakeRecorder.flush` waits for the disk (the
-trainer calls it before each checkpoint, so a checkpoint never covers a take that is
-not on disk).
+:class:`TakeRecorder` writes in a process of its own (FLAC encoding and Parquet tables
+would hold the loop's GIL for milliseconds if they ran on a thread of the loop's
+process): the training loop hands a take over (a queue put of references) and goes on;
+:meth:`TakeRecorder.flush` waits for the disk (the trainer calls it before each
+checkpoint, so a checkpoint never covers a take that is not on disk).
 """
 
 from __future__ import annotations
 
-import queue
+import collections
+import os
+import pickle
+import struct
+import subprocess
 import threading
-from dataclasses import dataclass
+import time
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -118,52 +123,360 @@ def _write_table(table, path: Path, durable: bool = True) -> None:
         pq.write_table(table, f)
 
 
-@dataclass
-class _Item:
-    name: str
-    row: dict[str, Any]
-    audio: np.ndarray | None
-    sr: int
-    t0: float
-    telemetry: Any
-
-
 class TakeRecorder:
-    """Writes each take of a run (row, FLAC audio, telemetry) on its own thread."""
+    """Writes each take of a run (row, FLAC audio, telemetry) in a writer process of its own.
+
+    :meth:`add` runs on the training loop's thread and only appends references to a
+    deque: no copy, no lock, no wait, and no thread woken (a woken thread can preempt
+    the loop on a busy machine and then wait for its GIL, for milliseconds).  A feeder
+    thread looks at the deque every ``POLL`` seconds (at once for a flush), pickles the
+    take (its arrays out of band, as their own bytes) and writes it to the writer's pipe
+    with the GIL released; the writer process encodes the FLAC and builds the Parquet tables with
+    a GIL and a CPU share of its own, at a lower priority than the loop and the CAN
+    streaming thread.  (On a thread of the loop's process that work held the loop's GIL
+    for milliseconds.)  The arrays handed over are read until they are in the pipe, so
+    they must not be changed after :meth:`add` (every rig returns a fresh take).
+
+    The writer dies with the process that started it (SIGKILL included) and ignores
+    Ctrl-C (the trainer closes it after its last checkpoint); every file it writes is
+    whole or absent.
+    """
+
+    POLL = 0.05   # s: how often the feeder looks for takes (a take on the arms lasts ~1.3 s)
 
     def __init__(self, run_path: str | Path, arms: Iterable[str], audio: bool = True) -> None:
         self.path = Path(run_path)
-        self.schema = takes_schema(list(arms))
+        self.arms = list(arms)
+        self.schema = takes_schema(self.arms)
         self.audio = audio
-        self._queue: queue.Queue[_Item | None] = queue.Queue()
+        self._pending: collections.deque = collections.deque()   # appends and pops are atomic
+        self._wake = threading.Event()
         self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._work, name="zrob-recorder", daemon=True)
+        self._stats = {"takes": 0, "writer_cpu": 0.0, "startup_cpu": 0.0, "feeder_cpu": 0.0}
+        self._closed = False
+        self._pending.append(("open", (str(self.path), self.arms, audio)))
+        started = threading.Event()
+        self._thread = threading.Thread(target=self._feed, args=(started,), name="zrob-recorder", daemon=True)
         self._thread.start()
+        started.wait()
+        if self._proc is None:
+            self._closed = True
+            self._raise()
 
     # ------------------------------------------------------------ the loop side
 
     def add(self, row: dict[str, Any], audio: np.ndarray | None = None, sr: int = 0, t0: float = 0.0,
             telemetry: Any = None) -> None:
         """Hand one take over (returns at once); ``row`` holds the schema's columns."""
-        self._raise()
-        name = take_name(int(row["episode"]), int(row["step"]))
-        if self.audio and audio is not None:
-            row = dict(row, audio=f"{AUDIO}/{name}.flac")
-        self._queue.put(_Item(name, row, None if audio is None else np.array(audio, np.float32, copy=True),
-                              int(sr), float(t0), telemetry))
+        if self._error is not None or self._closed:
+            self._raise()
+            raise DataError("the take recorder is closed")
+        self._pending.append(("take", (row, audio, sr, t0, telemetry)))
 
     def flush(self) -> None:
         """Wait until every take handed over is on disk; raise what the writer hit."""
-        self._queue.join()
-        self._raise()
+        self._request("flush")
 
     def end_episode(self, episode: int) -> None:
         """Make the episode durable: fsync its FLAC files, merge its pending rows into
         ``takes/eNNNN.parquet`` (and telemetry), fsynced.  A take's own files are written
         without fsync (whole or absent after a kill; one sync per episode for a power cut)."""
+        self._request("end", int(episode))
+
+    def close(self) -> None:
+        """Write what was handed over, stop the writer process and the feeder thread."""
+        try:
+            if not self._closed:
+                self._request("close")
+        finally:
+            self._closed = True
+            if self._proc is not None and not self._proc.stdin.closed:
+                self._thread.join(timeout=60)
+                if self._proc.poll() is None:  # pragma: no cover - a writer stuck in the kernel
+                    self._proc.kill()
+                    self._proc.wait()
+                for f in (self._proc.stdin, self._proc.stdout, self._proc.errors):
+                    f.close()
+        self._raise()
+
+    def stats(self) -> dict[str, float]:
+        """``takes`` written, CPU seconds of the writer process (``writer_cpu``, after its
+        start-up, ``startup_cpu``) and of the feeder thread (``feeder_cpu``), as of the
+        last flush, episode end or close."""
+        return dict(self._stats)
+
+    def _request(self, kind: str, arg: Any = None) -> None:
+        if self._closed:
+            self._raise()
+            raise DataError("the take recorder is closed")
+        done = threading.Event()
+        self._pending.append((kind, (arg, done)))
+        self._wake.set()
+        while not done.wait(1.0):
+            if not self._thread.is_alive():  # the writer went away meanwhile
+                self._raise()
+                raise DataError("the take recorder is closed")
+        self._raise()
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            exc, self._error = self._error, None
+            raise exc
+
+    # --------------------------------------------------- the feeder thread side
+
+    def _feed(self, started: threading.Event) -> None:
+        """Start the writer process, send it what the loop hands over, read its replies.
+
+        The process is started here because Linux ties its death signal to the thread
+        that started it: this thread lives as long as the recorder."""
+        try:
+            self._proc = _start_writer()
+        except OSError as exc:
+            self._proc, self._error = None, DataError(f"cannot start the take recorder's writer process: {exc}")
+            return
+        finally:
+            started.set()
+        _grow_pipe(self._proc.stdin.fileno())
+        out, inp = self._proc.stdin.fileno(), self._proc.stdout
+        while True:
+            if not self._pending:
+                self._wake.wait(self.POLL)
+                self._wake.clear()
+                continue
+            kind, payload = self._pending.popleft()
+            done = payload[1] if kind in ("flush", "end", "close") else None
+            try:
+                if self._proc.returncode is None:  # else the writer is gone and said so
+                    if kind == "take" and isinstance(payload[4], dict):   # what telemetry_table reads
+                        tel = payload[4]
+                        payload = payload[:4] + ({"t": tel.get("t"), "arms": tel.get("arms")},)
+                    _send(out, (kind, payload[0] if done else payload))
+                    if done:
+                        self._replies(inp, until=kind)
+                    elif _readable(inp.fileno()):
+                        self._replies(inp, until=None)
+            except (OSError, EOFError):  # a broken pipe: the writer process is gone
+                self._gone()
+                kind = "close"
+            except Exception as exc:  # noqa: BLE001 - a take that does not pickle
+                self._error = self._error or DataError(f"recording a take failed: {type(exc).__name__}: {exc}")
+            finally:
+                if done:
+                    self._stats["feeder_cpu"] = time.thread_time()
+                    done.set()
+            if kind == "close":   # wait for it here: its death signal goes with this thread
+                try:
+                    self._proc.wait(timeout=60)
+                except subprocess.TimeoutExpired:  # pragma: no cover - a writer stuck in the kernel
+                    pass
+                return
+
+    def _replies(self, inp, until: str | None) -> None:
+        """Read the writer's messages: those waiting (``until`` None) or up to ``until``'s reply."""
+        while until is not None or _readable(inp.fileno()):
+            kind, value = _recv(inp)
+            if kind == "error":
+                self._error = self._error or _rebuild_error(value)
+            else:
+                self._stats.update({k: v for k, v in value.items() if k != "request"})
+                if value.get("request") == until:
+                    return
+
+    def _gone(self) -> None:
+        """The writer process ended: say so once, with its exit status and last words."""
+        try:
+            code = self._proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:  # pragma: no cover - pipes closed, process alive
+            self._proc.kill()
+            code = self._proc.wait()
+        if self._error is None:
+            self._proc.errors.seek(0)
+            last = [ln for ln in self._proc.errors.read().decode(errors="replace").splitlines() if ln.strip()]
+            self._error = DataError(f"the take recorder's writer process ended (exit status {code})"
+                                    + (f": {last[-1].strip()}" if last else ""))
+        self._closed = True
+
+
+# ------------------------------------------------------------ the writer process
+#
+# A message is a header (pickle length, number of out-of-band buffers, their lengths),
+# a pickle (protocol 5) and the buffers: numpy arrays travel as their own bytes, so the
+# loop's side neither copies nor holds the GIL over them.
+
+_HEAD = struct.Struct("<QI")
+_LEN = struct.Struct("<Q")
+
+
+def _frame(obj: Any) -> list[memoryview]:
+    bufs: list[pickle.PickleBuffer] = []
+    data = pickle.dumps(obj, protocol=5, buffer_callback=bufs.append)
+    raws = [b.raw() for b in bufs]
+    head = _HEAD.pack(len(data), len(raws)) + b"".join(_LEN.pack(r.nbytes) for r in raws)
+    return [memoryview(head), memoryview(data), *raws]
+
+
+def _readable(fd: int) -> bool:
+    import select
+
+    return bool(select.select([fd], [], [], 0)[0])
+
+
+def _grow_pipe(fd: int) -> None:
+    """Let the pipe hold a few takes (Linux: up to ``fs.pipe-max-size``), so that a writer
+    a little behind never makes the loop keep bytes for later."""
+    try:
+        import fcntl
+
+        with open("/proc/sys/fs/pipe-max-size") as f:
+            size = min(int(f.read()), 8 << 20)
+        fcntl.fcntl(fd, fcntl.F_SETPIPE_SZ, size)
+    except (OSError, ValueError, AttributeError):  # pragma: no cover - not Linux, or not allowed
+        pass
+
+
+def _start_writer() -> subprocess.Popen:
+    """``python -c`` running :func:`_writer_main` (a plain child: no ``multiprocessing``
+    bootstrapping, so a script without a main guard can train), in a session of its own
+    (the terminal's Ctrl-C goes to the loop's process only).  Its own stdout is moved
+    to stderr before anything is imported; the replies have a descriptor of their own."""
+    import sys
+    import tempfile
+
+    pkg_parent = str(Path(__file__).resolve().parent.parent)
+    code = ("import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_IGN); "
+            "fd = os.dup(1); os.dup2(2, 1); sys.path.insert(0, %r); "
+            "from zrob_imrl.data import _writer_main; _writer_main(fd, %d)" % (pkg_parent, os.getpid()))
+    errors = tempfile.TemporaryFile()   # its last words, read if it ends unexpectedly
+    proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=errors, bufsize=0, close_fds=True, start_new_session=True)
+    proc.errors = errors
+    return proc
+
+
+def _rebuild_error(value: tuple[bytes | None, str]) -> BaseException:
+    """The writer's exception as the loop raises it: a ZRobError (a FileError names the
+    file and the reason) as itself, anything else as a DataError."""
+    blob, text = value
+    if blob is not None:
+        try:
+            exc = pickle.loads(blob)
+            if isinstance(exc, ZRobError):
+                return exc
+        except Exception:  # noqa: BLE001 - an exception that does not unpickle: its text
+            pass
+    return DataError(f"recording a take failed: {text}")
+
+
+def _die_with_parent(parent: int) -> None:
+    """SIGKILL this process when the one that started it dies (Linux), and ignore Ctrl-C
+    (the terminal sends it to the whole group; the trainer closes the writer itself)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # pragma: no cover - not Linux: the getppid check below
+        pass
+    if os.getppid() != parent:  # died before the prctl
+        os._exit(0)
+
+
+def _recv(f) -> Any:
+    """The next message from the loop (``f`` a raw binary file), or EOFError."""
+    def exact(n: int) -> bytearray:
+        b, got = bytearray(n), 0
+        view = memoryview(b)
+        while got < n:
+            k = f.readinto(view[got:])
+            if not k:
+                raise EOFError
+            got += k
+        return b
+
+    n, k = _HEAD.unpack(exact(_HEAD.size))
+    lengths = [_LEN.unpack(exact(_LEN.size))[0] for _ in range(k)]
+    data = exact(n)
+    return pickle.loads(data, buffers=[exact(m) for m in lengths])
+
+
+def _send(fd: int, obj: Any) -> None:
+    for part in _frame(obj):
+        while part:
+            part = part[os.write(fd, part):]
+
+
+def _writer_main(fd: int, parent: int) -> None:
+    """The writer process: read takes and requests from stdin, answer on ``fd``."""
+    import sys
+
+    _die_with_parent(parent)
+    try:
+        os.nice(10)   # the loop and the CAN streaming thread come first
+    except OSError:  # pragma: no cover
+        pass
+    inp = sys.stdin.buffer.raw
+    writer = None
+    start = time.process_time()
+    while True:
+        try:
+            kind, arg = _recv(inp)
+        except EOFError:  # the loop's process is gone without closing: nothing more to do
+            return
+        if os.getppid() != parent:
+            os._exit(0)
+        try:
+            if kind == "open":
+                path, arms, audio = arg
+                writer = _Writer(Path(path), arms, audio)
+                start = time.process_time()
+            elif kind == "take":
+                writer.write(*arg)
+            elif kind == "end":
+                writer.end_episode(arg)
+        except BaseException as exc:  # noqa: BLE001 - handed to the loop at its next call
+            try:
+                blob = pickle.dumps(exc) if isinstance(exc, ZRobError) else None
+            except Exception:  # noqa: BLE001
+                blob = None
+            _send(fd, ("error", (blob, f"{type(exc).__name__}: {exc}"[:2000])))
+        if kind not in ("take", "open"):
+            _send(fd, ("done", {"request": kind, "takes": writer.takes if writer else 0,
+                                "writer_cpu": time.process_time() - start, "startup_cpu": start}))
+        if kind == "close":
+            return
+
+
+class _Writer:
+    """What the writer process does with a take and at an episode's end."""
+
+    def __init__(self, path: Path, arms: list[str], audio: bool) -> None:
+        self.path, self.audio = path, audio
+        self.schema = takes_schema(arms)
+        self.takes = 0
+
+    def write(self, row: dict[str, Any], audio: np.ndarray | None, sr: int, t0: float, telemetry: Any) -> None:
+        pa, _ = _pa()
+        name = take_name(int(row["episode"]), int(row["step"]))
+        if self.audio and audio is not None:
+            from .audio.capture import save_audio
+
+            row = dict(row, audio=f"{AUDIO}/{name}.flac")
+            save_audio(self.path / row["audio"], audio, int(sr), t0=float(t0), durable=False)
+        cols = {f.name: [row.get(f.name)] for f in self.schema}
+        _write_table(pa.Table.from_pydict(cols, schema=self.schema),
+                     self.path / TAKES / PENDING / f"{name}.parquet", durable=False)
+        if telemetry is not None:
+            table = telemetry_table(int(row["episode"]), int(row["step"]), telemetry)
+            if table is not None:
+                _write_table(table, self.path / TELEMETRY / PENDING / f"{name}.parquet", durable=False)
+        self.takes += 1
+
+    def end_episode(self, episode: int) -> None:
         from .fsio import fsync_path
 
-        self.flush()
         audio = sorted((self.path / AUDIO).glob(f"e{episode:04d}_s*.flac")) if self.audio else []
         for p in audio:
             fsync_path(p)
@@ -171,47 +484,6 @@ class TakeRecorder:
             fsync_path(self.path / AUDIO)
         for sub in (TAKES, TELEMETRY):
             compact_episode(self.path / sub, episode)
-
-    def close(self) -> None:
-        self._queue.put(None)
-        self._thread.join(timeout=60)
-        self._raise()
-
-    def _raise(self) -> None:
-        if self._error is not None:
-            exc, self._error = self._error, None
-            if isinstance(exc, ZRobError):  # a FileError already names the file and the reason
-                raise exc
-            raise DataError(f"recording a take failed: {type(exc).__name__}: {exc}") from exc
-
-    # ---------------------------------------------------------- the writer side
-
-    def _work(self) -> None:
-        while True:
-            item = self._queue.get()
-            try:
-                if item is None:
-                    return
-                if self._error is None:
-                    self._write(item)
-            except BaseException as exc:  # noqa: BLE001 - handed to the loop at its next call
-                self._error = exc
-            finally:
-                self._queue.task_done()
-
-    def _write(self, item: _Item) -> None:
-        pa, _ = _pa()
-        if self.audio and item.audio is not None:
-            from .audio.capture import save_audio
-
-            save_audio(self.path / item.row["audio"], item.audio, item.sr, t0=item.t0, durable=False)
-        row = {f.name: [item.row.get(f.name)] for f in self.schema}
-        _write_table(pa.Table.from_pydict(row, schema=self.schema),
-                     self.path / TAKES / PENDING / f"{item.name}.parquet", durable=False)
-        if item.telemetry is not None:
-            table = telemetry_table(int(item.row["episode"]), int(item.row["step"]), item.telemetry)
-            if table is not None:
-                _write_table(table, self.path / TELEMETRY / PENDING / f"{item.name}.parquet", durable=False)
 
 
 def compact_episode(root: Path, episode: int) -> Path | None:
