@@ -3,7 +3,9 @@
 The microphone is a fake recorder on its own clock (perf_counter + 1000 s) that puts a
 click where the simulated hardware really was at the stroke's lowest point: the
 simulated AK motor's receive time of the lowest setpoint (CAN) or the fake board's own
-start time (serial).  Only in-process buses and pseudo-terminals are used.
+start time (serial).  The recorded CAN training run's microphone is an ALSA file PCM
+(``alsafile.py``) opened through the real PortAudio/ALSA capture code.  Only in-process
+buses and pseudo-terminals are used.
 """
 
 from __future__ import annotations
@@ -267,36 +269,108 @@ def test_board_vanishing_during_training_keeps_the_last_checkpoint(tmp_path, mon
     assert state["rig_takes"] == 2
 
 
-def test_training_on_the_can_rig_records_takes_and_telemetry(tmp_path, monkeypatch, root):
-    """A few takes on the CAN rig (simulated AK motors on a virtual bus): the Parquet rows,
-    the per-tick telemetry and the FLAC files read back with what the run logged."""
+RAMP = 2000   # the file microphone plays a sawtooth of exact samples: (n % RAMP - RAMP / 2) / 2048
+
+
+def _zrob_on_alsa(home, *args):
+    """``zrob ARGS`` in a fresh process whose PortAudio reads the test's asoundrc."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, HOME=str(home))
+    env.pop("ALSA_CONFIG_PATH", None)
+    return subprocess.Popen([sys.executable, "-m", "zrob_imrl", *args], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def _ramp_samples(x):
+    """The sawtooth values in ``x`` (exact in a 24-bit FLAC), and the share of consecutive ones."""
+    ints = np.round(np.asarray(x, np.float64) * 2048)
+    exact = np.array_equal(ints, np.asarray(x, np.float64) * 2048) and ints.min() >= -RAMP // 2 and ints.max() < RAMP // 2
+    return exact, float(np.mean(np.diff(ints) == 1))
+
+
+@pytest.mark.needs("portaudio")
+def test_training_on_the_can_rig_through_alsa_records_survives_sigkill_and_rescores(tmp_path, root):
+    """A CAN-rig run (simulated AK motors on a virtual bus, started by the driver) whose
+    microphone is an ALSA file PCM opened through the real capture code: killed with
+    SIGKILL mid-run, every take the checkpoint covers reads back; resumed, its Parquet
+    rows, telemetry and FLAC files read back as the run logged; ``zrob rescore`` on it.
+
+    ALSA's ``null`` device, under the file PCM, delivers samples as fast as they are
+    read, not at the sample rate: the stream runs through the file in its first moments
+    and then repeats the file's last period.  So the FLACs hold the file's exact
+    samples (the sawtooth), but not at the times the stream's clock gives them; when a
+    stroke is heard is tested with the clock-exact fake recorder above.
+    """
+    import json
+    import time
+
     import soundfile as sf
 
-    import zrob_imrl.env as env_mod
     from zrob_imrl.audio.capture import audio_t0
     from zrob_imrl.data import read_takes, read_telemetry
-    from zrob_imrl.robot.sim import SimAkMotors
-    from zrob_imrl.train import train
+    from zrob_imrl.train import Run
+    from alsafile import write_asoundrc
 
-    channel = f"zrob-rec-{uuid.uuid4().hex}"
-    sets = ["rig=can", "robot.can.interface=virtual", f"robot.can.channel={channel}", "robot.lead=0.05",
-            "pattern.window=1.0", "robot.can.reply_timeout=1.0", f"train.runs_dir={tmp_path}"]
-    with SimAkMotors(channel) as sim:
-        clicks = lambda: lowest_setpoint_times(sim[1])  # noqa: E731
-        monkeypatch.setattr(env_mod, "make_rig", lambda cfg, seed=None: HardwareRig(
-            cfg, recorder=FakeRecorder(cfg.audio.sr, clicks)))
-        run = train(midi=root / "midi" / "straight_eighths.mid", episodes=1, steps=2, quiet=True, overrides=sets)
-    m = run.metrics()
-    takes = read_takes(run.path).to_pylist()
-    assert [(t["episode"], t["step"]) for t in takes] == [(x["episode"], x["step"]) for x in m] == [(1, 1), (1, 2)]
+    (tmp_path / "home").mkdir()
+    home = write_asoundrc(tmp_path / "home", ((np.arange(44100 * 30) % RAMP) - RAMP // 2) / 2048.0)
+    runs = tmp_path / "runs"
+    sets = ["rig=can", "robot.can.interface=virtual", "robot.can.sim_motors=true",
+            f"robot.can.channel=zrob-rec-{uuid.uuid4().hex}", "robot.lead=0.05", "robot.can.reply_timeout=1.0",
+            "audio.device=zrobtest", "pattern.window=1.0"]
+    cmd = ["train", "--midi", str(root / "midi" / "straight_eighths.mid"), "--episodes", "2", "--steps", "2", "--runs-dir", str(runs),
+           "--quiet", *[a for s in sets for a in ("--set", s)]]
+    proc = _zrob_on_alsa(home, *cmd)
+    try:   # SIGKILL once the first take of episode 2 is logged (episode 1 is checkpointed)
+        end = time.monotonic() + 300
+        while time.monotonic() < end and proc.poll() is None:
+            logs = list(runs.glob("*/metrics.jsonl"))
+            if logs and logs[0].read_bytes().count(b"\n") >= 3:
+                break
+            time.sleep(0.005)
+        assert proc.poll() is None, proc.stderr.read()
+    finally:
+        proc.kill()
+        proc.wait()
+    (path,) = [p.parent for p in runs.glob("*/metrics.jsonl")]
+    logged = Run(path).metrics()
+    killed = read_takes(path).to_pylist()
+    assert [(t["episode"], t["step"]) for t in killed] == [(x["episode"], x["step"]) for x in logged[:len(killed)]]
+    assert len(killed) >= 2                                    # at least the takes the checkpoint covers
+    for t in killed:
+        audio, sr = sf.read(path / t["audio"], dtype="float64")
+        assert sr == 44100 and len(audio) == round(sr * 1.3) and _ramp_samples(audio)[0]
+
+    resumed = _zrob_on_alsa(home, "train", "--resume", str(path), "--quiet")
+    _, err = resumed.communicate(timeout=300)
+    assert resumed.returncode == 0, err
+    m = Run(path).metrics()
+    takes = read_takes(path).to_pylist()
+    assert [(t["episode"], t["step"]) for t in takes] == [(x["episode"], x["step"]) for x in m] == [
+        (1, 1), (1, 2), (2, 1), (2, 2)]
     for t, x in zip(takes, m):
-        assert t["rig"] == "can" and t["r_ext"] == pytest.approx(x["r_ext"]) and t["action"] == pytest.approx(x["action"])
-        assert len(t["onset_times"]) == x["onsets"] and t["hit_times"] == []     # no ground truth on hardware
-        audio, sr = sf.read(run.path / t["audio"])
-        assert sr == 44100 and len(audio) == round(sr * (0.3 + 1.0)) and audio_t0(run.path / t["audio"]) == pytest.approx(t["t0"], abs=1e-6)
-    tel = read_telemetry(run.path).to_pandas()
-    assert set(tel.arm) == {"right", "left"} and set(zip(tel.episode, tel.step)) == {(1, 1), (1, 2)}
-    one = tel[(tel.step == 1) & (tel.arm == "right")]
+        assert t["rig"] == "can" and t["r_ext"] == pytest.approx(x["r_ext"]) and t["r_int"] == pytest.approx(x["r_int"])
+        assert t["action"] == pytest.approx(x["action"]) and len(t["onset_times"]) == x["onsets"]
+        assert t["f_right"] == pytest.approx(x["params"]["right"]["f"]) and t["hit_times"] == []  # no ground truth
+        audio, sr = sf.read(path / t["audio"], dtype="float64")
+        assert sr == 44100 and len(audio) == round(sr * (0.3 + 1.0))
+        assert audio_t0(path / t["audio"]) == pytest.approx(t["t0"], abs=1e-6)
+        exact, consecutive = _ramp_samples(audio)
+        assert exact and consecutive > 0.9       # the file's own samples, through PortAudio and ALSA
+    tel = read_telemetry(path).to_pandas()
+    assert set(tel.arm) == {"right", "left"} and set(zip(tel.episode, tel.step)) == {(1, 1), (1, 2), (2, 1), (2, 2)}
+    one = tel[(tel.episode == 1) & (tel.step == 1) & (tel.arm == "right")]
     assert len(one) > 100 and one.t.is_monotonic_increasing
     sent = one.command.notna() & one.angle.notna()
     assert sent.sum() > 100 and (one.command[sent] - one.angle[sent]).abs().median() < 0.2  # the motor followed
+
+    out = _zrob("rescore", str(path), "--name", "same", "--json")
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    assert doc["takes"] == 4 and doc["added"] == doc["removed"] == 0
+    import pyarrow.parquet as pq
+
+    for r, x in zip(pq.read_table(path / "rescored" / "same.parquet").to_pylist(), m):
+        assert r["r_ext"] == pytest.approx(x["r_ext"], abs=1e-4)   # the run's own config reproduces it
