@@ -16,8 +16,9 @@ anywhere) and as the loop thread's CPU time (``time.thread_time``).  The no-op's
 that noise floor; a hand-over whose p99 stays at it adds nothing of its own.
 
 End of episode: ``TakeRecorder.end_episode`` once per episode, before the checkpoint,
-between takes.  Recorder CPU per take: what the writer process (FLAC, Parquet) spends,
-in a process other than the loop's, as a simulated run pays it on a shared machine.
+between takes.  Recorder CPU per take: what the writer process (FLAC, Parquet) and the
+feeder thread (pickling, pipe writes) spend off the loop's thread, as a simulated run
+pays it on a shared machine.
 
 Target (issue 15): under 2 ms per take on the loop's thread, median and p99 of the
 hand-over; never on the streaming thread (the writer is a process of its own; a CAN
@@ -78,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
 
     wall, cpu = time.perf_counter, time.thread_time
     t = {k: [] for k in ("real", "real_cpu", "noop_rec", "noop_rec_cpu", "noop", "noop_cpu",
-                         "loop_with", "loop_without", "end_ep")}
+                         "loop_with", "loop_without", "loop_with_cpu", "loop_without_cpu", "end_ep")}
     noop = NoOp()
 
     def timed(target, r, res, key) -> None:
@@ -97,13 +98,15 @@ def main(argv: list[str] | None = None) -> int:
             for st in range(1, args.steps + 1):
                 res = results[i % len(results)]
                 r = row(i, (ep + 1) // 2, st)
-                w = wall()
+                w, c = wall(), cpu()
                 detect_onsets(results[0].take.audio, results[0].take.sr, cfg)  # the rest of a take
                 timed(noop, r, res, "noop_rec" if recording else "noop")
                 if recording:
                     timed(rec, r, res, "real")
                     i += 1
-                t["loop_with" if recording else "loop_without"].append(wall() - w)
+                key = "loop_with" if recording else "loop_without"
+                t[key].append(wall() - w)
+                t[key + "_cpu"].append(cpu() - c)
                 if args.pace:
                     time.sleep(args.pace)
             if recording:
@@ -135,11 +138,15 @@ def main(argv: list[str] | None = None) -> int:
           f"ratio {lw / lo:.3f}, added {lw - lo:+.2f}")
     print(f"                                           p99    {lo99:7.2f} without, {lw99:7.2f} with: "
           f"ratio {lw99 / lo99:.3f}")
+    cw, co = ms("loop_with_cpu"), ms("loop_without_cpu")
+    print(f"loop thread CPU per take (ms)              median {co:7.2f} without, {cw:7.2f} with: "
+          f"ratio {cw / co:.3f}, added {cw - co:+.2f}")
     e = ms("end_ep")
     print(f"end of episode (at the checkpoint, between takes: wait, fsync, merge)  median {e:.1f} ms "
           f"per episode, {e / args.steps:.2f} ms per take")
-    print(f"recorder CPU per take, in the writer process (not the loop's): {1e3 * stats['writer_cpu'] / n:.2f} ms "
-          f"(a simulated run on a shared machine pays it; start-up {stats['startup_cpu']:.2f} CPU s once per run)")
+    print(f"recorder CPU per take, off the loop's thread: writer process {1e3 * stats['writer_cpu'] / n:.2f} ms, "
+          f"feeder thread {1e3 * stats['feeder_cpu'] / n:.2f} ms (a simulated run on a shared machine pays them; "
+          f"writer start-up {stats['startup_cpu']:.2f} CPU s once per run)")
     ok = ms("real") < TARGET_MS and ms("real", 99) < TARGET_MS
     print(f"target: hand-over under {TARGET_MS:g} ms per take, median and p99 (wall): "
           f"{'PASS' if ok else 'FAIL'} (median {ms('real'):.3f} ms, p99 {ms('real', 99):.3f} ms; "
