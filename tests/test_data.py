@@ -234,6 +234,8 @@ def test_the_writer_is_a_process_of_its_own_that_ignores_ctrl_c(tmp_path):
     assert pid != os.getpid() and os.getsid(pid) != os.getsid(0)   # a session of its own: no terminal Ctrl-C
     audio = np.zeros(800, np.float32)
     rec.add(row(1, 1, 0), audio, 8000, -0.3)
+    # the hand-over wakes nobody: the feeder finds the take by itself
+    assert _wait_until(lambda: (tmp_path / TAKES / PENDING / "e0001_s001.parquet").is_file())
     rec.flush()                                                     # it is up and running ...
     os.kill(pid, signal.SIGINT)                                     # ... and a Ctrl-C sent to it anyway
     rec.end_episode(1)

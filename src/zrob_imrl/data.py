@@ -20,7 +20,7 @@ are redone), never deleted.
 
 :class:`TakeRecorder` writes in a process of its own (FLAC encoding and Parquet tables
 would hold the loop's GIL for milliseconds if they ran on a thread of the loop's
-process): the training loop hands a take over (a queue put of references) and goes on;
+process): the training loop hands a take over (references appended to a queue) and goes on;
 :meth:`TakeRecorder.flush` waits for the disk (the trainer calls it before each
 checkpoint, so a checkpoint never covers a take that is not on disk).
 """
@@ -131,9 +131,9 @@ class TakeRecorder:
     the loop on a busy machine and then wait for its GIL, for milliseconds).  A feeder
     thread looks at the deque every ``POLL`` seconds (at once for a flush), pickles the
     take (its arrays out of band, as their own bytes) and writes it to the writer's pipe
-    with the GIL released; the writer process encodes the FLAC and builds the Parquet tables with
-    a GIL and a CPU share of its own, at a lower priority than the loop and the CAN
-    streaming thread.  (On a thread of the loop's process that work held the loop's GIL
+    with the GIL released; the writer process encodes the FLAC and builds the Parquet
+    tables with a GIL and a CPU share of its own, at a lower priority than the loop and
+    the CAN streaming thread.  (On a thread of the loop's process that work held the loop's GIL
     for milliseconds.)  The arrays handed over are read until they are in the pipe, so
     they must not be changed after :meth:`add` (every rig returns a fresh take).
 
@@ -323,8 +323,8 @@ def _readable(fd: int) -> bool:
 
 
 def _grow_pipe(fd: int) -> None:
-    """Let the pipe hold a few takes (Linux: up to ``fs.pipe-max-size``), so that a writer
-    a little behind never makes the loop keep bytes for later."""
+    """Let the pipe hold a few takes (Linux: up to ``fs.pipe-max-size``), so that the
+    feeder seldom waits for a writer a little behind."""
     try:
         import fcntl
 
@@ -369,8 +369,8 @@ def _rebuild_error(value: tuple[bytes | None, str]) -> BaseException:
 
 
 def _die_with_parent(parent: int) -> None:
-    """SIGKILL this process when the one that started it dies (Linux), and ignore Ctrl-C
-    (the terminal sends it to the whole group; the trainer closes the writer itself)."""
+    """SIGKILL this process when the thread that started it dies (Linux; its process
+    dying included), and ignore Ctrl-C sent to it (the trainer closes the writer itself)."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
