@@ -158,6 +158,44 @@ def test_close_leaves_the_motors_safe(can_rig):
     assert sim[1].specials[-1] == "exit" and sim[2].specials[-1] == "exit" and rig.recorder.closed
 
 
+@pytest.mark.parametrize("name", ["zrob_can.yaml", "zrob_serial.yaml"])
+def test_calibrate_runs_on_the_shipped_hardware_configs(root, name):
+    """``configs/zrob_can.yaml`` and ``configs/zrob_serial.yaml`` as shipped (limits, gains,
+    lead, arms), with only the link pointed at the simulated motors / board, a reply
+    timeout a loaded machine can meet and no latency: calibration's strokes pass the
+    limits and every offset is where the hardware really was."""
+    from zrob_imrl.robot.fakeboard import FakeBoard
+    from zrob_imrl.robot.sim import SimAkMotors
+
+    base = load_config(root / "configs" / name)
+    if base.rig == "can":
+        channel = f"zrob-shipped-{uuid.uuid4().hex}"
+        cfg = load_config(overrides=["robot.can.interface=virtual", f"robot.can.channel={channel}",
+                                     "robot.can.reply_timeout=1.0", "audio.latency=0.0"], base=base)
+        with SimAkMotors(channel) as sim:
+            clicks = lambda: lowest_setpoint_times(sim[1])  # noqa: E731
+            with HardwareRig(cfg, recorder=FakeRecorder(cfg.audio.sr, clicks)) as rig:
+                rig.clicks = clicks
+                takes, perform = [], rig.perform
+                rig.perform = lambda plan: takes.append(perform(plan)) or takes[-1]
+                cal = calibrate(rig, cfg, strokes=2)
+                target = calibration_plan(cfg, cal.arm).strokes[0].time
+                np.testing.assert_allclose(cal.offsets, [hit_time(rig, t) - target for t in takes], atol=0.001)
+            end = time.monotonic() + 10
+            while sim[1].specials[-1] != "exit" and time.monotonic() < end:
+                time.sleep(0.01)
+            assert sim[1].specials[-1] == "exit" and sim[2].specials[-1] == "exit"   # left safe
+    else:
+        with FakeBoard() as board:
+            cfg = load_config(overrides=[f"robot.serial.port={board.port}", "audio.latency=0.0"], base=base)
+            plan = calibration_plan(cfg, "left")
+            clicks = lambda: [board._t_start + plan.strokes[0].time - board._window[0]]  # noqa: E731
+            with HardwareRig(cfg, recorder=FakeRecorder(cfg.audio.sr, clicks)) as rig:
+                cal = calibrate(rig, cfg, strokes=2, arm="left")
+            assert board.motors_safe
+    assert len(cal.offsets) == 2 and not cal.missed and not cal.bad_takes
+
+
 def test_serial_take_is_aligned_through_the_board_clock():
     from zrob_imrl.robot.fakeboard import FakeBoard
 
