@@ -415,7 +415,7 @@ def _writer_main(fd: int, parent: int) -> None:
     _die_with_parent(parent)
     try:
         os.nice(10)   # the loop and the CAN streaming thread come first
-    except OSError:  # pragma: no cover
+    except (OSError, AttributeError):  # pragma: no cover - not allowed, or no nice()
         pass
     inp = sys.stdin.buffer.raw
     writer = None
