@@ -180,8 +180,21 @@ class TakeRecorder:
     def end_episode(self, episode: int) -> None:
         """Make the episode durable: fsync its FLAC files, merge its pending rows into
         ``takes/eNNNN.parquet`` (and telemetry), fsynced.  A take's own files are written
-        without fsync (whole or absent after a kill; one sync per episode for a power cut)."""
-        self._request("end", int(episode))
+        without fsync (whole or absent after a kill; one sync per episode for a power cut).
+
+        Done here, on the caller's thread, once the writer has caught up: at the checkpoint,
+        between takes, so that a full disk is met by the process that then keeps its
+        checkpoint (and by the same ``fsync`` whatever the file system)."""
+        from .fsio import fsync_path
+
+        self.flush()
+        audio = sorted((self.path / AUDIO).glob(f"e{episode:04d}_s*.flac")) if self.audio else []
+        for p in audio:
+            fsync_path(p)
+        if audio:
+            fsync_path(self.path / AUDIO)
+        for sub in (TAKES, TELEMETRY):
+            compact_episode(self.path / sub, episode)
 
     def close(self) -> None:
         """Write what was handed over, stop the writer process and the feeder thread."""
@@ -245,7 +258,7 @@ class TakeRecorder:
                 self._wake.clear()
                 continue
             kind, payload = self._pending.popleft()
-            done = payload[1] if kind in ("flush", "end", "close") else None
+            done = payload[1] if kind in ("flush", "close") else None
             try:
                 if self._proc.returncode is None:  # else the writer is gone and said so
                     if kind == "take" and isinstance(payload[4], dict):   # what telemetry_table reads
@@ -434,8 +447,6 @@ def _writer_main(fd: int, parent: int) -> None:
                 start = time.process_time()
             elif kind == "take":
                 writer.write(*arg)
-            elif kind == "end":
-                writer.end_episode(arg)
         except BaseException as exc:  # noqa: BLE001 - handed to the loop at its next call
             try:
                 blob = pickle.dumps(exc) if isinstance(exc, ZRobError) else None
@@ -450,7 +461,7 @@ def _writer_main(fd: int, parent: int) -> None:
 
 
 class _Writer:
-    """What the writer process does with a take and at an episode's end."""
+    """What the writer process does with a take."""
 
     def __init__(self, path: Path, arms: list[str], audio: bool) -> None:
         self.path, self.audio = path, audio
@@ -473,17 +484,6 @@ class _Writer:
             if table is not None:
                 _write_table(table, self.path / TELEMETRY / PENDING / f"{name}.parquet", durable=False)
         self.takes += 1
-
-    def end_episode(self, episode: int) -> None:
-        from .fsio import fsync_path
-
-        audio = sorted((self.path / AUDIO).glob(f"e{episode:04d}_s*.flac")) if self.audio else []
-        for p in audio:
-            fsync_path(p)
-        if audio:
-            fsync_path(self.path / AUDIO)
-        for sub in (TAKES, TELEMETRY):
-            compact_episode(self.path / sub, episode)
 
 
 def compact_episode(root: Path, episode: int) -> Path | None:
