@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
 
     wall, cpu = time.perf_counter, time.thread_time
     t = {k: [] for k in ("real", "real_cpu", "noop_rec", "noop_rec_cpu", "noop", "noop_cpu",
-                         "loop_with", "loop_without", "loop_with_cpu", "loop_without_cpu", "end_ep")}
+                         "loop_with", "loop_without", "loop_with_cpu", "loop_without_cpu", "end_ep", "end_ep_cpu")}
     noop = NoOp()
 
     def timed(target, r, res, key) -> None:
@@ -110,9 +110,10 @@ def main(argv: list[str] | None = None) -> int:
                 if args.pace:
                     time.sleep(args.pace)
             if recording:
-                w = wall()
+                w, c = wall(), cpu()
                 rec.end_episode((ep + 1) // 2)
                 t["end_ep"].append(wall() - w)
+                t["end_ep_cpu"].append(cpu() - c)
         rec.close()
         stats = rec.stats()
         n = read_takes(d).num_rows
@@ -142,8 +143,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"loop thread CPU per take (ms)              median {co:7.2f} without, {cw:7.2f} with: "
           f"ratio {cw / co:.3f}, added {cw - co:+.2f}")
     e = ms("end_ep")
-    print(f"end of episode (at the checkpoint, between takes: wait, fsync, merge)  median {e:.1f} ms "
-          f"per episode, {e / args.steps:.2f} ms per take")
+    ec = ms("end_ep_cpu")
+    print(f"end of episode (at the checkpoint, between takes: wait for the writer, fsync, merge)  median "
+          f"{e:.1f} ms wall, {ec:.1f} ms CPU of the loop's thread per episode ({ec / args.steps:.2f} ms CPU per take)")
     print(f"recorder CPU per take, off the loop's thread: writer process {1e3 * stats['writer_cpu'] / n:.2f} ms, "
           f"feeder thread {1e3 * stats['feeder_cpu'] / n:.2f} ms (a simulated run on a shared machine pays them; "
           f"writer start-up {stats['startup_cpu']:.2f} CPU s once per run)")

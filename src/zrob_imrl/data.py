@@ -182,9 +182,9 @@ class TakeRecorder:
         ``takes/eNNNN.parquet`` (and telemetry), fsynced.  A take's own files are written
         without fsync (whole or absent after a kill; one sync per episode for a power cut).
 
-        Done here, on the caller's thread, once the writer has caught up: at the checkpoint,
-        between takes, so that a full disk is met by the process that then keeps its
-        checkpoint (and by the same ``fsync`` whatever the file system)."""
+        The FLAC files are synced here, on the caller's side, once the writer has caught up
+        (at the checkpoint, between takes: a full disk is met by the process that then keeps
+        its checkpoint); the merge, which costs CPU, is the writer's."""
         from .fsio import fsync_path
 
         self.flush()
@@ -193,8 +193,7 @@ class TakeRecorder:
             fsync_path(p)
         if audio:
             fsync_path(self.path / AUDIO)
-        for sub in (TAKES, TELEMETRY):
-            compact_episode(self.path / sub, episode)
+        self._request("end", int(episode))
 
     def close(self) -> None:
         """Write what was handed over, stop the writer process and the feeder thread."""
@@ -258,7 +257,7 @@ class TakeRecorder:
                 self._wake.clear()
                 continue
             kind, payload = self._pending.popleft()
-            done = payload[1] if kind in ("flush", "close") else None
+            done = payload[1] if kind in ("flush", "end", "close") else None
             try:
                 if self._proc.returncode is None:  # else the writer is gone and said so
                     if kind == "take" and isinstance(payload[4], dict):   # what telemetry_table reads
@@ -447,6 +446,9 @@ def _writer_main(fd: int, parent: int) -> None:
                 start = time.process_time()
             elif kind == "take":
                 writer.write(*arg)
+            elif kind == "end":
+                for sub in (TAKES, TELEMETRY):
+                    compact_episode(Path(writer.path) / sub, arg)
         except BaseException as exc:  # noqa: BLE001 - handed to the loop at its next call
             try:
                 blob = pickle.dumps(exc) if isinstance(exc, ZRobError) else None
@@ -461,7 +463,7 @@ def _writer_main(fd: int, parent: int) -> None:
 
 
 class _Writer:
-    """What the writer process does with a take."""
+    """What the writer process does with a take (and :func:`compact_episode` at an episode's end)."""
 
     def __init__(self, path: Path, arms: list[str], audio: bool) -> None:
         self.path, self.audio = path, audio
