@@ -129,7 +129,7 @@ class TakeRecorder:
     :meth:`add` runs on the training loop's thread and only appends references to a
     deque: no copy, no lock, no wait, and no thread woken (a woken thread can preempt
     the loop on a busy machine and then wait for its GIL, for milliseconds).  A feeder
-    thread looks at the deque every ``POLL`` seconds (at once for a flush), pickles the
+    thread looks at the deque every ``POLL`` seconds or so (at once for a flush), pickles the
     take (its arrays out of band, as their own bytes) and writes it to the writer's pipe
     with the GIL released; the writer process encodes the FLAC and builds the Parquet
     tables with a GIL and a CPU share of its own, at a lower priority than the loop and
@@ -142,7 +142,7 @@ class TakeRecorder:
     whole or absent.
     """
 
-    POLL = 0.05   # s: how often the feeder looks for takes (a take on the arms lasts ~1.3 s)
+    POLL = 0.05   # s: how often the feeder looks for takes, up to 8x as long when idle (a take on the arms lasts ~1.3 s)
 
     def __init__(self, run_path: str | Path, arms: Iterable[str], audio: bool = True) -> None:
         self.path = Path(run_path)
@@ -251,11 +251,14 @@ class TakeRecorder:
             started.set()
         _grow_pipe(self._proc.stdin.fileno())
         out, inp = self._proc.stdin.fileno(), self._proc.stdout
+        poll = self.POLL
         while True:
             if not self._pending:
-                self._wake.wait(self.POLL)
+                self._wake.wait(poll)
                 self._wake.clear()
+                poll = min(2 * poll, 8 * self.POLL)   # idle between takes: look less often
                 continue
+            poll = self.POLL
             kind, payload = self._pending.popleft()
             done = payload[1] if kind in ("flush", "end", "close") else None
             try:
