@@ -297,3 +297,30 @@ def test_a_run_stopped_mid_episode_can_be_shortened_to_the_episode_it_started(tm
         train(resume=path, episodes=1, quiet=True)
     run = train(resume=path, episodes=2, quiet=True)
     assert run.metrics() == reference[:8] and run.info["status"] == "done" and run.cfg.train.episodes == 2
+
+
+def _writer_children() -> list[int]:
+    """PIDs of this process's live children that run the take recorder's writer."""
+    import os
+
+    found = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{d}/stat").read_text().rsplit(")", 1)[1].split()
+            cmd = Path(f"/proc/{d}/cmdline").read_bytes()
+        except OSError:
+            continue
+        if int(stat[1]) == os.getpid() and stat[0] != "Z" and b"_writer_main" in cmd:
+            found.append(int(d))
+    return found
+
+
+def test_a_resume_refused_after_the_recorder_started_leaves_no_writer_process(tmp_path):
+    run = train(midi=MIDI, quiet=True, overrides=[f"train.runs_dir={tmp_path}"], episodes=2, steps=2, seed=3)
+    assert run.cfg.train.record and (run.path / "takes").is_dir()     # the default: every take recorded
+    assert _writer_children() == []
+    with pytest.raises(RunError, match="cannot be cut to 1"):
+        train(resume=run.path, episodes=1, quiet=True)          # refused in load_checkpoint, after the
+    assert _writer_children() == []                              # recorder's writer had started

@@ -303,7 +303,19 @@ class Trainer:
         if cfg.train.record:  # every take as a dataset (zrob_imrl.data), written off the loop's thread
             from .data import TakeRecorder
 
-            self.recorder = TakeRecorder(run.path, cfg.arm_names)
+            try:
+                self.recorder = TakeRecorder(run.path, cfg.arm_names)
+            except BaseException:
+                self.env.close()  # motors commanded safe on a hardware rig
+                raise
+
+    def close(self) -> None:
+        """Close the rig (motors safe) and the take recorder (its writer process ends):
+        for a trainer given up before :meth:`train`, which closes both itself."""
+        try:
+            self.env.close()
+        finally:
+            self._close_recorder()
 
     # ------------------------------------------------------------- checkpoints
 
@@ -496,10 +508,10 @@ class Trainer:
         try:
             self._compile_first()  # before the bar, so that its time-left estimate leaves it out
         except KeyboardInterrupt:
-            self.env.close()
+            self.close()
             self._interrupted()
         except BaseException:
-            self.env.close()
+            self.close()
             self._mark_failed()
             raise
         tty = sys.stderr.isatty()  # in a log file, a line every half minute is enough
@@ -702,8 +714,12 @@ def train(midi: str | Path | None = None, intrinsic: bool | None = None, episode
     run, lock = _create_run(midi, cfg, cfg.train.intrinsic, run_dir)
     with lock:
         trainer = Trainer(run, cfg, quiet=quiet, save_audio=save_audio, save_onsets=save_onsets)
-        trainer.record_start()
-        trainer.save_checkpoint()  # so that even a run killed in its first take can be resumed
+        try:
+            trainer.record_start()
+            trainer.save_checkpoint()  # so that even a run killed in its first take can be resumed
+        except BaseException:
+            trainer.close()
+            raise
         return trainer.train()
 
 
@@ -721,7 +737,11 @@ def _resume(run: Run, episodes: int | None, **kw: Any) -> Run:
                                f"--episodes N with N > {n} extends it")
             episodes = None
         trainer = Trainer(run, cfg, **kw)
-        trainer.load_checkpoint(episodes=episodes)
+        try:
+            trainer.load_checkpoint(episodes=episodes)
+        except BaseException:
+            trainer.close()
+            raise
         return trainer.train()
 
 
