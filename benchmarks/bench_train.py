@@ -75,6 +75,15 @@ def timed(owner, name: str, label: str) -> None:
     setattr(owner, name, wrapper)
 
 
+
+def _children_cpu() -> float:
+    """CPU seconds (user + system) of this process's children that have ended and been
+    waited for: the take recorder's writer process, which ``train`` waits for at its end."""
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=PAPER_EPISODES)
@@ -106,9 +115,11 @@ def main(argv: list[str] | None = None) -> int:
 
     with tempfile.TemporaryDirectory() as tmp:
         t, c, c_main = time.perf_counter(), time.process_time(), time.thread_time()
+        kids = _children_cpu()
         run = train_mod.train(midi=args.midi, intrinsic=True, episodes=args.episodes, steps=args.steps,
                               seed=0, quiet=True, overrides=[f"train.runs_dir={tmp}", *args.set])
         wall, cpu, cpu_main = time.perf_counter() - t, time.process_time() - c, time.thread_time() - c_main
+        cpu += _children_cpu() - kids   # the take recorder's writer process, waited for at the run's end
         n = len(run.metrics())
     try:
         cores = sorted(os.sched_getaffinity(0))
@@ -130,12 +141,12 @@ def main(argv: list[str] | None = None) -> int:
     episodes = max(CALLS["checkpoints"], 1)
     per_take = CPU["step total"] / max(CALLS["step total"], 1)
     per_ckpt = CPU["checkpoints"] / episodes
-    threads = cpu - cpu_main  # the take recorder's writer (Parquet, FLAC), if recording
+    threads = cpu - cpu_main  # the take recorder's feeder thread and writer process (Parquet, FLAC)
     rest = cpu_main - CPU["step total"] - CPU["checkpoints"]  # start-up, run files, progress
     per_take_threads = threads / max(CALLS["step total"], 1)
     paper = PAPER_EPISODES * PAPER_STEPS * (per_take + per_take_threads) + (PAPER_EPISODES + 1) * per_ckpt + rest
     scaled = (args.episodes, args.steps) != (PAPER_EPISODES, PAPER_STEPS)
-    print(f"  other threads (take recording): {1e3 * per_take_threads:.2f} CPU ms/take; "
+    print(f"  other threads and processes (take recording): {1e3 * per_take_threads:.2f} CPU ms/take; "
           f"start-up and the rest: {rest:.2f} CPU s")
     how = (f"scaled from this run's {n} takes and {episodes} checkpoints to 5000 and 201"
            if scaled else "measured")
