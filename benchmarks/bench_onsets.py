@@ -1,6 +1,20 @@
-"""Benchmark: onset detection on real recorded snares, ours against librosa's plain pipeline.
+"""Benchmark: onset detection on drums the detector has never heard (leave one source out),
+and on the benchmark's recorded snares against librosa's plain pipeline (``--shipped``).
 
-Scenes come from ``onset_scenes.py`` (Debian's ``hydrogen-drumkits`` samples placed as
+**Leave one source out** (the default, issue 17): the recorded snares of every
+``onset_scenes.SOURCES`` (a drum kit of ``hydrogen-drumkits``, or the FluidR3 soundfont
+rendered by fluidsynth) are a source.  For each source the onset model is trained, the
+way ``scripts/train_onset_model.py`` does but on fewer scenes, on every *other* source,
+then tested on scenes of the one left out: clean, white noise, motor whine, room reverb,
+servo clicks just before the hits (``onset_scenes.make_source_scene``), and on clips of
+silence, noise, whine and clicks alone.  It prints F1 at +-20 ms per source and
+condition, primary and rebound recall, rebound recall by the rebound's level against the
+other strokes' tail in its first 20 ms, the median timing error, detections on the clips
+without strokes and the CPU time per second of audio, with the targets and PASS/FAIL.
+
+    nice -n 10 python benchmarks/bench_onsets.py [--train-scenes 90] [--epochs 6] [--test-scenes 4]
+
+**Shipped model** (``--shipped``): scenes come from ``onset_scenes.py`` (Debian's ``hydrogen-drumkits`` samples placed as
 single, double and triple strokes).  For each condition it reports F1 at +-20 ms and
 +-50 ms (mir_eval), the median and 90th percentile absolute timing error of the
 matched onsets, and the compute time per second of 44.1 kHz audio, for
@@ -13,7 +27,7 @@ matched onsets, and the compute time per second of 44.1 kHz audio, for
   with default settings, times from ``frames_to_time``.
 
     apt-get install hydrogen-drumkits; pip install mir_eval
-    python benchmarks/bench_onsets.py [--scenes 20] [--duration 3]
+    python benchmarks/bench_onsets.py --shipped [--scenes 20] [--duration 3]
 """
 
 from __future__ import annotations
@@ -60,9 +74,20 @@ def score(ref: np.ndarray, est: np.ndarray) -> tuple[float, float, list[float]]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenes", type=int, default=20)
+    ap.add_argument("--shipped", action="store_true", help="the shipped model on the benchmark kits, against librosa")
+    ap.add_argument("--scenes", type=int, default=20, help="--shipped: scenes per condition")
     ap.add_argument("--duration", type=float, default=3.0)
+    ap.add_argument("--train-scenes", type=int, default=90, help="training scenes per source")
+    ap.add_argument("--epochs", type=int, default=6)
+    ap.add_argument("--test-scenes", type=int, default=4, help="test scenes per source and condition")
+    ap.add_argument("--recipe", type=int, default=None, help="training scenes' recipe (default: the training script's)")
+    ap.add_argument("--only", nargs="*", default=None, help="leave out only these sources")
+    ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
+    if not args.shipped:
+        from onsets_loso import main as loso_main
+
+        return loso_main(args)
     if not available():
         print("bench_onsets: the hydrogen-drumkits samples are not installed "
               "(apt-get install hydrogen-drumkits)")

@@ -108,45 +108,55 @@ def soundfont_samples(sr: int = 44100, max_len: float = 0.6) -> tuple[Sample, ..
 
     Empty if fluidsynth or a soundfont is missing.  Names: ``sf:<font>:<program>:<note>:v<velocity>``.
     """
+    if not soundfonts_available():
+        return ()
+    return tuple(s for spec in SOUNDFONT_HITS for s in font_samples(spec, sr, max_len))
+
+
+@lru_cache(maxsize=4)
+def font_samples(spec: tuple, sr: int = 44100, max_len: float = 0.6) -> tuple[Sample, ...]:
+    """The hits of one ``SOUNDFONT_HITS`` entry (rendered by fluidsynth), or none if its font
+    or fluidsynth is missing."""
+    import shutil
     import subprocess
     import tempfile
 
     import mido
     import soundfile as sf
 
-    if not soundfonts_available():
+    font, channel, programs, notes = spec
+    if shutil.which("fluidsynth") is None or not (SOUNDFONTS / font).is_file():
         return ()
     gap, tps = 1.5, 960  # s between hits; MIDI ticks per second at 480 per 0.5 s beat
     out: list[Sample] = []
-    for font, channel, programs, notes in SOUNDFONT_HITS:
-        hits = [(prog, note, v) for prog in programs for note in notes for v in SOUNDFONT_VELOCITIES]
-        track = mido.MidiTrack([mido.MetaMessage("set_tempo", tempo=500000)])
-        current = None
-        for k, (prog, note, v) in enumerate(hits):
-            wait = int(0.5 * tps) if k == 0 else int((gap - 0.3) * tps)
-            if prog is not None and prog != current:
-                track.append(mido.Message("program_change", channel=channel, program=prog, time=wait))
-                wait, current = 0, prog
-            track.append(mido.Message("note_on", channel=channel, note=note, velocity=v, time=wait))
-            track.append(mido.Message("note_off", channel=channel, note=note, velocity=0, time=int(0.3 * tps)))
-        track.append(mido.MetaMessage("end_of_track", time=tps))
-        with tempfile.TemporaryDirectory() as tmp:
-            mid, wav = Path(tmp) / "hits.mid", Path(tmp) / "hits.wav"
-            mido.MidiFile(ticks_per_beat=480, tracks=[track]).save(mid)
-            subprocess.run(["fluidsynth", "-ni", "-q", "-R", "0", "-C", "0", "-g", "0.5", "-r", str(sr),
-                            "-F", str(wav), str(SOUNDFONTS / font), str(mid)], check=True, capture_output=True)
-            y, _ = sf.read(str(wav), dtype="float32", always_2d=True)
-        y = y.mean(axis=1)
-        for k, (prog, note, v) in enumerate(hits):
-            t = 0.5 + k * gap
-            seg = y[int((t - 0.05) * sr): int((t + 1.0) * sr)]
-            if np.abs(seg).max() < 1e-4:
-                continue
-            a, pre = _trim(seg, sr, max_len)
-            kit = f"sf:{font.split('.')[0]}:{prog}:{note}"
-            if any(s.kit == kit and _same_recording(a, s.audio) for s in out):
-                continue
-            out.append(Sample(f"{kit}:v{v}", a, pre, kit))
+    hits = [(prog, note, v) for prog in programs for note in notes for v in SOUNDFONT_VELOCITIES]
+    track = mido.MidiTrack([mido.MetaMessage("set_tempo", tempo=500000)])
+    current = None
+    for k, (prog, note, v) in enumerate(hits):
+        wait = int(0.5 * tps) if k == 0 else int((gap - 0.3) * tps)
+        if prog is not None and prog != current:
+            track.append(mido.Message("program_change", channel=channel, program=prog, time=wait))
+            wait, current = 0, prog
+        track.append(mido.Message("note_on", channel=channel, note=note, velocity=v, time=wait))
+        track.append(mido.Message("note_off", channel=channel, note=note, velocity=0, time=int(0.3 * tps)))
+    track.append(mido.MetaMessage("end_of_track", time=tps))
+    with tempfile.TemporaryDirectory() as tmp:
+        mid, wav = Path(tmp) / "hits.mid", Path(tmp) / "hits.wav"
+        mido.MidiFile(ticks_per_beat=480, tracks=[track]).save(mid)
+        subprocess.run(["fluidsynth", "-ni", "-q", "-R", "0", "-C", "0", "-g", "0.5", "-r", str(sr),
+                        "-F", str(wav), str(SOUNDFONTS / font), str(mid)], check=True, capture_output=True)
+        y, _ = sf.read(str(wav), dtype="float32", always_2d=True)
+    y = y.mean(axis=1)
+    for k, (prog, note, v) in enumerate(hits):
+        t = 0.5 + k * gap
+        seg = y[int((t - 0.05) * sr): int((t + 1.0) * sr)]
+        if np.abs(seg).max() < 1e-4:
+            continue
+        a, pre = _trim(seg, sr, max_len)
+        kit = f"sf:{font.split('.')[0]}:{prog}:{note}"
+        if any(s.kit == kit and _same_recording(a, s.audio) for s in out):
+            continue
+        out.append(Sample(f"{kit}:v{v}", a, pre, kit))
     return tuple(out)
 
 
@@ -242,17 +252,23 @@ def _vary(a: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return b / np.abs(b).max()
 
 
-def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
+def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, samples: tuple[Sample, ...] | None = None,
+                        recipe: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """A scene for training the onset model: ``(audio, true onset times)``.
 
     Like ``make_scene`` but from ``training_samples()``, with wider ranges (strokes
     30-85 ms apart, rebounds at 30-70 %), rebounds that are another take of the same drum or a
     varied copy as often as an exact copy, one of clean / noise (12-35 dB SNR) / whine
     (100-600 Hz, any harmonic tilt) / reverb (RT60 0.2-0.9 s) / all three, and a random
-    overall gain.
+    overall gain.  ``samples``: the hits to draw from (``training_samples()`` by default).
+
+    ``recipe`` 2 adds what a drum never heard brings (docs/onsets.md, "Rebounds under a
+    ringing tail"): rebounds down to 15 % of the primary and 25-90 ms after it (more of
+    them under the tail), servo clicks before hits and in the gaps (not strokes), and
+    reverb in more scenes.
     """
     rng = np.random.default_rng(seed)
-    samples = training_samples(sr)
+    samples = training_samples(sr) if samples is None else samples
     kits = [_kit(s) for s in samples]
     y = np.zeros(int(duration * sr) + sr, dtype=np.float32)
     times = []
@@ -266,8 +282,8 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0) -> tu
         for k in range(size):
             a, pre = samples[i].audio, samples[i].pre
             if k:
-                tt += rng.uniform(0.030, 0.085)
-                lv = level * rng.uniform(0.30, 0.70)
+                tt += rng.uniform(0.030, 0.085) if recipe == 1 else rng.uniform(0.025, 0.090)
+                lv = level * (rng.uniform(0.30, 0.70) if recipe == 1 else rng.uniform(0.15, 0.70))
                 u = rng.random()
                 if u < 0.4:
                     other = same[int(rng.integers(len(same)))]
@@ -277,11 +293,15 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0) -> tu
             start = int(round(tt * sr)) - pre
             y[start: start + len(a)] += lv * a[: len(y) - start]
             times.append(tt)
+        if recipe > 1 and rng.random() < 0.3:  # a servo click just before the stroke, or in the gap
+            tc = t - rng.uniform(0.003, 0.015) if rng.random() < 0.6 else tt + rng.uniform(0.1, 0.2)
+            _add(y, int(round(tc * sr)), level * 10 ** (-rng.uniform(10, 30) / 20) * servo_click(rng, sr))
         t = tt + rng.uniform(0.15, 0.45)
     y = y[: int(duration * sr)]
     rms = float(np.sqrt(np.mean(y ** 2)))
     n = np.arange(len(y)) / sr
-    cond = rng.choice(["clean", "noise", "whine", "reverb", "mix"])
+    conds = ["clean", "noise", "whine", "reverb", "mix"] + (["reverb"] if recipe > 1 else [])
+    cond = rng.choice(conds)
     if cond in ("noise", "mix"):
         y = y + rng.standard_normal(len(y)).astype(np.float32) * rms / 10 ** (rng.uniform(12, 35) / 20)
     if cond in ("whine", "mix"):
@@ -291,6 +311,170 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0) -> tu
         whine *= 1 + rng.uniform(0, 0.2) * np.sin(2 * np.pi * rng.uniform(0.5, 6) * n)
         y = y + (rms * rng.uniform(0.3, 2.0) * whine / np.sqrt(np.mean(whine ** 2))).astype(np.float32)
     if cond in ("reverb", "mix") and rng.random() < 0.8:
-        y = np.convolve(y, _room_ir(sr, rng, rt60=rng.uniform(0.2, 0.9)))[: len(y)].astype(np.float32)
+        y = _fftconv(y, _room_ir(sr, rng, rt60=rng.uniform(0.2, 0.9)))
     y *= rng.uniform(0.1, 1.0)
     return y.astype(np.float32), np.array(times)
+
+
+# --- leave-one-source-out (benchmarks/bench_onsets.py --loso) -------------------------------
+
+#: every snare-like sample set there is, by source (a drum kit or a soundfont): the
+#: leave-one-source-out benchmark trains on all but one and tests on the one left out
+SOURCES: dict[str, tuple[str, ...]] = {
+    "BJA_Pacific": ("BJA_Pacific/SN*.aiff",),
+    "Colombo": ("ColomboAcousticDrumkit/snare-opaque*",),
+    "Forzee": ("ForzeeStereo/Snare-*.wav", "ForzeeStereo/SnareOff-*.wav", "ForzeeStereo/SnareRim-*.wav",
+               "ForzeeStereo/SnareOffRim-*.wav"),
+    "Millo1": ("Millo-Drums_v.1/snare*.flac",),
+    "Millo2": ("Millo_MultiLayered2/?snare_0*.flac",),
+    "BlackPearl": ("The Black Pearl 1.0/PearlSnare-*.wav", "The Black Pearl 1.0/PearlSnareRimshot-*.wav"),
+    "VariBreaks": ("VariBreaks/VP Snare *.flac",),
+    "ElectricEmpire": ("ElectricEmpireKit/EE_Snare_*.flac",),
+    "FluidR3": (),  # the FluidR3 GM soundfont's snares, rendered by fluidsynth (if installed)
+}
+LOSO_CONDITIONS = ("clean", "noise20dB", "whine", "reverb", "clicks")
+NUISANCES = ("silence", "noise", "whine", "clicks")
+
+
+def source_samples(name: str, sr: int = 44100) -> tuple[Sample, ...]:
+    """The hits of one of ``SOURCES`` (empty if it is not installed)."""
+    if name == "FluidR3":
+        spec = next(s for s in SOUNDFONT_HITS if s[0] == "FluidR3_GM.sf2")
+        return font_samples(spec, sr)
+    if not KITS.is_dir():
+        return ()
+    return load_samples(sr, globs=SOURCES[name])
+
+
+def sources(sr: int = 44100) -> list[str]:
+    """The names of the ``SOURCES`` installed on this machine."""
+    return [s for s in SOURCES if source_samples(s, sr)]
+
+
+def servo_click(rng: np.random.Generator, sr: int = 44100) -> np.ndarray:
+    """A servo's mechanical click: a 1-6 kHz ring decaying in 0.2-0.8 ms with a little noise, peak 1."""
+    t = np.arange(int(0.004 * sr)) / sr
+    f, tau = rng.uniform(1500, 6000), rng.uniform(0.0002, 0.0008)
+    c = np.sin(2 * np.pi * f * t + rng.uniform(0, 6.3)) + 0.3 * rng.standard_normal(len(t))
+    c *= np.exp(-t / tau)
+    return (c / np.abs(c).max()).astype(np.float32)
+
+
+def _add(y: np.ndarray, start: int, a: np.ndarray) -> None:
+    start = max(0, start)
+    n = min(len(a), len(y) - start)
+    if n > 0:
+        y[start:start + n] += a[:n]
+
+
+def _fftconv(y: np.ndarray, ir: np.ndarray) -> np.ndarray:
+    import scipy.signal as ss
+
+    return ss.fftconvolve(y, ir)[: len(y)].astype(np.float32)
+
+
+def _whine(rng: np.random.Generator, n: np.ndarray, f0: float, harmonics: int, tilt: float) -> np.ndarray:
+    w = sum(np.sin(2 * np.pi * f0 * h * n + rng.uniform(0, 6.3)) / h ** tilt for h in range(1, harmonics))
+    return w * (1 + 0.1 * np.sin(2 * np.pi * rng.uniform(0.5, 6) * n))
+
+
+@dataclass(frozen=True)
+class SourceScene:
+    """A leave-one-source-out test scene: ``Scene`` plus, per onset, whether it is a rebound
+    and (rebounds) its level against what the other strokes sound in its first 20 ms (dB)."""
+
+    audio: np.ndarray
+    sr: int
+    onsets: np.ndarray
+    rebound: np.ndarray    # bool: second or third stroke of a group
+    tail_db: np.ndarray    # rebound's energy over the tail's in its first 20 ms; nan for primaries
+    condition: str
+
+
+def tail_levels(parts: list[tuple[int, np.ndarray]], n: int, sr: int) -> np.ndarray:
+    """Per placed stroke ``(start sample of its true onset, its audio from there)``: its energy
+    in its first 20 ms against the sum of every other stroke's over the same samples, dB."""
+    mix = np.zeros(n + sr, dtype=np.float64)
+    for start, a in parts:
+        _add(mix, start, a.astype(np.float64))
+    w = int(0.020 * sr)
+    out = []
+    for start, a in parts:
+        own = a[:w].astype(np.float64)
+        rest = mix[start:start + len(own)] - own
+        out.append(10.0 * np.log10((own @ own + 1e-20) / (rest @ rest + 1e-20)))
+    return np.array(out)
+
+
+def make_source_scene(seed: int, samples: tuple[Sample, ...], condition: str = "clean", sr: int = 44100,
+                      duration: float = 3.0) -> SourceScene:
+    """A test scene from ``samples`` (one source): stroke groups of 1-3 every 250-450 ms, strokes
+    35-80 ms apart, rebounds at 20-70 % of the primary, under ``LOSO_CONDITIONS[k]``.
+
+    ``clicks``: a servo click 3-15 ms before 60 % of the primaries, 14-26 dB under the stroke.
+    """
+    if condition not in LOSO_CONDITIONS:
+        raise ValueError(f"condition must be one of {LOSO_CONDITIONS}")
+    rng = np.random.default_rng(seed)
+    n = int(duration * sr)
+    y = np.zeros(n + sr, dtype=np.float32)
+    times, rebound, parts = [], [], []
+    clicks = []
+    t = 0.15 + rng.uniform(0, 0.05)
+    while t < duration - 0.35:
+        size = int(rng.choice([1, 2, 3]))
+        level = rng.uniform(0.3, 1.0)
+        tt, lv = t, level
+        s = samples[rng.integers(len(samples))]
+        for k in range(size):
+            if k:
+                tt += rng.uniform(0.035, 0.080)
+                lv = level * rng.uniform(0.20, 0.70)
+                s = samples[rng.integers(len(samples))] if rng.random() < 0.5 else s  # another take or the same
+            start = int(round(tt * sr))
+            _add(y, start - s.pre, lv * s.audio)
+            parts.append((start, lv * s.audio[s.pre:]))
+            times.append(tt)
+            rebound.append(k > 0)
+        if rng.random() < 0.6:
+            clicks.append((t - rng.uniform(0.003, 0.015), level * 10 ** (-rng.uniform(14, 26) / 20)))
+        t = tt + rng.uniform(0.25, 0.45)
+    tail = tail_levels(parts, n, sr)
+    y = y[:n]
+    rms = float(np.sqrt(np.mean(y ** 2)))
+    tn = np.arange(n) / sr
+    if condition == "noise20dB":
+        y = y + rng.standard_normal(n).astype(np.float32) * rms / 10.0
+    elif condition == "whine":
+        w = _whine(rng, tn, rng.uniform(180.0, 420.0), 9, 1.0)
+        y = y + (rms * w / np.sqrt(np.mean(w ** 2))).astype(np.float32)
+    elif condition == "reverb":
+        y = _fftconv(y, _room_ir(sr, rng, rt60=rng.uniform(0.3, 0.8)))
+    elif condition == "clicks":
+        for tc, a in clicks:
+            _add(y, int(round(tc * sr)), a * servo_click(rng, sr))
+    rebound = np.array(rebound)
+    return SourceScene(y.astype(np.float32), sr, np.array(times), rebound, np.where(rebound, tail, np.nan), condition)
+
+
+def make_nuisance(seed: int, kind: str, sr: int = 44100, duration: float = 3.0) -> np.ndarray:
+    """A clip with no stroke in it: digital silence, white noise, a motor whine, or servo
+    clicks alone (every 0.15-0.5 s, peaks 0.01-0.2 of full scale, as in ``clicks`` scenes)."""
+    rng = np.random.default_rng(seed)
+    n = int(duration * sr)
+    tn = np.arange(n) / sr
+    if kind == "silence":
+        return np.zeros(n, np.float32)
+    if kind == "noise":
+        return (rng.uniform(0.003, 0.05) * rng.standard_normal(n)).astype(np.float32)
+    if kind == "whine":
+        w = _whine(rng, tn, rng.uniform(100, 600), int(rng.integers(3, 12)), rng.uniform(0.5, 1.5))
+        return (rng.uniform(0.01, 0.2) * w / np.abs(w).max()).astype(np.float32)
+    if kind == "clicks":
+        y = np.zeros(n, np.float32)
+        t = rng.uniform(0.05, 0.2)
+        while t < duration - 0.01:
+            _add(y, int(t * sr), rng.uniform(0.01, 0.2) * servo_click(rng, sr))
+            t += rng.uniform(0.15, 0.5)
+        return y
+    raise ValueError(f"kind must be one of {NUISANCES}")

@@ -42,6 +42,7 @@ SR = 44100
 # envelope peaks: a sharp attack about 10 ms early, a slow rebound up to 20 ms late)
 WINDOW = (-0.012, 0.030)
 OFFSET_SCALE = 0.01  # the network's offset output is in units of 10 ms
+RECIPE = 1  # onset_scenes.make_training_scene's recipe
 
 
 def candidates(y: np.ndarray, p: OnsetConfig):
@@ -70,7 +71,7 @@ def scene_block(seeds: range) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
     p = OnsetConfig()
     X, S, Y, D = [], [], [], []
     for seed in seeds:
-        y, truth = onset_scenes.make_training_scene(seed, SR)
+        y, truth = onset_scenes.make_training_scene(seed, SR, recipe=RECIPE)
         idx, hop, f = candidates(y, p)
         if f is None:
             continue

@@ -1,0 +1,196 @@
+"""Leave-one-source-out figures of the onset model (``bench_onsets.py``'s default table).
+
+For every source of ``onset_scenes.SOURCES``: train the onset model as
+``scripts/train_onset_model.py`` does (same features, labels, network and loss) on
+scenes of every other source, detect on scenes of the one left out, score.  The training
+candidates of each source are computed once and shared by the folds.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from unittest import mock
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "scripts"))
+import onset_scenes as S  # noqa: E402
+import train_onset_model as T  # noqa: E402
+
+from zrob_imrl.audio import onset_model as M  # noqa: E402
+from zrob_imrl.audio.onsets import detect_onsets  # noqa: E402
+from zrob_imrl.config import OnsetConfig  # noqa: E402
+
+SR = 44100
+# rebound level against the tail in its first 20 ms: the bins' upper edges (dB)
+BINS = (-5.0, 0.0, 5.0, 10.0, np.inf)
+BIN_NAMES = ("< -5 dB", "-5..0", "0..+5", "+5..+10", "> +10 dB")
+TARGETS = {"f1": 0.95, "rebound": 0.9, "reverb": 0.9, "nuisance": 0, "ms_per_s": 10.0, "median_ms": 1.0}
+
+
+def source_block(job: tuple[str, range, int]):
+    """Training candidates (patch, scalars, labels, offsets) of ``seeds`` scenes of one source."""
+    name, seeds, recipe = job
+    samples = S.source_samples(name, SR)
+    p = OnsetConfig()
+    X, Sc, Y, D = [], [], [], []
+    for seed in seeds:
+        y, truth = S.make_training_scene(seed, SR, samples=samples, recipe=recipe)
+        idx, hop, f = T.candidates(y, p)
+        if f is None:
+            continue
+        lab, off = T.labels(idx * hop / SR, truth)
+        X.append(f.patch), Sc.append(f.scalars), Y.append(lab), D.append(off)
+    return name, tuple(np.concatenate(v) for v in (X, Sc, Y, D))
+
+
+def fold_model(blocks: dict, left_out: str, epochs: int, seed: int = 0) -> M.OnsetModel:
+    """The onset model trained on every source's candidates but ``left_out``'s."""
+    parts = [b for name, b in blocks.items() if name != left_out]
+    X, Sc, Y, D = (np.concatenate([p[k] for p in parts]) for k in range(4))
+    with contextlib.redirect_stdout(io.StringIO()):
+        weights, patch_scale, s_mean, s_std = T.train(X, Sc, Y, D, epochs, seed)
+    return M.OnsetModel(dict(weights, patch_scale=np.float32(patch_scale), scalar_mean=s_mean, scalar_std=s_std,
+                             offset_scale=np.float32(T.OFFSET_SCALE), feature_version=M.FEATURE_VERSION,
+                             bands=M.BANDS, before=M.BEFORE, after=M.AFTER, n_scalars=M.N_SCALARS))
+
+
+def detect_with(model: M.OnsetModel, y: np.ndarray) -> tuple[np.ndarray, float]:
+    """Onset times by ``detect_onsets`` (default config) with ``model`` in place of the shipped
+    one, and the CPU time it took (s, this thread)."""
+    with mock.patch.object(M, "default_model", lambda: model):
+        t = time.thread_time()
+        times = detect_onsets(y, SR).times
+        return times, time.thread_time() - t
+
+
+def match(ref: np.ndarray, est: np.ndarray, window: float = 0.02) -> tuple[np.ndarray, list[float]]:
+    """Per true onset: found at +-``window``; and the matched pairs' absolute errors (s)."""
+    from zrob_imrl.reward import match_times
+
+    m = match_times(ref, est, window)
+    found = np.zeros(len(ref), dtype=bool)
+    for i, _ in m.pairs:
+        found[i] = True
+    return found, list(np.abs(m.errors[found]))
+
+
+class Tally:
+    """Counts over scenes: true onsets, detections, matches; rebounds and their tail levels."""
+
+    def __init__(self):
+        self.n_ref = self.n_est = self.tp = 0
+        self.prim = [0, 0]
+        self.reb = [0, 0]
+        self.bins = np.zeros((len(BINS), 2), dtype=int)
+        self.errs: list[float] = []
+
+    def add(self, sc: S.SourceScene, est: np.ndarray) -> None:
+        found, errs = match(sc.onsets, est)
+        self.n_ref += len(sc.onsets)
+        self.n_est += len(est)
+        self.tp += int(found.sum())
+        self.errs += errs
+        self.prim[0] += int(found[~sc.rebound].sum())
+        self.prim[1] += int((~sc.rebound).sum())
+        self.reb[0] += int(found[sc.rebound].sum())
+        self.reb[1] += int(sc.rebound.sum())
+        b = np.searchsorted(BINS, sc.tail_db[sc.rebound])
+        np.add.at(self.bins, (b, 0), found[sc.rebound].astype(int))
+        np.add.at(self.bins, (b, 1), 1)
+
+    def merge(self, other: "Tally") -> None:
+        self.n_ref += other.n_ref
+        self.n_est += other.n_est
+        self.tp += other.tp
+        self.errs += other.errs
+        for a, b in ((self.prim, other.prim), (self.reb, other.reb)):
+            a[0] += b[0]
+            a[1] += b[1]
+        self.bins += other.bins
+
+    @property
+    def f1(self) -> float:
+        return 2 * self.tp / max(1, self.n_ref + self.n_est)
+
+
+def _r(a: list[int] | np.ndarray) -> float:
+    return a[0] / a[1] if a[1] else float("nan")
+
+
+def main(args) -> int:
+    names = S.sources(SR)
+    if not names:
+        print("bench_onsets: no drum samples installed (apt-get install hydrogen-drumkits)")
+        return 2
+    left_out = names if not args.only else [n for n in names if n in args.only]
+    recipe = args.recipe if args.recipe is not None else T.RECIPE
+    t0 = time.time()
+    jobs = [(n, range(k * 10000, k * 10000 + args.train_scenes), recipe) for k, n in enumerate(names)]
+    with ProcessPoolExecutor(max(1, args.workers)) as ex:
+        blocks = dict(ex.map(source_block, jobs))
+    n_cand = sum(len(b[2]) for b in blocks.values())
+    print(f"bench_onsets: leave one source out, {len(names)} sources ({', '.join(f'{n} {len(S.source_samples(n))}' for n in names)} hits); "
+          f"training: {args.train_scenes} scenes per source (recipe {recipe}, {n_cand} candidates, {time.time() - t0:.0f} s), "
+          f"{args.epochs} epochs; test: {args.test_scenes} scenes x {args.duration:.0f} s per source and condition, "
+          f"{len(S.NUISANCES)} clips without strokes per source; F1 at +-20 ms", flush=True)
+    per: dict[tuple[str, str], Tally] = {}
+    nuis: dict[str, int] = {k: 0 for k in S.NUISANCES}
+    cpu, audio_s = [], 0.0
+    for k, name in enumerate(left_out):
+        model = fold_model(blocks, name, args.epochs)
+        samples = S.source_samples(name, SR)
+        for cond in S.LOSO_CONDITIONS:
+            tally = per.setdefault((name, cond), Tally())
+            for i in range(args.test_scenes):
+                sc = S.make_source_scene(1000 + 100 * k + i, samples, cond, SR, args.duration)
+                est, dt = detect_with(model, sc.audio)
+                cpu.append(dt / args.duration * 1e3)
+                tally.add(sc, est)
+        for kind in S.NUISANCES:
+            est, dt = detect_with(model, S.make_nuisance(2000 + k, kind, SR, args.duration))
+            nuis[kind] += len(est)
+        print(f"  fold {k + 1}/{len(left_out)} ({name} left out) done, {time.time() - t0:.0f} s", flush=True)
+    return report(per, nuis, cpu, left_out)
+
+
+def report(per: dict, nuis: dict, cpu: list[float], names: list[str]) -> int:
+    conds = S.LOSO_CONDITIONS
+    print(f"\n  F1 at +-20 ms, each source left out of training:")
+    print(f"  {'source':15s} " + " ".join(f"{c:>9s}" for c in conds) + f" {'all':>7s} {'rebounds':>9s}")
+    by_cond = {c: Tally() for c in conds}
+    total = Tally()
+    for name in names:
+        row = Tally()
+        for c in conds:
+            row.merge(per[(name, c)])
+            by_cond[c].merge(per[(name, c)])
+        total.merge(row)
+        print(f"  {name:15s} " + " ".join(f"{per[(name, c)].f1:9.3f}" for c in conds)
+              + f" {row.f1:7.3f} {_r(row.reb):9.3f}")
+    print(f"  {'all':15s} " + " ".join(f"{by_cond[c].f1:9.3f}" for c in conds) + f" {total.f1:7.3f} {_r(total.reb):9.3f}")
+    print(f"  onsets {total.n_ref} ({total.reb[1]} rebounds), detected {total.n_est}, matched {total.tp}; "
+          f"primaries found {_r(total.prim):.3f}, rebounds found {_r(total.reb):.3f}")
+    print("  rebounds found, by their level against the tail in their first 20 ms:")
+    print("    " + "  ".join(f"{n}: {b[0] / b[1] if b[1] else float('nan'):.2f} ({b[0]}/{b[1]})"
+                             for n, b in zip(BIN_NAMES, total.bins)))
+    print("  detections on clips without strokes: " + ", ".join(f"{k} {v}" for k, v in nuis.items()))
+    med_err = float(np.median(total.errs)) * 1e3 if total.errs else float("nan")
+    ms = float(np.median(cpu))
+    rows = [("F1 at +-20 ms", total.f1, f">= {TARGETS['f1']}", total.f1 >= TARGETS["f1"]),
+            ("rebound recall", _r(total.reb), f">= {TARGETS['rebound']}", _r(total.reb) >= TARGETS["rebound"]),
+            ("F1 under reverb", by_cond["reverb"].f1, f">= {TARGETS['reverb']}", by_cond["reverb"].f1 >= TARGETS["reverb"]),
+            ("detections on silence/noise/whine/clicks", sum(nuis.values()), "0", sum(nuis.values()) == 0),
+            ("CPU ms per s of audio (median)", ms, f"<= {TARGETS['ms_per_s']}", ms <= TARGETS["ms_per_s"]),
+            ("median timing error, ms", med_err, f"<= {TARGETS['median_ms']}", med_err <= TARGETS["median_ms"])]
+    print(f"\n  {'target (sources left out)':42s} {'value':>8s} {'target':>8s}")
+    for label, value, target, ok in rows:
+        v = f"{value:8.3f}" if isinstance(value, float) else f"{value:8d}"
+        print(f"  {label:42s} {v} {target:>8s} {'PASS' if ok else 'FAIL'}")
+    return 0 if all(r[3] for r in rows) else 1
