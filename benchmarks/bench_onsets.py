@@ -12,7 +12,7 @@ condition, primary and rebound recall, rebound recall by the rebound's level aga
 other strokes' tail in its first 20 ms, the median timing error, detections on the clips
 without strokes and the CPU time per second of audio, with the targets and PASS/FAIL.
 
-    nice -n 10 python benchmarks/bench_onsets.py [--train-scenes 90] [--epochs 6] [--test-scenes 4]
+    nice -n 10 python benchmarks/bench_onsets.py [--train-scenes 60] [--epochs 4] [--test-scenes 4]
 
 **Shipped model** (``--shipped``): scenes come from ``onset_scenes.py`` (Debian's ``hydrogen-drumkits`` samples placed as
 single, double and triple strokes).  For each condition it reports F1 at +-20 ms and
@@ -77,10 +77,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--shipped", action="store_true", help="the shipped model on the benchmark kits, against librosa")
     ap.add_argument("--scenes", type=int, default=20, help="--shipped: scenes per condition")
     ap.add_argument("--duration", type=float, default=3.0)
-    ap.add_argument("--train-scenes", type=int, default=90, help="training scenes per source")
-    ap.add_argument("--epochs", type=int, default=6)
+    ap.add_argument("--train-scenes", type=int, default=60, help="training scenes per source")
+    ap.add_argument("--epochs", type=int, default=4)
     ap.add_argument("--test-scenes", type=int, default=4, help="test scenes per source and condition")
     ap.add_argument("--recipe", type=int, default=None, help="training scenes' recipe (default: the training script's)")
+    ap.add_argument("--features", type=int, default=None, help="feature version (default: the training script's)")
     ap.add_argument("--only", nargs="*", default=None, help="leave out only these sources")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)

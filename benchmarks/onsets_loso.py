@@ -50,15 +50,21 @@ def source_block(job: tuple[str, range, int]):
     return name, tuple(np.concatenate(v) for v in (X, Sc, Y, D))
 
 
-def fold_model(blocks: dict, left_out: str, epochs: int, seed: int = 0) -> M.OnsetModel:
-    """The onset model trained on every source's candidates but ``left_out``'s."""
+def fold_model(blocks: dict, left_out: str, epochs: int, version: int, seed: int = 0) -> M.OnsetModel:
+    """The onset model (reading feature ``version``) trained on every source's candidates but ``left_out``'s."""
     parts = [b for name, b in blocks.items() if name != left_out]
     X, Sc, Y, D = (np.concatenate([p[k] for p in parts]) for k in range(4))
+    X, Sc = T.select(X, Sc, version)
+    import torch
+
+    # one thread: on a shared, loaded machine two threads of small matrix products wait
+    # for each other more than they gain
+    torch.set_num_threads(1)
     with contextlib.redirect_stdout(io.StringIO()):
         weights, patch_scale, s_mean, s_std = T.train(X, Sc, Y, D, epochs, seed)
     return M.OnsetModel(dict(weights, patch_scale=np.float32(patch_scale), scalar_mean=s_mean, scalar_std=s_std,
-                             offset_scale=np.float32(T.OFFSET_SCALE), feature_version=M.FEATURE_VERSION,
-                             bands=M.BANDS, before=M.BEFORE, after=M.AFTER, n_scalars=M.N_SCALARS))
+                             offset_scale=np.float32(T.OFFSET_SCALE), feature_version=version,
+                             bands=M.BANDS, before=M.BEFORE, after=M.AFTER, n_scalars=M.LAYOUTS[version][1]))
 
 
 def detect_with(model: M.OnsetModel, y: np.ndarray) -> tuple[np.ndarray, float]:
@@ -131,6 +137,7 @@ def main(args) -> int:
         return 2
     left_out = names if not args.only else [n for n in names if n in args.only]
     recipe = args.recipe if args.recipe is not None else T.RECIPE
+    version = args.features if args.features is not None else T.FEATURES
     t0 = time.time()
     jobs = [(n, range(k * 10000, k * 10000 + args.train_scenes), recipe) for k, n in enumerate(names)]
     with ProcessPoolExecutor(max(1, args.workers)) as ex:
@@ -138,13 +145,13 @@ def main(args) -> int:
     n_cand = sum(len(b[2]) for b in blocks.values())
     print(f"bench_onsets: leave one source out, {len(names)} sources ({', '.join(f'{n} {len(S.source_samples(n))}' for n in names)} hits); "
           f"training: {args.train_scenes} scenes per source (recipe {recipe}, {n_cand} candidates, {time.time() - t0:.0f} s), "
-          f"{args.epochs} epochs; test: {args.test_scenes} scenes x {args.duration:.0f} s per source and condition, "
+          f"{args.epochs} epochs, features v{version}; test: {args.test_scenes} scenes x {args.duration:.0f} s per source and condition, "
           f"{len(S.NUISANCES)} clips without strokes per source; F1 at +-20 ms", flush=True)
     per: dict[tuple[str, str], Tally] = {}
     nuis: dict[str, int] = {k: 0 for k in S.NUISANCES}
     cpu, audio_s = [], 0.0
     for k, name in enumerate(left_out):
-        model = fold_model(blocks, name, args.epochs)
+        model = fold_model(blocks, name, args.epochs, version)
         samples = S.source_samples(name, SR)
         for cond in S.LOSO_CONDITIONS:
             tally = per.setdefault((name, cond), Tally())

@@ -43,6 +43,7 @@ SR = 44100
 WINDOW = (-0.012, 0.030)
 OFFSET_SCALE = 0.01  # the network's offset output is in units of 10 ms
 RECIPE = 1  # onset_scenes.make_training_scene's recipe
+FEATURES = 1  # the feature version the model reads (onset_model.LAYOUTS)
 
 
 def candidates(y: np.ndarray, p: OnsetConfig):
@@ -88,6 +89,12 @@ def build(n: int, workers: int):
         with ProcessPoolExecutor(workers) as ex:
             parts = list(ex.map(scene_block, blocks))
     return tuple(np.concatenate([p[k] for p in parts]) for k in range(4))
+
+
+def select(X: np.ndarray, S: np.ndarray, version: int) -> tuple[np.ndarray, np.ndarray]:
+    """The patch channels and scalars a model of feature ``version`` reads (the leading ones)."""
+    channels, n_scalars = M.LAYOUTS[version]
+    return np.ascontiguousarray(X[:, :channels]), np.ascontiguousarray(S[:, :n_scalars])
 
 
 def train(X, S, Y, D, epochs: int, seed: int):
@@ -178,12 +185,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"train_onset_model: {args.scenes} scenes of 3 s from {len(hits)} hits "
           f"(none of the benchmark's {len(bench)}), {args.workers} workers", flush=True)
     X, S, Y, D = build(args.scenes, args.workers)
+    X, S = select(X, S, FEATURES)
     print(f"  {len(Y)} candidates, {int(Y.sum())} of them strokes' ({time.time() - t0:.0f} s)", flush=True)
     weights, patch_scale, s_mean, s_std = train(X, S, Y, D, args.epochs, args.seed)
     np.savez(args.out, **weights, patch_scale=np.float32(patch_scale), scalar_mean=s_mean.astype(np.float32),
              scalar_std=s_std.astype(np.float32), offset_scale=np.float32(OFFSET_SCALE),
-             feature_version=M.FEATURE_VERSION, bands=M.BANDS, before=M.BEFORE, after=M.AFTER,
-             n_scalars=M.N_SCALARS, scenes=args.scenes, epochs=args.epochs, seed=args.seed,
+             feature_version=FEATURES, bands=M.BANDS, before=M.BEFORE, after=M.AFTER,
+             n_scalars=M.LAYOUTS[FEATURES][1], recipe=RECIPE, scenes=args.scenes, epochs=args.epochs, seed=args.seed,
              training_hits=np.array(sorted(s.name for s in hits)))
     n = sum(v.size for v in weights.values())
     print(f"train_onset_model: wrote {args.out} ({n} weights) in {time.time() - t0:.0f} s")

@@ -32,8 +32,16 @@ from ..errors import AudioError
 BANDS = 16     # groups of mel bands
 BEFORE = 24    # frames before the candidate peak in the patch (70 ms at a 2.9 ms hop)
 AFTER = 12     # frames after it (35 ms)
-N_SCALARS = BANDS + 6
-FEATURE_VERSION = 1
+# per feature version: (patch channels, scalars) a model of that version reads.  ``features``
+# makes the newest; an older model reads the leading channels and scalars, which are the same
+# numbers as before.  1: band levels, envelope; scalar context.  2: and each band's level above
+# the decay of the tail before the candidate (``tail_residual``), and that decay's slope.
+LAYOUTS = {1: (BANDS + 1, BANDS + 6), 2: (2 * BANDS + 1, 2 * BANDS + 6)}
+FEATURE_VERSION = 2
+N_SCALARS = LAYOUTS[FEATURE_VERSION][1]
+# the tail's decay is fitted from its band's highest level in the patch up to the reference
+# frame, over at least this many frames (9 ms); over fewer the tail is taken as flat
+MIN_FIT = 3
 # votes for onset times closer than this are one onset
 GROUP = 0.008
 MODEL_FILE = "onset_model.npz"
@@ -56,7 +64,8 @@ def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: 
     ``scalars``: the background level of each group against that reference, the
     candidate's envelope height, the envelope's median and spread over the take, its
     strength relative to the take's strongest candidate (dB), its SNR and its height in
-    robust deviations.
+    robust deviations.  Version 2 adds, per group, ``tail_residual``'s level above the
+    tail's fitted decay on the same frames, and the decay's slope (dB per frame).
     """
     edges = np.linspace(0, power.shape[0], BANDS + 1).astype(int)[:-1]
     Pg = np.add.reduceat(power, edges, axis=0)
@@ -77,9 +86,40 @@ def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: 
     mad = 1.4826 * float(np.median(np.abs(env - med)))
     height = env[idx]
     rel = 20.0 * np.log10(strengths / max(float(strengths.max()), 1e-30) + 1e-9)
+    R, slope = tail_residual(level_p[:, c[:, None] + win[None, :]], BEFORE - lag)
+    X = np.concatenate([X, np.transpose(R, (1, 0, 2))], axis=1)
     S = np.column_stack([(floor_p[:, c] - ref).T, height, np.full(len(idx), med), np.full(len(idx), mad),
-                         rel, snr, (height - med) / (mad + 0.05)])
+                         rel, snr, (height - med) / (mad + 0.05), slope.T])
     return Features(X.astype(np.float32), S.astype(np.float32))
+
+
+def tail_residual(W: np.ndarray, ref: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each band's level above the exponential decay of the tail before the reference frame.
+
+    ``W``: levels (dB), (bands, n, T), with the reference frame at ``ref``.  Per band and
+    candidate a line (an exponential decay in dB) is fitted by least squares from the
+    band's highest level in ``W[..., :ref + 1]`` to the reference; if that is fewer than
+    ``MIN_FIT`` frames, or the line rises, the tail is taken as flat at the reference level.
+    A rebound adds energy above what the primary's decay alone would give: the residual
+    ``W - line`` on the frames after the reference.  Returns (residual (bands, n, T),
+    slope (bands, n), dB per frame).
+    """
+    pre = W[..., :ref + 1]
+    j = np.arange(ref + 1, dtype=np.float64)
+    start = np.argmax(pre, axis=-1)                               # the tail's peak
+    m = (j[None, None, :] >= start[..., None]).astype(np.float64)
+    cnt = m.sum(-1)
+    jm = (m * j).sum(-1) / cnt
+    ym = (m * pre).sum(-1) / cnt
+    dj = (j - jm[..., None]) * m
+    var = (dj * dj).sum(-1)
+    slope = np.where(cnt >= MIN_FIT, (dj * (pre - ym[..., None])).sum(-1) / np.maximum(var, 1e-9), 0.0)
+    slope = np.minimum(slope, 0.0)
+    # the line passes through the fit's mean, or (flat) through the reference level
+    base = np.where(slope < 0.0, ym + slope * (ref - jm), pre[..., ref])
+    t = np.arange(W.shape[-1]) - ref
+    line = base[..., None] + slope[..., None] * t
+    return W - line, slope
 
 
 def _conv(x: np.ndarray, w: np.ndarray, b: np.ndarray, stride: int = 1) -> np.ndarray:
@@ -94,10 +134,13 @@ class OnsetModel:
     def __init__(self, weights: dict[str, np.ndarray]):
         layout = (int(weights["feature_version"]), int(weights["bands"]), int(weights["before"]),
                   int(weights["after"]), int(weights["n_scalars"]))
-        if layout != (FEATURE_VERSION, BANDS, BEFORE, AFTER, N_SCALARS):
+        version = layout[0]
+        if version not in LAYOUTS or layout != (version, BANDS, BEFORE, AFTER, LAYOUTS[version][1]):
             raise AudioError(f"onset model was trained for feature layout {layout}, this code makes "
-                             f"{(FEATURE_VERSION, BANDS, BEFORE, AFTER, N_SCALARS)}; "
+                             f"{(FEATURE_VERSION, BANDS, BEFORE, AFTER, N_SCALARS)} (or an older version's); "
                              "retrain it with scripts/train_onset_model.py")
+        self.version = version
+        self.channels, self.n_scalars = LAYOUTS[version]
         self.w = {k: np.asarray(v, dtype=np.float32) for k, v in weights.items()
                   if np.issubdtype(np.asarray(v).dtype, np.number)}
         self.offset_scale = float(weights["offset_scale"])
@@ -122,8 +165,8 @@ class OnsetModel:
 
     def _predict(self, f: Features) -> tuple[np.ndarray, np.ndarray]:
         w = self.w
-        x = f.patch / w["patch_scale"]
-        z = (f.scalars - w["scalar_mean"]) / w["scalar_std"]
+        x = f.patch[:, :self.channels] / w["patch_scale"]
+        z = (f.scalars[:, :self.n_scalars] - w["scalar_mean"]) / w["scalar_std"]
         x = np.maximum(_conv(x, w["c1_weight"], w["c1_bias"]), 0.0)
         x = np.maximum(_conv(x, w["c2_weight"], w["c2_bias"], 2), 0.0)
         x = np.maximum(_conv(x, w["c3_weight"], w["c3_bias"], 2), 0.0)
