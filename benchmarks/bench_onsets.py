@@ -82,6 +82,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--test-scenes", type=int, default=4, help="test scenes per source and condition")
     ap.add_argument("--recipe", type=int, default=None, help="training scenes' recipe (default: the training script's)")
     ap.add_argument("--features", type=int, default=None, help="feature version (default: the training script's)")
+    ap.add_argument("--min-prob", type=float, nargs="*", default=None,
+                    help="also score these onsets.min_prob with the same fold models")
     ap.add_argument("--only", nargs="*", default=None, help="leave out only these sources")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)

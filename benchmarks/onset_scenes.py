@@ -265,10 +265,15 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, sampl
     ``recipe`` 2 adds what a drum never heard brings (docs/onsets.md, "Rebounds under a
     ringing tail"): rebounds down to 15 % of the primary and 25-90 ms after it (more of
     them under the tail), servo clicks before hits and in the gaps (not strokes), and
-    reverb in more scenes.
+    reverb in more scenes.  Recipe 3: and 15 % of the scenes servo clicks alone.
     """
     rng = np.random.default_rng(seed)
     samples = training_samples(sr) if samples is None else samples
+    if recipe >= 3 and rng.random() < 0.15:  # servo clicks alone: loud transients that are not strokes
+        y = make_nuisance(int(rng.integers(1 << 30)) + 10 ** 6, "clicks", sr, duration)
+        if rng.random() < 0.5:
+            y = y + rng.uniform(0.0005, 0.005) * rng.standard_normal(len(y)).astype(np.float32)
+        return y.astype(np.float32), np.zeros(0)
     kits = [_kit(s) for s in samples]
     y = np.zeros(int(duration * sr) + sr, dtype=np.float32)
     times = []

@@ -67,12 +67,12 @@ def fold_model(blocks: dict, left_out: str, epochs: int, version: int, seed: int
                              bands=M.BANDS, before=M.BEFORE, after=M.AFTER, n_scalars=M.LAYOUTS[version][1]))
 
 
-def detect_with(model: M.OnsetModel, y: np.ndarray) -> tuple[np.ndarray, float]:
-    """Onset times by ``detect_onsets`` (default config) with ``model`` in place of the shipped
-    one, and the CPU time it took (s, this thread)."""
+def detect_with(model: M.OnsetModel, y: np.ndarray, p: OnsetConfig | None = None) -> tuple[np.ndarray, float]:
+    """Onset times by ``detect_onsets`` (default config, or ``p``) with ``model`` in place of the
+    shipped one, and the CPU time it took (s, this thread)."""
     with mock.patch.object(M, "default_model", lambda: model):
         t = time.thread_time()
-        times = detect_onsets(y, SR).times
+        times = detect_onsets(y, SR, p).times
         return times, time.thread_time() - t
 
 
@@ -149,7 +149,9 @@ def main(args) -> int:
           f"{len(S.NUISANCES)} clips without strokes per source; F1 at +-20 ms", flush=True)
     per: dict[tuple[str, str], Tally] = {}
     nuis: dict[str, int] = {k: 0 for k in S.NUISANCES}
-    cpu, audio_s = [], 0.0
+    cpu = []
+    # other decision thresholds, scored with the same fold models (one line each at the end)
+    others = {q: ({}, {k: 0 for k in S.NUISANCES}) for q in (args.min_prob or [])}
     for k, name in enumerate(left_out):
         model = fold_model(blocks, name, args.epochs, version)
         samples = S.source_samples(name, SR)
@@ -160,11 +162,25 @@ def main(args) -> int:
                 est, dt = detect_with(model, sc.audio)
                 cpu.append(dt / args.duration * 1e3)
                 tally.add(sc, est)
+                for q, (op, _) in others.items():
+                    op.setdefault((name, cond), Tally()).add(sc, detect_with(model, sc.audio, OnsetConfig(min_prob=q))[0])
         for kind in S.NUISANCES:
-            est, dt = detect_with(model, S.make_nuisance(2000 + k, kind, SR, args.duration))
-            nuis[kind] += len(est)
+            clip = S.make_nuisance(2000 + k, kind, SR, args.duration)
+            nuis[kind] += len(detect_with(model, clip)[0])
+            for q, (_, on) in others.items():
+                on[kind] += len(detect_with(model, clip, OnsetConfig(min_prob=q))[0])
         print(f"  fold {k + 1}/{len(left_out)} ({name} left out) done, {time.time() - t0:.0f} s", flush=True)
-    return report(per, nuis, cpu, left_out)
+    code = report(per, nuis, cpu, left_out)
+    for q, (op, on) in others.items():
+        total, rev = Tally(), Tally()
+        for (name, cond), t in op.items():
+            total.merge(t)
+            if cond == "reverb":
+                rev.merge(t)
+        print(f"  min_prob {q}: F1 {total.f1:.3f}, rebound recall {_r(total.reb):.3f}, primaries {_r(total.prim):.3f}, "
+              f"F1 under reverb {rev.f1:.3f}, detections without strokes {sum(on.values())}, bins "
+              + " ".join(f"{b[0] / max(1, b[1]):.2f}" for b in total.bins))
+    return code
 
 
 def report(per: dict, nuis: dict, cpu: list[float], names: list[str]) -> int:
