@@ -46,10 +46,11 @@ RECIPE = 1  # onset_scenes.make_training_scene's recipe
 FEATURES = 1  # the feature version the model reads (onset_model.LAYOUTS)
 
 
-def candidates(y: np.ndarray, p: OnsetConfig):
-    """The candidate frames of one take and their features, exactly as ``detect_onsets`` makes them."""
+def candidates(y: np.ndarray, p: OnsetConfig, version: int = max(M.LAYOUTS)):
+    """The candidate frames of one take and their features (of ``version``: the newest, of which
+    ``select`` takes an older version's), exactly as ``detect_onsets`` makes them."""
     env, P, bg, n_fft, hop = O.onset_envelope(y, SR, p)
-    idx, _, _, f = O.candidates(len(y), env, P, bg, n_fft, hop, p)
+    idx, _, _, f = O.candidates(len(y), env, P, bg, n_fft, hop, p, version)
     return idx, hop, f
 
 
@@ -68,11 +69,12 @@ def labels(times: np.ndarray, truth: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return lab, off
 
 
-def scene_block(seeds: range) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def scene_block(job: tuple[range, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    seeds, recipe = job
     p = OnsetConfig()
     X, S, Y, D = [], [], [], []
     for seed in seeds:
-        y, truth = onset_scenes.make_training_scene(seed, SR, recipe=RECIPE)
+        y, truth = onset_scenes.make_training_scene(seed, SR, recipe=recipe)
         idx, hop, f = candidates(y, p)
         if f is None:
             continue
@@ -81,8 +83,8 @@ def scene_block(seeds: range) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
     return np.concatenate(X), np.concatenate(S), np.concatenate(Y), np.concatenate(D)
 
 
-def build(n: int, workers: int):
-    blocks = [range(a, min(n, a + 100)) for a in range(0, n, 100)]
+def build(n: int, workers: int, recipe: int = RECIPE):
+    blocks = [(range(a, min(n, a + 100)), recipe) for a in range(0, n, 100)]
     if workers <= 1:
         parts = [scene_block(b) for b in blocks]
     else:
@@ -165,6 +167,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenes", type=int, default=3200)
     ap.add_argument("--epochs", type=int, default=15)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--recipe", type=int, default=RECIPE, help="onset_scenes.make_training_scene's recipe")
+    ap.add_argument("--features", type=int, default=FEATURES, choices=sorted(M.LAYOUTS), help="feature version")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--out", type=Path, default=ROOT / "src" / "zrob_imrl" / "audio" / M.MODEL_FILE)
     args = ap.parse_args(argv)
@@ -184,14 +188,14 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.time()
     print(f"train_onset_model: {args.scenes} scenes of 3 s from {len(hits)} hits "
           f"(none of the benchmark's {len(bench)}), {args.workers} workers", flush=True)
-    X, S, Y, D = build(args.scenes, args.workers)
-    X, S = select(X, S, FEATURES)
+    X, S, Y, D = build(args.scenes, args.workers, args.recipe)
+    X, S = select(X, S, args.features)
     print(f"  {len(Y)} candidates, {int(Y.sum())} of them strokes' ({time.time() - t0:.0f} s)", flush=True)
     weights, patch_scale, s_mean, s_std = train(X, S, Y, D, args.epochs, args.seed)
     np.savez(args.out, **weights, patch_scale=np.float32(patch_scale), scalar_mean=s_mean.astype(np.float32),
              scalar_std=s_std.astype(np.float32), offset_scale=np.float32(OFFSET_SCALE),
-             feature_version=FEATURES, bands=M.BANDS, before=M.BEFORE, after=M.AFTER,
-             n_scalars=M.LAYOUTS[FEATURES][1], recipe=RECIPE, scenes=args.scenes, epochs=args.epochs, seed=args.seed,
+             feature_version=args.features, bands=M.BANDS, before=M.BEFORE, after=M.AFTER,
+             n_scalars=M.LAYOUTS[args.features][1], recipe=args.recipe, scenes=args.scenes, epochs=args.epochs, seed=args.seed,
              training_hits=np.array(sorted(s.name for s in hits)))
     n = sum(v.size for v in weights.values())
     print(f"train_onset_model: wrote {args.out} ({n} weights) in {time.time() - t0:.0f} s")

@@ -32,12 +32,12 @@ from ..errors import AudioError
 BANDS = 16     # groups of mel bands
 BEFORE = 24    # frames before the candidate peak in the patch (70 ms at a 2.9 ms hop)
 AFTER = 12     # frames after it (35 ms)
-# per feature version: (patch channels, scalars) a model of that version reads.  ``features``
-# makes the newest; an older model reads the leading channels and scalars, which are the same
-# numbers as before.  1: band levels, envelope; scalar context.  2: and each band's level above
-# the decay of the tail before the candidate (``tail_residual``), and that decay's slope.
+# per feature version: (patch channels, scalars) a model of that version reads; a version's
+# features begin with the previous version's.  1: band levels, envelope; scalar context (the
+# shipped model).  2: and each band's level above the decay of the tail before the candidate
+# (``tail_residual``), and that decay's slope (docs/onsets.md, "Rebounds under a ringing tail").
 LAYOUTS = {1: (BANDS + 1, BANDS + 6), 2: (2 * BANDS + 1, 2 * BANDS + 6)}
-FEATURE_VERSION = 2
+FEATURE_VERSION = 1  # the shipped model's
 N_SCALARS = LAYOUTS[FEATURE_VERSION][1]
 # the tail's decay is fitted from its band's highest level in the patch up to the reference
 # frame, over at least this many frames (9 ms); over fewer the tail is taken as flat
@@ -55,8 +55,8 @@ class Features(NamedTuple):
 
 
 def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: int,
-             idx: np.ndarray, strengths: np.ndarray, snr: np.ndarray, lag: int) -> Features:
-    """The network's input for the candidate frames ``idx``.
+             idx: np.ndarray, strengths: np.ndarray, snr: np.ndarray, lag: int, version: int = 1) -> Features:
+    """The network's input (feature ``version``, ``LAYOUTS``) for the candidate frames ``idx``.
 
     ``patch``: each band group's level (percussive power over the stationary background,
     dB) relative to its level ``lag`` frames before the candidate, from ``BEFORE`` frames
@@ -86,10 +86,12 @@ def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: 
     mad = 1.4826 * float(np.median(np.abs(env - med)))
     height = env[idx]
     rel = 20.0 * np.log10(strengths / max(float(strengths.max()), 1e-30) + 1e-9)
-    R, slope = tail_residual(level_p[:, c[:, None] + win[None, :]], BEFORE - lag)
-    X = np.concatenate([X, np.transpose(R, (1, 0, 2))], axis=1)
     S = np.column_stack([(floor_p[:, c] - ref).T, height, np.full(len(idx), med), np.full(len(idx), mad),
-                         rel, snr, (height - med) / (mad + 0.05), slope.T])
+                         rel, snr, (height - med) / (mad + 0.05)])
+    if version >= 2:
+        R, slope = tail_residual(level_p[:, c[:, None] + win[None, :]], BEFORE - lag)
+        X = np.concatenate([X, np.transpose(R, (1, 0, 2))], axis=1)
+        S = np.column_stack([S, slope.T])
     return Features(X.astype(np.float32), S.astype(np.float32))
 
 

@@ -416,10 +416,10 @@ def _rules(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background: n
 
 
 def candidates(n: int, env: np.ndarray, P: np.ndarray, background: np.ndarray, n_fft: int, hop: int,
-               p: OnsetConfig):
+               p: OnsetConfig, version: int = 1):
     """The onset model's candidates in a signal of ``n`` samples: every envelope peak over
     ``candidate_threshold`` whose window lies inside the signal, with its strength, SNR
-    and the model's features (``onset_model.features``); the training script uses the same."""
+    and the model's features (``onset_model.features`` of ``version``); the training script uses the same."""
     from .onset_model import features
 
     idx = _peaks(env, 1, p.candidate_threshold)
@@ -427,7 +427,7 @@ def candidates(n: int, env: np.ndarray, P: np.ndarray, background: np.ndarray, n
     idx = idx[_inside(idx, hop, n_fft, n) & ((idx * hop >= n_fft // 2) | (n <= n_fft))]
     strengths = _strengths(env, P, idx, n_fft, p.lag)
     snr = _snr(P, background, idx, p) if len(idx) else np.zeros(0)
-    f = features(env, P, background, n_fft, idx, strengths, snr, p.lag) if len(idx) else None
+    f = features(env, P, background, n_fft, idx, strengths, snr, p.lag, version) if len(idx) else None
     return idx, strengths, snr, f
 
 
@@ -438,10 +438,11 @@ def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background:
     gives the exact sample where it is visible."""
     from .onset_model import default_model, vote
 
-    idx, strengths, snr, f = candidates(len(y), env, P, background, n_fft, hop, p)
+    model = default_model()
+    idx, strengths, snr, f = candidates(len(y), env, P, background, n_fft, hop, p, model.version)
     if len(idx) == 0:
         return np.zeros(0, dtype=int), np.zeros(0)
-    prob, offset = default_model().predict(f)
+    prob, offset = model.predict(f)
     # as in the rules: a stroke stands out of the stationary background (noise, hum)
     keep = (prob >= p.min_prob) & (snr >= p.min_snr)
     if not keep.any():
