@@ -1,0 +1,75 @@
+"""The leave-one-source-out benchmark's parts (benchmarks/onsets_loso.py, onset_scenes.py)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import require_system
+
+from zrob_imrl import detect_onsets
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+SR = 44100
+
+
+def test_tail_level_of_a_rebound_against_the_tail():
+    onset_scenes = pytest.importorskip("onset_scenes")
+    a = np.ones(SR // 10, np.float32)
+    # a stroke sounding alone, and one sounding as loud as the other's tail: 0 dB
+    lv = onset_scenes.tail_levels([(0, a), (2000, a)], SR, SR)
+    assert lv[1] == pytest.approx(0.0, abs=1e-6)
+    # at half the amplitude: -6 dB
+    lv = onset_scenes.tail_levels([(0, a), (2000, 0.5 * a)], SR, SR)
+    assert lv[1] == pytest.approx(-6.02, abs=0.01)
+
+
+def test_source_scenes_label_rebounds_and_add_clicks_only_before_primaries():
+    onset_scenes = pytest.importorskip("onset_scenes")
+    require_system("hydrogen")
+    samples = onset_scenes.source_samples("Millo2", SR)
+    clean = onset_scenes.make_source_scene(5, samples, "clean", SR, 2.0)
+    clicks = onset_scenes.make_source_scene(5, samples, "clicks", SR, 2.0)
+    np.testing.assert_array_equal(clean.onsets, clicks.onsets)
+    assert clean.rebound.any() and not clean.rebound.all()
+    assert np.all(np.isnan(clean.tail_db[~clean.rebound])) and np.all(np.isfinite(clean.tail_db[clean.rebound]))
+    d = np.abs(clicks.audio - clean.audio)
+    first = np.nonzero(d > 1e-6)[0][0] / SR
+    assert first < clean.onsets[0]  # a click before the first primary (3-15 ms)
+    assert clean.onsets[0] - first <= 0.016
+
+
+def test_clips_without_strokes_and_the_sources():
+    onset_scenes = pytest.importorskip("onset_scenes")
+    for kind in onset_scenes.NUISANCES:
+        y = onset_scenes.make_nuisance(0, kind, SR, 1.0)
+        assert len(y) == SR and (kind == "silence") == (not np.any(y))
+    with pytest.raises(ValueError):
+        onset_scenes.make_nuisance(0, "applause")
+    if onset_scenes.available():  # every recorded hit of the benchmark and of training is in one source
+        hydrogen = set(onset_scenes.sample_paths(tuple(onset_scenes.SNARE_GLOBS + onset_scenes.TRAIN_GLOBS)))
+        in_sources = [set(onset_scenes.sample_paths(g)) for g in onset_scenes.SOURCES.values()]
+        assert hydrogen == set.union(*in_sources) and sum(map(len, in_sources)) == len(hydrogen)
+
+
+def test_a_fold_model_trains_on_the_other_sources_and_detects(tmp_path):
+    """A tiny fold end to end: two sources' training candidates, a model of each feature
+    version, the detector with it in place of the shipped one."""
+    pytest.importorskip("onset_scenes")
+    require_system("hydrogen")
+    import onsets_loso as L
+
+    blocks = dict(L.source_block((name, range(k * 10, k * 10 + 2), 3)) for k, name in enumerate(["Millo1", "VariBreaks"]))
+    sc = L.S.make_source_scene(1, L.S.source_samples("Millo1", SR), "clean", SR, 1.0)
+    for version in (1, 2):
+        model = L.fold_model(blocks, "Millo1", 1, version)
+        assert model.version == version
+        times, cpu = L.detect_with(model, sc.audio)
+        assert cpu >= 0.0 and np.all(np.diff(times) > 0)
+    # the shipped model is back afterwards
+    from zrob_imrl.audio.onset_model import default_model
+
+    assert default_model().version == 1
+    assert len(detect_onsets(sc.audio, SR)) >= 1
