@@ -1,4 +1,4 @@
-"""Benchmark: onset detection on drums the detector has never heard (leave one source out),
+"""Benchmark: onset detection on drums the detector has never heard (leave one source out);
 and on the benchmark's recorded snares against librosa's plain pipeline (``--shipped``).
 
 **Leave one source out** (the default, issue 17): the recorded snares of every
