@@ -6,7 +6,7 @@
 # arm replaces the whole list.
 # Written by scripts/write_default_config.py from src/zrob_imrl/config.py.
 
-rig: sim  # sim | can | serial
+rig: sim  # sim | can | serial | standin
 seed: 0
 pattern:  # How a MIDI file becomes a pattern for the arms (see ``docs/midi.md``).
   window: 1.5  # longest pattern accepted; also the take length [s]
@@ -21,6 +21,7 @@ arms:  # One arm: its name, its exploration range (paper Fig. 10) and its vertic
     f_range: [5.0, 11.0]  # stroke frequency explored [Hz]
     A_range: [0.39269908169872414, 0.7853981633974483]  # stroke amplitude explored [rad]
     B: 0.2617993877991494  # vertical shift of every stroke (Table 1) [rad]
+    gain: 1.0  # loudness of this arm's hits at the microphone relative to acoustics.gain (zrob identify fits it)
     physics:  # Mechanics of one ZRob arm holding a 40 cm hickory stick (``docs/contact.md``).
       L1: 0.15  # motor axis to gripper pivot [m]
       L2: 0.3  # gripper pivot to stick tip [m]
@@ -41,6 +42,7 @@ arms:  # One arm: its name, its exploration range (paper Fig. 10) and its vertic
     f_range: [5.0, 11.0]  # stroke frequency explored [Hz]
     A_range: [0.39269908169872414, 0.7853981633974483]  # stroke amplitude explored [rad]
     B: 0.2617993877991494  # vertical shift of every stroke (Table 1) [rad]
+    gain: 1.0  # loudness of this arm's hits at the microphone relative to acoustics.gain (zrob identify fits it)
     physics:  # Mechanics of one ZRob arm holding a 40 cm hickory stick (``docs/contact.md``).
       L1: 0.15  # motor axis to gripper pivot [m]
       L2: 0.3  # gripper pivot to stick tip [m]
@@ -208,3 +210,7 @@ robot:  # Hardware rigs (``rig: can`` or ``rig: serial``): drivers and safety li
     reply_timeout: 0.5  # wait for an ack or a status reply [s]
     heartbeat: 0.2  # host heartbeat period; the board stops the motors after 3 missed [s]
     retries: 3  # resends of a frame that got no ack or a nack
+standin:  # ``rig: standin``: the simulated rig with hidden parameters, a stand-in for real arms (``docs/sim2real.md``).
+  seed: 0  # draws the hidden parameters (springs, damping, rest angles, drum, latency, gains)
+  spread: 1.0  # scale of the draws' ranges (1 = the documented plausible ranges, 0 = the defaults)
+  sound: ''  # drum sample (WAV/FLAC) the microphone hears; empty = a synthetic drum unlike the default's

@@ -51,7 +51,7 @@ def test_round_trip_through_saved_yaml(tmp_path):
     ("arms.0.A_range=[0.1, 0.5]", "arms.0.A_range = 0.1 is outside [0.392699, 0.785398] rad"),
     ("train.episodes=0", "train.episodes = 0 is outside [1, 1e+06]"),
     ("agent.batch_size=many", "agent.batch_size must be an integer"),
-    ("rig=simm", "rig = 'simm' is not one of sim, can, serial; did you mean 'sim'?"),
+    ("rig=simm", "rig = 'simm' is not one of sim, can, serial, standin; did you mean 'sim'?"),
     ("train.intrinsic=maybe", "train.intrinsic must be true or false"),
     ("arms.middle.B=0.1", "no entry 'middle'"),
     ("pattern.note_map={38: center}", "pattern.note_map.38 = 'center' is not an arm"),

@@ -147,4 +147,89 @@ def save_latency(path: str | Path, latency: float) -> Path:
     return path
 
 
-__all__ = ["Calibration", "calibrate", "calibration_plan", "save_latency"]
+
+
+
+# ------------------------------------------------------------- zrob calibrate --identify
+
+#: gaps between an arm's two strokes in a take, in periods of its stroke (1: back to back)
+ID_GAPS = (1.0, 1.3, 2.0)
+
+
+def identification_plans(cfg, takes: int = 60, seed: int = 0) -> list:
+    """The designed takes of ``zrob calibrate --identify``: each arm plays two strokes a
+    take, at an (f, A) spread over its exploration range (a Latin hypercube over the
+    takes) and a gap of 1, 1.3 or 2 periods, the arms apart in time.
+
+    Why these: the hit's timing against the command moves with the stick's lag (k, c,
+    phi_rest) differently at each f and A, while the head height and the latency shift
+    every hit alike only to first order; a second stroke soon after the first starts from
+    a stick still moving, which is what separates the damping c from k (``docs/sim2real.md``).
+    """
+    if takes < 1:
+        raise ConfigError(f"--takes must be at least 1, got {takes}")
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0x1D]))
+    window = cfg.pattern.window
+    n_arms = len(cfg.arms)
+    slot = window / n_arms
+    cols = {}
+    for a in cfg.arms:  # one Latin hypercube per arm: f and A each in ``takes`` strata
+        cols[a.name] = [(a.f_range[0] + (a.f_range[1] - a.f_range[0]) * (rng.permutation(takes) + rng.uniform(size=takes)) / takes),
+                        (a.A_range[0] + (a.A_range[1] - a.A_range[0]) * (rng.permutation(takes) + rng.uniform(size=takes)) / takes),
+                        rng.integers(len(ID_GAPS), size=takes)]
+    hold = {x.name: x.B + float(np.mean(x.A_range)) for x in cfg.arms}
+    plans = []
+    for i in range(takes):
+        strokes = []
+        for j, a in enumerate(cfg.arms):
+            f, A, g = float(cols[a.name][0][i]), float(cols[a.name][1][i]), ID_GAPS[int(cols[a.name][2][i])]
+            first = j * slot + min(0.2, 0.25 * slot)
+            second = min(first + g / f, (j + 1) * slot - 0.5 / f)
+            strokes.append(Stroke(a.name, first, f, A, a.B))
+            if second - first >= 1.0 / f - 1e-9:
+                strokes.append(Stroke(a.name, second, f, A, a.B))
+        plans.append(make_plan(window, cfg.arm_names, strokes, hold))
+    return plans
+
+
+def record_identification(rig, cfg, run_dir: str | Path, takes: int = 60, seed: int = 0,
+                          progress=None) -> Path:
+    """Play :func:`identification_plans` on ``rig`` and record them as a run directory
+    (``config.yaml`` and ``takes/``, ``audio/`` as training records them) that
+    ``zrob identify`` reads."""
+    from .config import save_config
+    from .data import TakeRecorder
+    from .fsio import make_dir
+
+    run_dir = make_dir(run_dir)
+    save_config(cfg, run_dir / "config.yaml")
+    recorder = TakeRecorder(run_dir, cfg.arm_names)
+    try:
+        for i, plan in enumerate(identification_plans(cfg, takes, seed)):
+            take = rig.perform(plan)
+            retakes = 0
+            while take.bad and retakes < 3:
+                retakes += 1
+                take = rig.perform(plan)
+            onsets = detect_onsets(take.audio, take.sr, cfg).shifted(take.t0)
+            row = {"episode": 1, "step": i + 1, "take": int(take.telemetry.get("take", i)), "rig": cfg.rig,
+                   "action": [], "onset_times": [float(t) for t in onsets.times],
+                   "onset_strengths": [float(s) for s in onsets.strengths],
+                   "latency": cfg.audio.latency, "t0": float(take.t0), "sr": int(take.sr), "retakes": retakes,
+                   "strokes": [{"arm": s.arm, "time": s.time, "f": s.f, "A": s.A, "B": s.B,
+                                "velocity": int(s.velocity)} for s in plan.strokes],
+                   "hit_times": [float(h.time) for h in take.hits], "hit_arms": [h.arm for h in take.hits]}
+            for a in cfg.arms:
+                first = plan.arm_strokes(a.name)[0]
+                row.update({f"f_{a.name}": first.f, f"A_{a.name}": first.A, f"B_{a.name}": first.B})
+            recorder.add(row, take.audio, take.sr, take.t0,
+                         telemetry=take.telemetry if cfg.rig in ("can", "serial") else None)
+            if progress is not None and (i + 1) % 10 == 0:
+                progress(f"take {i + 1}/{takes} recorded")
+        recorder.end_episode(1)
+    finally:
+        recorder.close()
+    return run_dir
+
+__all__ = ["Calibration", "calibrate", "calibration_plan", "save_latency", "identification_plans",
+           "record_identification"]

@@ -403,6 +403,40 @@ def cmd_devices(args: argparse.Namespace) -> int:
     return 0
 
 
+def _print_fit(fit, out: str | None) -> int:
+    """The per-take residuals and the parameters; the overlay written only for a fit that
+    converged (otherwise one error line, exit 2, nothing written)."""
+    from .identify import residual_table, write_overlay
+
+    for line in residual_table(fit):
+        print(line)
+    if not fit.converged:
+        sys.stderr.write(f"zrob identify: error: the fit did not converge ({100 * fit.matched:.1f} % of the onsets "
+                         f"matched, timing RMS {fit.timing_rms_ms:.2f} ms; needs 90 % and 5 ms); "
+                         f"{'nothing written' if out else 'no overlay'}\n")
+        return 2
+    if out:
+        print(f"wrote {write_overlay(fit, out)} (only the fitted keys; load it with --config)")
+    return 0
+
+
+def cmd_identify(args: argparse.Namespace) -> int:
+    """Fit the simulator's free parameters to recorded takes; write a config overlay."""
+    from .identify import identify
+
+    _check_out(args.out)
+    fit = identify(args.runs, restarts=args.restarts, evals=args.evals, processes=args.processes,
+                   seed=args.seed, progress=None if args.quiet else print)
+    return _print_fit(fit, args.out)
+
+
+def _check_out(out: str | None) -> None:
+    from .errors import ConfigError
+
+    if out and Path(out).is_dir():
+        raise ConfigError(f"--out {out!r} is a directory; give a file name such as fitted.yaml")
+
+
 def cmd_calibrate(args: argparse.Namespace) -> int:
     """Perform N identical strokes; report the command -> onset offset and jitter; store it."""
     from .calibrate import calibrate, save_latency
@@ -410,6 +444,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from .rig import make_rig
 
     cfg = _cfg(args)
+    if args.identify:
+        return _calibrate_identify(args, cfg)
     if args.save and not args.config:
         raise ConfigError("--save writes audio.latency into the --config FILE of the rig; give --config")
     rig = make_rig(cfg)
@@ -435,6 +471,25 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     else:
         print(f"use it: {doc['set']}  (or --save to store it in the --config file)")
     return 0
+
+
+def _calibrate_identify(args: argparse.Namespace, cfg: Config) -> int:
+    """Play the designed takes, record them as a run directory, fit them."""
+    from datetime import datetime
+
+    from .calibrate import record_identification
+    from .identify import identify
+    from .rig import make_rig
+
+    _check_out(args.out)
+    run = Path(args.runs_dir) / f"{datetime.now().strftime('%Y%m%d-%H%M%S')}-identify"
+    say = None if args.quiet else print
+    with make_rig(cfg) as rig:
+        record_identification(rig, cfg, run, takes=args.takes, progress=say)
+    print(f"recorded {args.takes} takes in {run}")
+    fit = identify([run], restarts=args.restarts, evals=args.evals, processes=args.processes, seed=args.seed,
+                   progress=say)
+    return _print_fit(fit, args.out)
 
 
 def cmd_check(args: argparse.Namespace) -> int:
@@ -504,6 +559,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------------------ parser
+
+
+def _fit_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", metavar="FILE", help="write the fitted keys as a config overlay (YAML)")
+    p.add_argument("--restarts", type=int, default=4, metavar="N", help="CMA-ES starts (default 4)")
+    p.add_argument("--evals", type=int, default=600, metavar="N", help="evaluations per start (default 600)")
+    p.add_argument("--processes", type=int, metavar="N", help="worker processes (default: one per core)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the starts")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -586,7 +650,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--A", type=float, metavar="RAD", help="stroke amplitude (default: middle of A_range)")
     p.add_argument("--save", action="store_true", help="write audio.latency into the --config file")
     p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.add_argument("--identify", action="store_true",
+                   help="play designed takes (--takes, a few f and A per arm), record them and fit the simulator")
+    p.add_argument("--takes", type=int, default=60, metavar="N", help="with --identify: designed takes (default 60)")
+    p.add_argument("--runs-dir", default="runs", metavar="DIR", help="with --identify: where the takes are recorded")
+    _fit_options(p)
     p.set_defaults(func=cmd_calibrate)
+
+    p = sub.add_parser("identify", parents=[common],
+                       help="fit the simulator's parameters to recorded takes; write a config overlay")
+    p.add_argument("runs", metavar="RUN", nargs="+", help="run directories with recorded takes (one rig)")
+    _fit_options(p)
+    p.set_defaults(func=cmd_identify)
 
     p = sub.add_parser("check", parents=[common],
                        help="check a hardware rig step by step: link, motors, microphone, a test stroke per arm")

@@ -227,6 +227,7 @@ class ArmConfig:
     f_range: list[float] = fld([5.0, 11.0], 1.0, 12.0, "Hz", "stroke frequency explored")
     A_range: list[float] = fld([PI / 8, PI / 4], PI / 8, PI / 4, "rad", "stroke amplitude explored")
     B: float = fld(PI / 12, 0.0, PI / 6, "rad", "vertical shift of every stroke (Table 1)")
+    gain: float = fld(1.0, 0.0, 10.0, "", "loudness of this arm's hits at the microphone relative to acoustics.gain (zrob identify fits it)")
     physics: ArmParams = field(default_factory=ArmParams)
 
     def _validate(self, path: str) -> None:
@@ -420,10 +421,21 @@ class RobotConfig:
 
 
 @dataclass
+class StandinConfig:
+    """``rig: standin``: the simulated rig with hidden parameters, a stand-in for real arms
+    (``zrob_imrl.sim.standin``, ``docs/sim2real.md``).  Only the seed is in the config: the
+    values it draws stay inside the rig, so identification cannot read them."""
+
+    seed: int = fld(0, 0, 2**32 - 1, "", "draws the hidden parameters (springs, damping, rest angles, drum, latency, gains)")
+    spread: float = fld(1.0, 0.0, 2.0, "", "scale of the draws' ranges (1 = the documented plausible ranges, 0 = the defaults)")
+    sound: str = fld("", doc="drum sample (WAV/FLAC) the microphone hears; empty = a synthetic drum unlike the default's")
+
+
+@dataclass
 class Config:
     """The whole tree.  ``rig`` picks the rig; ``sim`` is the built-in default."""
 
-    rig: str = fld("sim", doc="sim | can | serial")
+    rig: str = fld("sim", doc="sim | can | serial | standin")
     seed: int = fld(0, 0, 2**32 - 1)
     pattern: PatternConfig = field(default_factory=PatternConfig)
     arms: list[ArmConfig] = field(default_factory=_default_arms)
@@ -437,6 +449,7 @@ class Config:
     curiosity: CuriosityConfig = field(default_factory=CuriosityConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
+    standin: StandinConfig = field(default_factory=StandinConfig)
 
     @property
     def arm_names(self) -> list[str]:
@@ -498,7 +511,7 @@ class Config:
 
 #: string fields with a fixed set of values
 CHOICES: dict[str, tuple[str, ...]] = {
-    "rig": ("sim", "can", "serial"),
+    "rig": ("sim", "can", "serial", "standin"),
     "reward.kind": ("matched", "paper"),
     "onsets.method": ("learned", "rules"),
     "agent.noise": ("ou", "gaussian", "none"),
@@ -757,6 +770,6 @@ def save_config(cfg: Config, path: str | Path) -> None:
 __all__ = [
     "Config", "PatternConfig", "ArmConfig", "ArmParams", "DrumParams", "SimParams", "AcousticParams", "AudioConfig", "OnsetConfig", "RewardConfig",
     "AgentConfig", "CuriosityConfig", "TrainConfig", "RobotConfig", "CanConfig",
-    "SerialConfig", "MotorConfig", "load_config", "save_config",
+    "SerialConfig", "MotorConfig", "StandinConfig", "load_config", "save_config",
     "config_from_dict", "with_overrides", "to_dict", "parse_override", "SINGLE_STROKE_RANGES",
 ]

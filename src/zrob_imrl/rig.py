@@ -81,6 +81,15 @@ class SimRig:
                                             phi_rest=p.phi_rest * g[2])
         return out
 
+    def _heard(self, hits: list) -> list | np.ndarray:
+        """The hits as the microphone renders them: an arm's ``gain`` scales its loudness
+        (the speed is scaled by ``gain ** (1 / exponent)``); all gains 1: the hits as they are."""
+        gains = {x.name: x.gain for x in self.cfg.arms}
+        if all(g == 1.0 for g in gains.values()) or not hits:
+            return hits
+        e = self.cfg.acoustics.exponent
+        return np.array([(h.time, h.velocity * gains[h.arm] ** (1.0 / e)) for h in hits], dtype=float)
+
     def perform(self, plan: Plan) -> Take:
         """Simulate ``plan`` on both arms and render the microphone signal."""
         from .sim.acoustics import render
@@ -97,7 +106,7 @@ class SimRig:
         start = -a.pre_roll
         end = self.cfg.pattern.window
         result = simulate(played, arms, self.cfg.drum, self.cfg.sim, t_start=start, t_end=end)
-        audio = render(result.hits, end - start, sr=a.sr, params=self.cfg.acoustics,
+        audio = render(self._heard(result.hits), end - start, sr=a.sr, params=self.cfg.acoustics,
                        seed=int(rng.integers(2**31)), t_start=start)
         self.takes += 1
         return Take(audio, a.sr, start - a.latency, hits=result.hits,
@@ -225,11 +234,16 @@ class HardwareRig:
 
 
 def make_rig(cfg: Config | None = None, seed: int | None = None):
-    """The rig the config names: :class:`SimRig` for ``rig: sim`` (the default),
+    """The rig the config names: :class:`SimRig` for ``rig: sim`` (the default), the stand-in
+    for real arms for ``rig: standin`` (``zrob_imrl.sim.standin``),
     :class:`HardwareRig` for ``rig: can`` / ``rig: serial`` once its driver is configured."""
     cfg = cfg or load_config()
     if cfg.rig == "sim":
         return SimRig(cfg, seed)
+    if cfg.rig == "standin":
+        from .sim.standin import StandinRig
+
+        return StandinRig(cfg, seed)
     what = {"can": ("robot.can.interface", cfg.robot.can.interface, "configs/zrob_can.yaml"),
             "serial": ("robot.serial.port", cfg.robot.serial.port, "configs/zrob_serial.yaml")}.get(cfg.rig)
     if what is None:  # pragma: no cover - CHOICES restricts rig
