@@ -110,7 +110,8 @@ def main() -> int:
             hid = hidden_values(cfg)
             model = Model(*load_takes([run]))
             sd = dict(zip(model.names(), local_sd(model, unit_x(model, hid))))
-            print(f"\nstand-in {s}: {fit.takes} takes, fit {time.time() - t0:.0f} s wall, cost {fit.best.cost:.2f}, "
+            print(flush=True)
+            print(f"stand-in {s}: {fit.takes} takes, fit {time.time() - t0:.0f} s wall, cost {fit.best.cost:.2f}, "
                   f"{100 * fit.matched:.1f} % matched, timing RMS {fit.timing_rms_ms:.2f} ms, "
                   f"restart costs {[round(r.cost, 2) for r in fit.restarts]}")
             print(f"  {'parameter':<16} {'hidden':>11} {'fitted':>11} {'error':>9} {'+- restarts':>11} "
@@ -135,7 +136,7 @@ def main() -> int:
                 summary.setdefault(k, []).append(err)
                 e = f"{100 * err:+8.1f}%" if rel else f"{err:+9.4f}"
                 sp = f"{100 * spread:10.1f}%" if rel else f"{spread:11.4f}"
-                print(f"  {k:<16} {h:11.5g} {v:11.5g} {e} {sp} {loc:>9}  {target}")
+                print(f"  {k:<16} {h:11.5g} {v:11.5g} {e} {sp} {loc:>9}  {target}", flush=True)
     print(f"\n{passes} of {total} targets met (k, c within 10 %, phi_rest within 0.05 rad)")
     print(f"{'parameter':<16} {'mean |error|':>12} {'max |error|':>12}  (relative for log-scaled, absolute else)")
     for k, errs in summary.items():

@@ -40,7 +40,7 @@ from typing import Callable, Iterable, Sequence
 import numpy as np
 
 from .config import Config, config_from_dict, to_dict
-from .data import DataError, read_takes
+from .data import read_takes
 from .errors import ZRobError
 from .trajectory import Stroke, make_plan
 
@@ -80,6 +80,8 @@ class TakeData:
     onsets: np.ndarray          # pattern time (s), as recorded
     strengths: np.ndarray
     latency: float              # the audio.latency the take was aligned with
+    window: float = 1.5         # its run's pattern.window and audio.pre_roll (s): what was simulated
+    pre_roll: float = 0.3
 
     @property
     def name(self) -> str:
@@ -143,7 +145,8 @@ def load_takes(runs: Sequence[str | Path]) -> tuple[Config, list[TakeData]]:
                             for s in row["strokes"])
             out.append(TakeData(str(path), int(row["episode"]), int(row["step"]), strokes,
                                 np.asarray(row["onset_times"] or [], float),
-                                np.asarray(row["onset_strengths"] or [], float), float(row["latency"])))
+                                np.asarray(row["onset_strengths"] or [], float), float(row["latency"]),
+                                cfg.pattern.window, cfg.audio.pre_roll))
     if not out:
         raise IdentifyError("the runs' takes have no recorded plans (strokes) to simulate")
     return cfg0, out
@@ -208,8 +211,8 @@ class Model:
         cfg = self.cfg
         drum = replace(cfg.drum, height=cand.height, k_c=cand.k_c)
         hold = {a.name: a.B + float(np.mean(a.A_range)) for a in cfg.arms}
-        plan = make_plan(cfg.pattern.window, self.arms, take.strokes, hold)
-        start, window = -cfg.audio.pre_roll, cfg.pattern.window
+        plan = make_plan(take.window, self.arms, take.strokes, hold)
+        start, window = -take.pre_roll, take.window
         hits = []
         for a in cfg.arms:
             mine = plan.arm_strokes(a.name)
