@@ -417,6 +417,12 @@ def identify(runs: Sequence[str | Path], restarts: int = 4, evals: int = 600, po
     """Fit the simulator to the recorded takes of ``runs`` (one rig); see the module doc."""
     if restarts < 1 or evals < 1 or popsize < 2:
         raise IdentifyError(f"need --restarts >= 1 and --evals >= 1, got {restarts} and {evals}")
+    try:
+        import cma  # noqa: F401 - a declared dependency; say so plainly where it is missing
+    except ImportError:
+        from .errors import NotAvailableError
+
+        raise NotAvailableError("zrob identify needs the cma package (pip install cma)") from None
     cfg, takes = load_takes(runs)
     model = Model(cfg, takes)
     say = progress or (lambda s: None)
@@ -479,9 +485,8 @@ def overlay_text(fit: Fit) -> str:
     def line(indent: str, key: str, name: str, was: float) -> str:
         v, sd = fit.values[name], fit.spread[name]
         pm = f" +- {sd:.3g}" if math.isfinite(sd) else ""
-        unit = UNITS[name.split(".")[0]]
-        return (f"{indent}{key}: {v:.6g}  # fitted{pm} {unit} (SD over {n} restarts); "
-                f"the run's config had {was:.6g}").rstrip()
+        unit = f" {UNITS[name.split('.')[0]]}".rstrip()
+        return f"{indent}{key}: {v:.6g}  # fitted{pm}{unit} (SD over {n} restarts); the run's config had {was:.6g}"
 
     out = [f"# zrob identify, {when}: the simulator fitted to {fit.takes} recorded takes of {runs}",
            f"# (rig {cfg.rig}); CMA-ES, best of {n} restarts, cost {fit.best.cost:.3g} per take, "
@@ -515,9 +520,10 @@ def write_overlay(fit: Fit, path: str | Path) -> Path:
 
 def residual_table(fit: Fit) -> Iterable[str]:
     """Lines of the per-take residuals and the parameters, for the console."""
-    yield f"{'take':<28} {'onsets':>6} {'matched':>7} {'extra':>5} {'unheard':>7} {'timing ms':>9} {'strength dB':>11}"
+    w = max([4] + [len(r["take"]) for r in fit.residuals])
+    yield f"{'take':<{w}} {'onsets':>6} {'matched':>7} {'extra':>5} {'unheard':>7} {'timing ms':>9} {'strength dB':>11}"
     for r in fit.residuals:
-        yield (f"{r['take']:<28} {r['onsets']:6d} {r['matched']:7d} {r['extra']:5d} {r['unheard']:7d} "
+        yield (f"{r['take']:<{w}} {r['onsets']:6d} {r['matched']:7d} {r['extra']:5d} {r['unheard']:7d} "
                f"{r['timing_rms_ms']:9.2f} {r['strength_rms_db']:11.2f}")
     yield (f"all {fit.takes} takes: {100 * fit.matched:.1f} % of the onsets matched, timing RMS "
            f"{fit.timing_rms_ms:.2f} ms, cost {fit.best.cost:.3f} per take")
