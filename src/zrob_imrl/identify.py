@@ -530,7 +530,8 @@ def residual_table(fit: Fit) -> Iterable[str]:
     yield f"{'parameter':<18} {'fitted':>12} {'+- SD':>10}  unit"
     for k, v in fit.values.items():
         sd = fit.spread[k]
-        yield f"{k:<18} {v:12.6g} {sd:10.3g}  {UNITS[k.split('.')[0]]}"
+        sd_text = f"{sd:10.3g}" if math.isfinite(sd) else f"{'n/a':>10}"   # one restart: no spread
+        yield f"{k:<18} {v:12.6g} {sd_text}  {UNITS[k.split('.')[0]]}"
 
 
 __all__ = ["Fit", "IdentifyError", "Model", "TakeData", "identify", "load_takes", "overlay_text",
