@@ -181,6 +181,8 @@ def test_runs_without_recorded_takes_are_one_line_and_nothing_is_written(tmp_pat
     assert out.read_text() == "keep: me\n"
     assert main(["identify", str(tmp_path / "nowhere"), *TINY]) == 2
     assert "not found" in capsys.readouterr().err
+    assert main(["identify", str(run), "--out", str(tmp_path), *TINY]) == 2   # --out a directory
+    assert "is a directory" in capsys.readouterr().err
 
 
 def test_takes_of_two_rigs_mixed_are_refused(runs, tmp_path, capsys):
