@@ -29,7 +29,7 @@ from zrob_imrl.calibrate import record_identification  # noqa: E402
 from zrob_imrl.config import load_config  # noqa: E402
 from zrob_imrl.identify import ARM_FREE, SHARED_FREE, Model, identify, load_takes  # noqa: E402
 from zrob_imrl.rig import make_rig  # noqa: E402
-from zrob_imrl.sim.standin import draw_hidden  # noqa: E402
+from zrob_imrl.standin import draw_hidden  # noqa: E402
 
 
 def hidden_values(cfg) -> dict[str, float]:

@@ -19,7 +19,7 @@ from zrob_imrl.cli import main  # noqa: E402
 from zrob_imrl.config import load_config, save_config  # noqa: E402
 from zrob_imrl.identify import IdentifyError, identify, load_takes  # noqa: E402
 from zrob_imrl.rig import SimRig, make_rig  # noqa: E402
-from zrob_imrl.sim.standin import RANGES, StandinRig, draw_hidden  # noqa: E402
+from zrob_imrl.standin import RANGES, StandinRig, draw_hidden  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 #: a tiny fit: seconds, not minutes
@@ -139,16 +139,16 @@ def test_identify_fits_and_writes_an_overlay_of_only_the_fitted_keys(runs, tmp_p
 
 
 def test_identify_uses_only_the_run_directory_not_the_standins_code(runs, tmp_path):
-    """The hidden values stay in the rig: identify runs with zrob_imrl.sim.standin unimportable,
+    """The hidden values stay in the rig: identify runs with zrob_imrl.standin unimportable,
     and no file of the run directory holds a drawn value."""
     out = tmp_path / "f.yaml"
     code = textwrap.dedent(f"""
         import sys
-        sys.modules["zrob_imrl.sim.standin"] = None      # any import of it now fails
+        sys.modules["zrob_imrl.standin"] = None      # any import of it now fails
         from zrob_imrl.identify import identify, write_overlay
         fit = identify([{str(runs['a'])!r}], restarts=1, evals=12, processes=1, progress=None)
         write_overlay(fit, {str(out)!r})
-        assert "zrob_imrl.sim.standin" not in [m for m, v in sys.modules.items() if v is not None]
+        assert "zrob_imrl.standin" not in [m for m, v in sys.modules.items() if v is not None]
     """)
     subprocess.run([sys.executable, "-c", code], check=True, timeout=300)
     assert out.exists()

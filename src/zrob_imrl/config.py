@@ -423,7 +423,7 @@ class RobotConfig:
 @dataclass
 class StandinConfig:
     """``rig: standin``: the simulated rig with hidden parameters, a stand-in for real arms
-    (``zrob_imrl.sim.standin``, ``docs/sim2real.md``).  Only the seed is in the config: the
+    (``zrob_imrl.standin``, ``docs/sim2real.md``).  Only the seed is in the config: the
     values it draws stay inside the rig, so identification cannot read them."""
 
     seed: int = fld(0, 0, 2**32 - 1, "", "draws the hidden parameters (springs, damping, rest angles, drum, latency, gains)")

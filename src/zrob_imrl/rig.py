@@ -90,9 +90,11 @@ class SimRig:
         e = self.cfg.acoustics.exponent
         return np.array([(h.time, h.velocity * gains[h.arm] ** (1.0 / e)) for h in hits], dtype=float)
 
-    def perform(self, plan: Plan) -> Take:
-        """Simulate ``plan`` on both arms and render the microphone signal."""
-        from .sim.acoustics import render
+    def _simulate(self, plan: Plan, drum):
+        """The arms' motion for take number ``self.takes``: the plan as played (timing
+        jitter), the arms as they are this take (parameter noise), integrated over the
+        pattern window and its pre-roll on ``drum``.  Returns (take number, the take's
+        random stream, the plan as played, the simulation, window start, window end)."""
         from .sim.arm import simulate
 
         missing = [a for a in plan.arms if a not in self.arms]
@@ -102,10 +104,16 @@ class SimRig:
         rng = self._rng(take_no)
         played = self._jittered(plan, rng)
         arms = self._noisy_arms(rng)
+        start, end = -self.cfg.audio.pre_roll, self.cfg.pattern.window
+        result = simulate(played, arms, drum, self.cfg.sim, t_start=start, t_end=end)
+        return take_no, rng, played, result, start, end
+
+    def perform(self, plan: Plan) -> Take:
+        """Simulate ``plan`` on both arms and render the microphone signal."""
+        from .sim.acoustics import render
+
+        take_no, rng, played, result, start, end = self._simulate(plan, self.cfg.drum)
         a = self.cfg.audio
-        start = -a.pre_roll
-        end = self.cfg.pattern.window
-        result = simulate(played, arms, self.cfg.drum, self.cfg.sim, t_start=start, t_end=end)
         audio = render(self._heard(result.hits), end - start, sr=a.sr, params=self.cfg.acoustics,
                        seed=int(rng.integers(2**31)), t_start=start)
         self.takes += 1
@@ -235,13 +243,13 @@ class HardwareRig:
 
 def make_rig(cfg: Config | None = None, seed: int | None = None):
     """The rig the config names: :class:`SimRig` for ``rig: sim`` (the default), the stand-in
-    for real arms for ``rig: standin`` (``zrob_imrl.sim.standin``),
+    for real arms for ``rig: standin`` (``zrob_imrl.standin``),
     :class:`HardwareRig` for ``rig: can`` / ``rig: serial`` once its driver is configured."""
     cfg = cfg or load_config()
     if cfg.rig == "sim":
         return SimRig(cfg, seed)
     if cfg.rig == "standin":
-        from .sim.standin import StandinRig
+        from .standin import StandinRig
 
         return StandinRig(cfg, seed)
     what = {"can": ("robot.can.interface", cfg.robot.can.interface, "configs/zrob_can.yaml"),

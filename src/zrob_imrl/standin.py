@@ -23,10 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import AcousticParams, ArmParams, Config, DrumParams
-from ..errors import NotAvailableError
-from ..rig import SimRig, Take
-from ..trajectory import Plan
+from .config import AcousticParams, ArmParams, Config, DrumParams
+from .errors import NotAvailableError
+from .rig import SimRig, Take
+from .trajectory import Plan
 
 #: the draws, relative to the config's value: (kind, low, high) at ``standin.spread = 1``;
 #: ``log``: the value times exp(U(log low, log high)); ``add``: the value plus U(low, high)
@@ -127,7 +127,7 @@ class StandinRig(SimRig):
             _sample_template(str(Path(self.cfg.standin.sound).expanduser()), self.cfg.audio.sr, acoustics.length)
 
     def _templates(self) -> np.ndarray:
-        from .acoustics import hit_templates
+        from .sim.acoustics import hit_templates
 
         sound = self.cfg.standin.sound
         if sound:
@@ -136,20 +136,10 @@ class StandinRig(SimRig):
 
     def perform(self, plan: Plan) -> Take:
         """Play ``plan`` on the hidden rig; the take as a real rig's (no hits, no traces)."""
-        from ..errors import ConfigError
-        from .acoustics import render
-        from .arm import simulate
+        from .sim.acoustics import render
 
-        missing = [a for a in plan.arms if a not in self.arms]
-        if missing:
-            raise ConfigError(f"the plan plays arm(s) {missing} that the config does not define")
-        take_no = self.takes
-        rng = self._rng(take_no)
-        played = self._jittered(plan, rng)
-        arms = self._noisy_arms(rng)
+        take_no, rng, played, result, start, end = self._simulate(plan, self._hidden.drum)
         a = self.cfg.audio
-        start, end = -a.pre_roll, self.cfg.pattern.window
-        result = simulate(played, arms, self._hidden.drum, self.cfg.sim, t_start=start, t_end=end)
         p = self._acoustics
         audio = render(None, end - start, sr=a.sr, params=p, seed=int(rng.integers(2**31)), t_start=start)
         if result.hits:
