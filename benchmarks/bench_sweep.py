@@ -9,7 +9,7 @@ slot that is not the training loop itself (``elapsed_s`` in ``run.json``), i.e. 
 start and imports for the plain runs, and Ray's start, scheduling, worker start and the
 one-take evaluation of each run for the sweep.
 
-    python benchmarks/bench_sweep.py [--episodes 200] [--steps 25] [--runs 4] [--cpus 2]
+    python benchmarks/bench_sweep.py [--episodes 200] [--steps 25] [--runs 4] [--cpus 2] [--set KEY=VALUE]
 """
 
 from __future__ import annotations
@@ -36,7 +36,8 @@ def sequential(midi: Path, args: argparse.Namespace, where: Path) -> tuple[float
         t = time.perf_counter()
         subprocess.run([sys.executable, "-m", "zrob_imrl", "train", "--midi", str(midi), "--intrinsic",
                         "--episodes", str(args.episodes), "--steps", str(args.steps), "--seed", str(seed),
-                        "--runs-dir", str(runs), "--quiet"], check=True, stdout=subprocess.DEVNULL)
+                        "--runs-dir", str(runs), "--quiet", *[x for kv in args.set for x in ("--set", kv)]],
+                       check=True, stdout=subprocess.DEVNULL)
         walls.append(time.perf_counter() - t)
         loops.append(json.loads(next(runs.glob("*/run.json")).read_text())["elapsed_s"])
     return time.perf_counter() - t0, walls, loops
@@ -48,7 +49,8 @@ def on_ray(midi: Path, args: argparse.Namespace, where: Path) -> tuple[float, li
 
     grid = grid_from_dict({"name": "bench", "patterns": [str(midi)], "seeds": {"from": 0, "count": args.runs},
                            "episodes": args.episodes, "steps": args.steps,
-                           "settings": {"int": {"intrinsic": True}}, "evaluate": {"takes": 1}})
+                           "set": list(args.set), "settings": {"int": {"intrinsic": True}},
+                           "evaluate": {"takes": 1}})
     t0 = time.perf_counter()
     res = run_sweep(grid, where, num_cpus=args.cpus, quiet=True, report_at_end=False)
     total = time.perf_counter() - t0
@@ -65,10 +67,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", type=int, default=4, help="runs in each mode (seeds 0..RUNS-1)")
     ap.add_argument("--cpus", type=int, default=2, help="cores of the local Ray cluster")
     ap.add_argument("--midi", default=str(ROOT / "midi" / "straight_eighths.mid"))
+    ap.add_argument("--set", action="append", metavar="KEY=VALUE",
+                    help="config overrides of every run in both modes (default: train.record=false, as the "
+                         "experiment's grids)")
     args = ap.parse_args(argv)
+    args.set = ["train.record=false"] if args.set is None else args.set
     midi = Path(args.midi).resolve()
     print(f"{args.runs} runs of N = {args.episodes} episodes x T = {args.steps} steps ({midi.name}, intrinsic), "
-          f"one after the other, then as a sweep on local Ray with {args.cpus} CPUs", flush=True)
+          f"one after the other, then as a sweep on local Ray with {args.cpus} CPUs; --set {' '.join(args.set)}",
+          flush=True)
     tmp = Path(tempfile.mkdtemp(prefix="bench_sweep-"))
     try:
         s_total, s_walls, s_loops = sequential(midi, args, tmp / "plain")
