@@ -297,3 +297,113 @@ def attack_levels(seg):
             last = i
             break
     return k, base, last
+
+
+
+
+@njit(cache=True)
+def _pairwise_rows(x, lo, n):
+    """numpy's ``pairwise_sum`` of the rows ``x[lo:lo + n]``, every column at once, float32:
+    fewer than 8 terms in order from zero, up to 128 in 8 interleaved partial sums
+    combined as a tree, more by halves (a multiple of 8 in the first)."""
+    cols = x.shape[1]
+    res = np.zeros(cols, dtype=np.float32)
+    if n < 8:
+        for i in range(n):
+            for t in range(cols):
+                res[t] += x[lo + i, t]
+        return res
+    if n <= 128:
+        r = np.empty((8, cols), dtype=np.float32)
+        for j in range(8):
+            for t in range(cols):
+                r[j, t] = x[lo + j, t]
+        i = 8
+        while i < n - (n % 8):
+            for j in range(8):
+                for t in range(cols):
+                    r[j, t] += x[lo + i + j, t]
+            i += 8
+        for t in range(cols):
+            res[t] = ((r[0, t] + r[1, t]) + (r[2, t] + r[3, t])) + ((r[4, t] + r[5, t]) + (r[6, t] + r[7, t]))
+        while i < n:
+            for t in range(cols):
+                res[t] += x[lo + i, t]
+            i += 1
+        return res
+    n2 = n // 2
+    n2 -= n2 % 8
+    a = _pairwise_rows(x, lo, n2)
+    b = _pairwise_rows(x, lo + n2, n - n2)
+    for t in range(cols):
+        res[t] = a[t] + b[t]
+    return res
+
+
+@njit(cache=True)
+def group_sums(x, edges):
+    """``np.add.reduceat(x, edges, axis=0)`` for a float32 (rows, T) array and increasing
+    ``edges``: per group and column its first row plus numpy's pairwise sum of the others
+    (what ``reduceat``'s reduction loop does along the rows)."""
+    rows, n = x.shape
+    groups = len(edges)
+    out = np.empty((groups, n), dtype=np.float32)
+    for g in range(groups):
+        lo = edges[g]
+        hi = edges[g + 1] if g + 1 < groups else rows
+        rest = _pairwise_rows(x, lo + 1, hi - lo - 1)
+        for t in range(n):
+            out[g, t] = x[lo, t] + rest[t]
+    return out
+
+@njit(cache=True)
+def feature_patches(level, floor, env, idx, lag, before, after):
+    """The onset model's patch and the background column of its scalars, as ``features``'
+    edge-padded gathers do: per candidate ``i`` and frame ``k`` of the window,
+    ``X[i, b, k] = level[b, idx + k - before] - level[b, idx - lag]`` (frames clamped to the
+    take) and ``X[i, bands, k]`` the envelope there (0 outside the take); ``F[i, b] =
+    floor[b, idx] - level[b, idx - lag]``; ``W[b, i, k]`` the unreferenced level on the
+    window (for the tail fit of feature version 2)."""
+    bands, n = level.shape
+    width = before + after + 1
+    count = len(idx)
+    X = np.empty((count, bands + 1, width), dtype=np.float32)
+    F = np.empty((count, bands), dtype=np.float32)
+    W = np.empty((bands, count, width), dtype=np.float32)
+    for i in range(count):
+        c = idx[i]
+        r = min(max(c - lag, 0), n - 1)
+        cc = min(max(c, 0), n - 1)
+        for b in range(bands):
+            ref = level[b, r]
+            F[i, b] = floor[b, cc] - ref
+            for k in range(width):
+                t = min(max(c + k - before, 0), n - 1)
+                v = level[b, t]
+                W[b, i, k] = v
+                X[i, b, k] = v - ref
+        for k in range(width):
+            t = c + k - before
+            X[i, bands, k] = env[t] if 0 <= t < n else np.float32(0.0)
+    return X, F, W
+
+
+@njit(cache=True)
+def feature_scalars(F, height, med, mad, spread, rel, snr):
+    """The onset model's scalars after the background column ``F``: the candidate's envelope
+    height, the take's envelope median ``med`` and spread ``mad``, ``rel``, ``snr`` and
+    ``(height - med) / spread`` (``med``, ``spread`` float32, as numpy casts Python floats
+    met with a float32 array), all float32."""
+    count, bands = F.shape
+    S = np.empty((count, bands + 6), dtype=np.float32)
+    for i in range(count):
+        for b in range(bands):
+            S[i, b] = F[i, b]
+        h = height[i]
+        S[i, bands] = h
+        S[i, bands + 1] = med
+        S[i, bands + 2] = mad
+        S[i, bands + 3] = rel[i]
+        S[i, bands + 4] = snr[i]
+        S[i, bands + 5] = (h - med) / spread
+    return S

@@ -56,7 +56,8 @@ class Features(NamedTuple):
 
 
 def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: int,
-             idx: np.ndarray, strengths: np.ndarray, snr: np.ndarray, lag: int, version: int = 1) -> Features:
+             idx: np.ndarray, strengths: np.ndarray, snr: np.ndarray, lag: int, version: int = 1,
+             plain: bool = False) -> Features:
     """The network's input (feature ``version``, ``LAYOUTS``) for the candidate frames ``idx``.
 
     ``patch``: each band group's level (percussive power over the stationary background,
@@ -67,7 +68,13 @@ def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: 
     strength relative to the take's strongest candidate (dB), its SNR and its height in
     robust deviations.  Version 2 adds, per group, ``tail_residual``'s level above the
     tail's fitted decay on the same frames, and the decay's slope (dB per frame).
+
+    ``plain=True`` computes it with numpy alone (the reference form); the default does the
+    sums, gathers and the scalars' arithmetic in compiled loops (:func:`_features_compiled`),
+    which give the same bits.
     """
+    if not plain:
+        return _features_compiled(env, power, background, n_fft, idx, strengths, snr, lag, version)
     edges = np.linspace(0, power.shape[0], BANDS + 1).astype(int)[:-1]
     Pg = np.add.reduceat(power, edges, axis=0)
     Bg = np.add.reduceat(np.broadcast_to(background, power.shape), edges, axis=0)
@@ -94,6 +101,36 @@ def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: 
         X = np.concatenate([X, np.transpose(R, (1, 0, 2))], axis=1)
         S = np.column_stack([S, slope.T])
     return Features(X.astype(np.float32), S.astype(np.float32))
+
+
+def _features_compiled(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: int,
+                       idx: np.ndarray, strengths: np.ndarray, snr: np.ndarray, lag: int,
+                       version: int) -> Features:
+    """:func:`features` by the compiled loops of ``kernels.py``: the band groups' sums (as
+    ``reduceat`` adds them: first row plus numpy's pairwise sum of the rest), the patch's
+    gathers and the scalars' arithmetic, one pass each, with the same float32 operations.
+    Left to numpy: the logarithms (numba's ``log10`` is another implementation, whose
+    last bit may differ) and version 2's tail fit (``tail_residual``, float64, a few
+    whole-array operations: not where the time goes)."""
+    from .kernels import feature_patches, feature_scalars, group_sums, row_median
+
+    edges = np.linspace(0, power.shape[0], BANDS + 1).astype(np.int64)[:-1]
+    Pg = group_sums(power, edges)
+    Bg = group_sums(np.broadcast_to(background, power.shape), edges)
+    eps = 1e-10 * n_fft
+    level = 10.0 * np.log10(Pg + Bg + eps)
+    floor = 10.0 * np.log10(Bg + eps)
+    idx = np.asarray(idx, dtype=np.int64)
+    X, F, W = feature_patches(level, floor, env, idx, lag, BEFORE, AFTER)
+    med = row_median(env[None, :])[0, 0]
+    mad = 1.4826 * float(row_median(np.abs(env - med)[None, :])[0, 0])
+    rel = 20.0 * np.log10(strengths / max(float(strengths.max()), 1e-30) + 1e-9)
+    S = feature_scalars(F, env[idx], med, np.float32(mad), np.float32(mad + 0.05), rel, snr)
+    if version >= 2:
+        R, slope = tail_residual(W, BEFORE - lag)
+        X = np.concatenate([X, np.transpose(R, (1, 0, 2)).astype(np.float32)], axis=1)
+        S = np.concatenate([S, slope.T.astype(np.float32)], axis=1)
+    return Features(X, S)
 
 
 def tail_residual(W: np.ndarray, ref: int) -> tuple[np.ndarray, np.ndarray]:

@@ -514,7 +514,7 @@ def candidates(n: int, env: np.ndarray, P: np.ndarray, background: np.ndarray, n
     idx = idx[_inside(idx, hop, n_fft, n) & ((idx * hop >= n_fft // 2) | (n <= n_fft))]
     strengths = _strengths(env, P, idx, n_fft, p.lag, plain)
     snr = _snr(P, background, idx, p, plain) if len(idx) else np.zeros(0)
-    f = features(env, P, background, n_fft, idx, strengths, snr, p.lag, version) if len(idx) else None
+    f = features(env, P, background, n_fft, idx, strengths, snr, p.lag, version, plain) if len(idx) else None
     return idx, strengths, snr, f
 
 
