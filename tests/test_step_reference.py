@@ -231,3 +231,72 @@ def test_each_kernel_equals_the_form_it_replaces():
         b = int(a) + int(rng.integers(0, 900))
         for contrast in (0.0, 6.0, 15.0, 30.0):
             assert O._attack(w, int(a), b, contrast) == O._attack(wp, int(a), b, contrast), (a, b, contrast)
+
+
+
+def _features_agree(y: np.ndarray, sr: int, p: OnsetConfig, rng: np.random.Generator) -> int:
+    """Asserts ``onset_model.features`` compiled equals its numpy form, bit for bit, both
+    feature versions, on a take's real candidates: all, one, a shuffled half, none;
+    the number of candidates compared."""
+    from zrob_imrl.audio import onset_model as M
+    from zrob_imrl.audio import onsets as O
+
+    e = O.onset_envelope(y, sr, p)
+    idx, strengths, snr, _ = O.candidates(len(y), e.env, e.power, e.background, e.n_fft, e.hop, p)
+    assert len(idx) > 1
+    half = rng.permutation(len(idx))[:len(idx) // 2]
+    compared = 0
+    for sel in (slice(None), slice(0, 1), half, slice(0, 0)):
+        for version in (1, 2):
+            args = (e.env, e.power, e.background, e.n_fft, idx[sel], strengths[sel], snr[sel], p.lag, version)
+            fast, plain = M.features(*args), M.features(*args, plain=True)
+            channels, scalars = M.LAYOUTS[version]
+            assert fast.patch.shape == (len(idx[sel]), channels, M.BEFORE + M.AFTER + 1)
+            assert fast.scalars.shape == (len(idx[sel]), scalars)
+            for a, b in zip(fast, plain):
+                assert a.dtype == b.dtype == np.float32 and np.array_equal(a, b), (version, len(idx[sel]))
+            compared += len(idx[sel])
+    return compared
+
+
+def test_compiled_features_equal_the_plain_features_on_simulated_takes():
+    """Also the band groups' sums against ``np.add.reduceat`` at group sizes from 1 row to
+    more than numpy's pairwise block (128 terms), and on a broadcast background."""
+    from zrob_imrl.audio import kernels as K
+    from zrob_imrl.audio import onset_model as M
+
+    rng = np.random.default_rng(3)
+    for rows in (16, 17, 64, 100, 16 * 9, 16 * 140, 2300):
+        x = (rng.gamma(0.5, 1.0, (rows, 29)) * 1e3).astype(np.float32)
+        edges = np.linspace(0, rows, M.BANDS + 1).astype(np.int64)[:-1]
+        for a in (x, np.broadcast_to(x[:, :1], x.shape)):
+            assert np.array_equal(K.group_sums(a, edges), np.add.reduceat(a, edges, axis=0)), rows
+    compared = 0
+    for midi, overrides, seed in CASES[:3]:
+        cfg = load_config(overrides=[*overrides, f"seed={seed + 200}"])
+        env = DrumEnv(cfg, midi=ROOT / "midi" / midi)
+        env.reset()
+        for a in ACTIONS[1:3]:
+            take = env.step(np.array(a, np.float32))[4]["take"]
+            compared += _features_agree(take.audio, take.sr, cfg.onsets, rng)
+        env.close()
+    assert compared > 300
+
+
+def test_compiled_features_equal_the_plain_features_on_recorded_snares():
+    """Debian's hydrogen-drumkits snares: the benchmark's scenes, and every hit alone at two rates."""
+    onset_scenes = pytest.importorskip("onset_scenes")
+    require_system("hydrogen")
+    rng = np.random.default_rng(4)
+    compared = 0
+    for cond in onset_scenes.CONDITIONS:
+        sc = onset_scenes.make_scene(7300, cond, duration=1.5)
+        compared += _features_agree(sc.audio, sc.sr, OnsetConfig(), rng)
+    for sr in (44100, 22050):
+        smp = onset_scenes.load_samples(sr)
+        y = np.zeros(int(sr * (0.3 * len(smp) + 0.7)), np.float32)
+        for i, s in enumerate(smp):
+            start = int((0.1 + 0.3 * i) * sr)
+            y[start:start + len(s.audio)] += 0.5 * s.audio
+        compared += _features_agree(y, sr, OnsetConfig(), rng)
+    assert compared > 300

@@ -71,8 +71,11 @@ def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: 
 
     ``plain=True`` computes it with numpy alone (the reference form); the default does the
     sums, gathers and the scalars' arithmetic in compiled loops (:func:`_features_compiled`),
-    which give the same bits.
+    which give the same bits.  No candidates: empty arrays of the version's layout.
     """
+    if len(idx) == 0:
+        channels, scalars = LAYOUTS[version]
+        return Features(np.zeros((0, channels, BEFORE + AFTER + 1), np.float32), np.zeros((0, scalars), np.float32))
     if not plain:
         return _features_compiled(env, power, background, n_fft, idx, strengths, snr, lag, version)
     edges = np.linspace(0, power.shape[0], BANDS + 1).astype(int)[:-1]
