@@ -23,6 +23,8 @@ The internal model uses the same class with ``out_dim = obs_dim``.
 
 from __future__ import annotations
 
+import abc
+
 from typing import Any, Sequence
 
 import torch
@@ -48,7 +50,7 @@ def _relu_stack(x: torch.Tensor, pairs: Pairs) -> torch.Tensor:
     return x
 
 
-class _Net(nn.Module):
+class _Net(nn.Module, abc.ABC):
     """A module whose forward pass reads its parameters from a cached tuple (:meth:`_wb`)."""
 
     _wb_cache: Any = None
@@ -59,8 +61,9 @@ class _Net(nn.Module):
             c = self._wb_cache = self._build_wb()
         return c
 
-    def _build_wb(self) -> Any:  # pragma: no cover - each network defines its own
-        raise NotImplementedError
+    @abc.abstractmethod
+    def _build_wb(self) -> Any:
+        """The forward pass's (weight, bias) pairs, in the network's own layout."""
 
     def __getstate__(self) -> dict:
         state = super().__getstate__()
