@@ -9,7 +9,8 @@ arguments in the same order as ``torch.optim.adam`` does (``_fused_adam`` and
 the parameters, the moments and ``state_dict()`` are bit for bit what ``opt.step()``
 gives (``tests/test_ddpg.py`` checks it over many steps for both kinds).  Anything
 else (a first step that creates the state, a parameter without a gradient, amsgrad,
-weight decay, several parameter groups, ...) goes through ``opt.step()`` itself.
+weight decay, several parameter groups, another torch than the pinned 2.13 whose private
+kernels these are, ...) goes through ``opt.step()`` itself.
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ import torch
 _PLAIN = {"amsgrad": False, "maximize": False, "capturable": False, "differentiable": False,
           "decoupled_weight_decay": False}
 _ONE = torch.tensor(1.0)  # what _multi_tensor_adam adds to CPU step counters (a fresh tensor(1.0) there)
+#: the torch whose ``adam.py`` this copies (the project's pinned one); any other: ``opt.step()``
+_SAME_TORCH = torch.__version__.split("+")[0].startswith("2.13.")
 
 
 class _Lists:
@@ -38,7 +41,7 @@ class _Lists:
 
 
 def _plain(opt: torch.optim.Adam) -> bool:
-    if len(opt.param_groups) != 1:
+    if not _SAME_TORCH or len(opt.param_groups) != 1:
         return False
     g = opt.param_groups[0]
     return (all(bool(g.get(k, v)) == v for k, v in _PLAIN.items()) and g["weight_decay"] == 0
