@@ -357,19 +357,19 @@ def group_sums(x, edges):
     return out
 
 @njit(cache=True)
-def feature_patches(level, floor, env, idx, lag, before, after):
+def feature_patches(level, floor, env, idx, lag, before, after, window):
     """The onset model's patch and the background column of its scalars, as ``features``'
     edge-padded gathers do: per candidate ``i`` and frame ``k`` of the window,
     ``X[i, b, k] = level[b, idx + k - before] - level[b, idx - lag]`` (frames clamped to the
     take) and ``X[i, bands, k]`` the envelope there (0 outside the take); ``F[i, b] =
-    floor[b, idx] - level[b, idx - lag]``; ``W[b, i, k]`` the unreferenced level on the
-    window (for the tail fit of feature version 2)."""
+    floor[b, idx] - level[b, idx - lag]``; with ``window``, ``W[b, i, k]`` the unreferenced
+    level on the window (for the tail fit of feature version 2; else ``W`` is empty)."""
     bands, n = level.shape
     width = before + after + 1
     count = len(idx)
     X = np.empty((count, bands + 1, width), dtype=np.float32)
     F = np.empty((count, bands), dtype=np.float32)
-    W = np.empty((bands, count, width), dtype=np.float32)
+    W = np.empty((bands, count if window else 0, width), dtype=np.float32)
     for i in range(count):
         c = idx[i]
         r = min(max(c - lag, 0), n - 1)
@@ -380,7 +380,8 @@ def feature_patches(level, floor, env, idx, lag, before, after):
             for k in range(width):
                 t = min(max(c + k - before, 0), n - 1)
                 v = level[b, t]
-                W[b, i, k] = v
+                if window:
+                    W[b, i, k] = v
                 X[i, b, k] = v - ref
         for k in range(width):
             t = c + k - before

@@ -124,7 +124,7 @@ def _features_compiled(env: np.ndarray, power: np.ndarray, background: np.ndarra
     level = 10.0 * np.log10(Pg + Bg + eps)
     floor = 10.0 * np.log10(Bg + eps)
     idx = np.asarray(idx, dtype=np.int64)
-    X, F, W = feature_patches(level, floor, env, idx, lag, BEFORE, AFTER)
+    X, F, W = feature_patches(level, floor, env, idx, lag, BEFORE, AFTER, version >= 2)
     med = row_median(env[None, :])[0, 0]
     mad = 1.4826 * float(row_median(np.abs(env - med)[None, :])[0, 0])
     rel = 20.0 * np.log10(strengths / max(float(strengths.max()), 1e-30) + 1e-9)

@@ -326,7 +326,7 @@ def _waveform(y: np.ndarray, sr: int, plain: bool = False) -> Waveform:
     return Waveform(y, sr, plain)
 
 
-def _fine_peak(w: Waveform, a: int, b: int, p: OnsetConfig, plain: bool = False) -> tuple[int, float] | None:
+def _fine_peak(w: Waveform, a: int, b: int, p: OnsetConfig) -> tuple[int, float] | None:
     """Sample (a fine frame's centre) in ``[a, b]`` where the fine multiband flux peaks, and its rise (dB).
 
     The same measure as the coarse envelope (mean dB rise of the most rising mel bands)
@@ -334,11 +334,10 @@ def _fine_peak(w: Waveform, a: int, b: int, p: OnsetConfig, plain: bool = False)
     snare's tail where the broadband waveform shows nothing, to a few milliseconds.
     None if the signal is too short for it.
     """
-    return _fine_peaks(w, [(a, b)], p, plain)[0]
+    return _fine_peaks(w, [(a, b)], p)[0]
 
 
-def _fine_peaks(w: Waveform, spans: list[tuple[int, int]], p: OnsetConfig,
-                plain: bool = False) -> list[tuple[int, float] | None]:
+def _fine_peaks(w: Waveform, spans: list[tuple[int, int]], p: OnsetConfig) -> list[tuple[int, float] | None]:
     """:func:`_fine_peak` for each span ``(a, b)``, with one FFT, one filter-bank product
     and one flux for the frames of all spans (a take's onsets are refined together).
 
@@ -360,7 +359,7 @@ def _fine_peaks(w: Waveform, spans: list[tuple[int, int]], p: OnsetConfig,
     if not used:
         return [None] * len(spans)
     centres_all = np.concatenate(used)
-    if plain:
+    if w.plain:
         frames = w.y[centres_all[:, None] + np.arange(-(n_fft // 2), n_fft // 2)[None, :]]
         spec = scipy.fft.rfft(frames * window, axis=1, workers=1)
         mel = np.asarray(fb @ (spec.real ** 2 + spec.imag ** 2).T)
@@ -370,7 +369,7 @@ def _fine_peaks(w: Waveform, spans: list[tuple[int, int]], p: OnsetConfig,
         spec = scipy.fft.rfft(frames_at(w.y, centres_all - n_fft // 2, window), axis=1, workers=1)
         mel = np.empty((fb.shape[0], len(spec)), dtype=np.float32)
         mel_power(spec, fb.indptr, fb.indices, fb.data, mel, 0)
-    env_all = _flux(10.0 * np.log10(mel + 1e-10 * n_fft), lag, p.top, plain)
+    env_all = _flux(10.0 * np.log10(mel + 1e-10 * n_fft), lag, p.top, w.plain)
     out: list[tuple[int, float] | None] = []
     start = 0
     for centres in per_span:
@@ -419,7 +418,7 @@ def _visible_attack(w: Waveform, a: int, b: int, rise: float, p: OnsetConfig) ->
     return _attack(w, a, b, 0.0 if rise >= p.sharp_rise else p.attack_contrast)
 
 
-def _refine(w: Waveform, centre: int, n_fft: int, hop: int, p: OnsetConfig, plain: bool = False) -> int:
+def _refine(w: Waveform, centre: int, n_fft: int, hop: int, p: OnsetConfig) -> int:
     """Sample where the attack starts, for the envelope peak at the frame centred at ``centre``.
 
     Two steps.  The fine flux peak places the onset within the frame's window (a sharp
@@ -432,7 +431,7 @@ def _refine(w: Waveform, centre: int, n_fft: int, hop: int, p: OnsetConfig, plai
     """
     a = centre - n_fft // 2 - p.lag * hop
     b = centre + n_fft // 2
-    found = _fine_peak(w, max(0, a), min(len(w.y), b), p, plain)
+    found = _fine_peak(w, max(0, a), min(len(w.y), b), p)
     if found is None:
         exact = _attack(w, a, b, 0.0)
         return centre if exact is None else exact
@@ -497,7 +496,7 @@ def _rules(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background: n
     if not p.refine:
         return idx * hop, strengths
     w = _waveform(y, sr, plain)
-    samples = np.array([_refine(w, int(i) * hop, n_fft, hop, p, plain) for i in idx])
+    samples = np.array([_refine(w, int(i) * hop, n_fft, hop, p) for i in idx])
     keep = _dedupe(samples, strengths, max(1, int(round(p.min_gap * sr))))
     return samples[keep], strengths[keep]
 
@@ -540,7 +539,7 @@ def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background:
         w = _waveform(y, sr, plain)
         search = int(round(LEARNED_SEARCH * sr))
         spans = [(int(c) - search, int(c) + search) for c in samples]
-        fine = _fine_peaks(w, [(max(0, a), min(len(y), b)) for a, b in spans], p, plain)
+        fine = _fine_peaks(w, [(max(0, a), min(len(y), b)) for a, b in spans], p)
         for k, ((a, b), found) in enumerate(zip(spans, fine)):
             exact = _visible_attack(w, a, b, 0.0 if found is None else found[1], p)
             if exact is not None:
