@@ -42,6 +42,7 @@ import numpy as np
 from .config import Config, config_from_dict, to_dict
 from .data import read_takes
 from .errors import ZRobError
+from .reward import match_times
 from .trajectory import Stroke, make_plan
 
 #: timing error (s) that costs 1; strength error (natural log) that costs 1
@@ -307,21 +308,10 @@ def _audible(times: np.ndarray, gap: float) -> np.ndarray:
 
 
 def _match(pred: np.ndarray, obs: np.ndarray, window: float = MATCH) -> tuple[np.ndarray, np.ndarray]:
-    """One-to-one pairs (predicted index, observed index), closest first, within ``window``."""
-    if not len(pred) or not len(obs):
-        return np.zeros(0, int), np.zeros(0, int)
-    d = np.abs(pred[:, None] - obs[None, :])
-    i, j = np.nonzero(d <= window)
-    order = np.argsort(d[i, j], kind="stable")
-    used_p, used_o, pi, oi = set(), set(), [], []
-    for n in order:
-        a, b = int(i[n]), int(j[n])
-        if a not in used_p and b not in used_o:
-            used_p.add(a)
-            used_o.add(b)
-            pi.append(a)
-            oi.append(b)
-    return np.array(pi, int), np.array(oi, int)
+    """One-to-one pairs (predicted index, observed index) within ``window``: the reward's
+    matching (``reward.match_times``: the most pairs, then the least total |dt|)."""
+    pairs = match_times(pred, obs, window).pairs
+    return np.array([p for p, _ in pairs], int), np.array([o for _, o in pairs], int)
 
 
 # ------------------------------------------------------------------------ fitting
