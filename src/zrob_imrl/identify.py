@@ -439,18 +439,17 @@ def identify(runs: Sequence[str | Path], restarts: int = 4, evals: int = 600, po
     best = min(done, key=lambda r: r.cost)
     if not math.isfinite(best.cost):
         raise IdentifyError("no restart found parameters the simulator can run")
-    cost, det = model.evaluate(best.x, detail=True)
-    values = det["candidate"].values()
     scale = detector_scale(cfg)
-    for a in cfg.arms:
-        values[f"gain.{a.name}"] = math.exp(det["log_g"][a.name]) / (scale * cfg.acoustics.gain)
-    per_restart = []
-    for r in done:
-        _, d = model.evaluate(r.x, detail=True) if math.isfinite(r.cost) else (None, None)
-        if d is not None:
-            vals = d["candidate"].values()
-            vals.update({f"gain.{a}": math.exp(g) / (scale * cfg.acoustics.gain) for a, g in d["log_g"].items()})
-            per_restart.append(vals)
+
+    def fitted(d: dict) -> dict[str, float]:   # the free parameters and each arm's gain
+        vals = d["candidate"].values()
+        vals.update({f"gain.{a}": math.exp(g) / (scale * cfg.acoustics.gain) for a, g in d["log_g"].items()})
+        return vals
+
+    details = {r.seed: model.evaluate(r.x, detail=True)[1] for r in done if math.isfinite(r.cost)}
+    det = details[best.seed]
+    values = fitted(det)
+    per_restart = [fitted(d) for d in details.values() if d is not None]
     spread = {k: float(np.std([v[k] for v in per_restart], ddof=1)) if len(per_restart) > 1 else math.nan
               for k in values}
     rows = det["rows"]
