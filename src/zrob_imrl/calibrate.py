@@ -198,7 +198,7 @@ def record_identification(rig, cfg, run_dir: str | Path, takes: int = 60, seed: 
     (``config.yaml`` and ``takes/``, ``audio/`` as training records them) that
     ``zrob identify`` reads."""
     from .config import save_config
-    from .data import TakeRecorder
+    from .data import TakeRecorder, take_row
     from .fsio import make_dir
 
     run_dir = make_dir(run_dir)
@@ -212,16 +212,9 @@ def record_identification(rig, cfg, run_dir: str | Path, takes: int = 60, seed: 
                 retakes += 1
                 take = rig.perform(plan)
             onsets = detect_onsets(take.audio, take.sr, cfg).shifted(take.t0)
-            row = {"episode": 1, "step": i + 1, "take": int(take.telemetry.get("take", i)), "rig": cfg.rig,
-                   "action": [], "onset_times": [float(t) for t in onsets.times],
-                   "onset_strengths": [float(s) for s in onsets.strengths],
-                   "latency": cfg.audio.latency, "t0": float(take.t0), "sr": int(take.sr), "retakes": retakes,
-                   "strokes": [{"arm": s.arm, "time": s.time, "f": s.f, "A": s.A, "B": s.B,
-                                "velocity": int(s.velocity)} for s in plan.strokes],
-                   "hit_times": [float(h.time) for h in take.hits], "hit_arms": [h.arm for h in take.hits]}
-            for a in cfg.arms:
-                first = plan.arm_strokes(a.name)[0]
-                row.update({f"f_{a.name}": first.f, f"A_{a.name}": first.A, f"B_{a.name}": first.B})
+            firsts = {a.name: plan.arm_strokes(a.name)[0] for a in cfg.arms if plan.arm_strokes(a.name)}
+            row = take_row(1, i + 1, take, plan, onsets, cfg, {a: (st.f, st.A) for a, st in firsts.items()},
+                           retakes=retakes, take_no=i)
             recorder.add(row, take.audio, take.sr, take.t0,
                          telemetry=take.telemetry if cfg.rig in ("can", "serial") else None)
             if progress is not None and (i + 1) % 10 == 0:

@@ -86,6 +86,29 @@ def takes_schema(arms: Iterable[str]):
     return pa.schema(fields)
 
 
+def take_row(episode: int, step: int, take: Any, plan: Any, onsets: Any, cfg: Any,
+             params: dict[str, tuple[float, float]], retakes: int = 0, take_no: int | None = None,
+             **rewards: Any) -> dict[str, Any]:
+    """A take's row of the schema (:func:`takes_schema`) from what the rig returned
+    (``take``), what was commanded (``plan``, ``params``: each arm's (f, A)) and what was
+    detected (``onsets``, in pattern time); ``rewards``: the training columns (``action``,
+    ``r_ext``, ...), which a take played outside training leaves out."""
+    row: dict[str, Any] = {
+        "episode": episode, "step": step,
+        "take": int(getattr(take, "telemetry", {}).get("take", step if take_no is None else take_no)),
+        "rig": cfg.rig, "action": [], "onset_times": [float(t) for t in onsets.times],
+        "onset_strengths": [float(x) for x in onsets.strengths],
+        "latency": cfg.audio.latency, "t0": float(take.t0), "sr": int(take.sr), "retakes": int(retakes),
+        "hit_times": [float(h.time) for h in take.hits], "hit_arms": [h.arm for h in take.hits]}
+    row.update(rewards)
+    for arm, (f, A) in params.items():
+        row.update({f"f_{arm}": f, f"A_{arm}": A, f"B_{arm}": cfg.arm(arm).B})
+    if plan is not None:
+        row["strokes"] = [{"arm": st.arm, "time": st.time, "f": st.f, "A": st.A, "B": st.B,
+                           "velocity": int(st.velocity)} for st in plan.strokes]
+    return row
+
+
 TELEMETRY_COLUMNS = ("episode", "step", "arm", "t", "command", "angle", "velocity", "current", "temperature")
 
 

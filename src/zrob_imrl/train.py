@@ -476,21 +476,16 @@ class Trainer:
 
     def _record(self, row: dict, info: dict) -> None:
         """Hand the take to the recorder (``docs/data.md``): returns at once."""
-        take, plan = info["take"], info["plan"]
-        data = {"episode": row["episode"], "step": row["step"], "take": int(getattr(take, "telemetry", {})
-                .get("take", self.episode * self.cfg.train.steps + self.step)), "rig": self.cfg.rig,
-                "action": row["action"], "onset_times": [float(t) for t in info["onsets"].times],
-                "onset_strengths": [float(x) for x in info["onsets"].strengths],
-                "r_ext": row["r_ext"], "r_int": row["r_int"], "r": row["r"], "extra": row["extra"],
-                "missed": row["missed"], "timing_error_ms": _json_value(row["timing_error_ms"]),
-                "latency": self.cfg.audio.latency, "t0": float(take.t0), "sr": int(take.sr),
-                "retakes": int(info.get("retakes", 0)),
-                "hit_times": [float(h.time) for h in take.hits], "hit_arms": [h.arm for h in take.hits]}
-        for arm, p in info["params"].items():
-            data.update({f"f_{arm}": p["f"], f"A_{arm}": p["A"], f"B_{arm}": self.cfg.arm(arm).B})
-        if plan is not None:
-            data["strokes"] = [{"arm": st.arm, "time": st.time, "f": st.f, "A": st.A, "B": st.B,
-                                "velocity": int(st.velocity)} for st in plan.strokes]
+        from .data import take_row
+
+        take = info["take"]
+        data = take_row(row["episode"], row["step"], take, info["plan"], info["onsets"], self.cfg,
+                        {arm: (p["f"], p["A"]) for arm, p in info["params"].items()},
+                        retakes=int(info.get("retakes", 0)),
+                        take_no=self.episode * self.cfg.train.steps + self.step,
+                        action=row["action"], r_ext=row["r_ext"], r_int=row["r_int"], r=row["r"],
+                        extra=row["extra"], missed=row["missed"],
+                        timing_error_ms=_json_value(row["timing_error_ms"]))
         hardware = self.cfg.rig != "sim"
         self.recorder.add(data, take.audio, take.sr, take.t0, telemetry=take.telemetry if hardware else None)
 
