@@ -64,28 +64,58 @@ def adam_step(opt: torch.optim.Adam) -> None:
     lists = getattr(opt, "_zrob_lists", None)
     if lists is None or not lists.fresh(opt, params):
         lists = opt._zrob_lists = _Lists(opt, params)
+    adam_kernels(g, params, grads, lists.exp_avgs, lists.exp_avg_sqs, lists.steps)
+
+
+def adam_kernels(g: dict, params: list[torch.Tensor], grads: list[torch.Tensor], exp_avgs: list[torch.Tensor],
+                 exp_avg_sqs: list[torch.Tensor], steps: list[torch.Tensor]) -> None:
+    """The kernels of one step of an optimizer whose parameter group is ``g`` (fused or
+    foreach, as :func:`adam_step` checked) on these lists, as ``torch.optim.adam`` calls them.
+
+    :func:`adam_step` passes the optimizer's own lists; a group of seeds
+    (:mod:`zrob_imrl.agent.batched`) passes every seed's parameters (views into its stacked
+    weights) with each seed's own optimizer state, so that one call steps them all.
+    """
     beta1, beta2 = g["betas"]
     lr, eps = g["lr"], g["eps"]
     with torch.no_grad():
         if g["fused"]:  # torch.optim.adam._fused_adam
-            torch._foreach_add_(lists.steps, 1)
-            torch._fused_adam_(params, grads, lists.exp_avgs, lists.exp_avg_sqs, [], lists.steps,
+            torch._foreach_add_(steps, 1)
+            torch._fused_adam_(params, grads, exp_avgs, exp_avg_sqs, [], steps,
                                amsgrad=False, lr=lr, beta1=beta1, beta2=beta2, weight_decay=g["weight_decay"],
                                eps=eps, maximize=False, grad_scale=None, found_inf=None)
             return
         # torch.optim.adam._multi_tensor_adam, CPU step counters, no weight decay
-        torch._foreach_add_(lists.steps, _ONE, alpha=1.0)
-        torch._foreach_lerp_(lists.exp_avgs, grads, 1 - beta1)
-        torch._foreach_mul_(lists.exp_avg_sqs, beta2)
-        torch._foreach_addcmul_(lists.exp_avg_sqs, grads, grads, 1 - beta2)
-        bias_correction1 = [1 - beta1 ** s.item() for s in lists.steps]
-        bias_correction2 = [1 - beta2 ** s.item() for s in lists.steps]
+        torch._foreach_add_(steps, _ONE, alpha=1.0)
+        torch._foreach_lerp_(exp_avgs, grads, 1 - beta1)
+        torch._foreach_mul_(exp_avg_sqs, beta2)
+        torch._foreach_addcmul_(exp_avg_sqs, grads, grads, 1 - beta2)
+        bias_correction1 = [1 - beta1 ** s.item() for s in steps]
+        bias_correction2 = [1 - beta2 ** s.item() for s in steps]
         step_size = [(lr / bc) * -1 for bc in bias_correction1]
         bias_correction2_sqrt = [bc ** 0.5 for bc in bias_correction2]
-        denom = torch._foreach_sqrt(lists.exp_avg_sqs)
+        denom = torch._foreach_sqrt(exp_avg_sqs)
         torch._foreach_div_(denom, bias_correction2_sqrt)
         torch._foreach_add_(denom, eps)
-        torch._foreach_addcdiv_(params, lists.exp_avgs, denom, step_size)
+        torch._foreach_addcdiv_(params, exp_avgs, denom, step_size)
+
+
+def adam_state(opt: torch.optim.Adam, p: torch.Tensor) -> dict:
+    """``opt``'s state for ``p``, made as ``torch.optim.Adam`` makes it at its first step
+    (step 0, zero moments) if it has none yet."""
+    state = opt.state[p]
+    if not state:
+        g = opt.param_groups[0]
+        state["step"] = (torch.zeros((), dtype=torch.float32) if g["fused"]
+                         else torch.tensor(0.0, dtype=torch.get_default_dtype()))
+        state["exp_avg"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+        state["exp_avg_sq"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+    return state
+
+
+def plain(opt: torch.optim.Adam) -> bool:
+    """Whether :func:`adam_step` steps ``opt`` with its own kernels (else ``opt.step()``)."""
+    return _plain(opt)
 
 
 def zero_grad(params: list[torch.Tensor]) -> None:
@@ -94,4 +124,4 @@ def zero_grad(params: list[torch.Tensor]) -> None:
         p.grad = None
 
 
-__all__ = ["adam_step", "zero_grad"]
+__all__ = ["adam_kernels", "adam_state", "adam_step", "plain", "zero_grad"]

@@ -241,6 +241,12 @@ class Curiosity:
 
         with torch.no_grad():
             error_after = float(self._row_errors(S, A, S2d).sum())
+        return self.conclude(error_before, error_after, surprise)
+
+    def conclude(self, error_before: float, error_after: float, surprise: float) -> float:
+        """Algorithm 2's last step from its two errors and the surprise: r_int (``self.last``
+        has details).  :meth:`reward`'s end, also for a group of seeds whose models learned
+        as one batch (:mod:`zrob_imrl.agent.batched`)."""
         raw = self._raw(error_before, error_after, surprise, len(self))
         r = raw
         if self.cfg.normalize and self.cfg.kind != "none":

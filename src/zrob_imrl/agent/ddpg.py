@@ -277,7 +277,13 @@ class DDPG:
             return self.scale_action(self.rng.uniform(-1.0, 1.0, self.act_dim))
         with torch.no_grad():
             a = self.actor(torch.from_numpy(o)).numpy()
-        if explore and self.cfg.noise != "none":
+        return self.add_noise(a) if explore else self.scale_action(a)
+
+    def add_noise(self, a: np.ndarray) -> np.ndarray:
+        """mu(s) (``[-1, 1]``, as the actor gives it) + this step's noise, clipped, in the
+        environment's range: :meth:`act`'s last part, also for a group of seeds whose
+        actors ran as one batch (:mod:`zrob_imrl.agent.batched`)."""
+        if self.cfg.noise != "none":
             if self.cfg.noise == "ou":
                 eps = self.noise.sample(self.rng)
             else:

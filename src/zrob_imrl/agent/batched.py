@@ -1,0 +1,294 @@
+"""K seeds' learning as one batched computation, bit for bit what each seed computes alone.
+
+Several seeds of one (pattern, setting) trained in one process (:mod:`zrob_imrl.group`)
+spend most of their learning time in per-call overhead of torch on the paper's tiny
+networks.  :class:`BatchedSeeds` holds the K seeds' actors, critics, target networks and
+internal models as stacked weights ``(K, out, in)`` and runs each of their three
+per-take computations once for all seeds:
+
+- :meth:`BatchedSeeds.act`: the actors' forward pass; each seed's noise from its own generator;
+- :meth:`BatchedSeeds.reward`: Algorithm 2 (``E(p)``, one Adam step on the newest
+  transition, ``E(p')``); each seed's memory, reward normalisation and history its own;
+- :meth:`BatchedSeeds.update`: DDPG's gradient steps; each seed's batch drawn from its own
+  buffer with its own generator.
+
+Why the bits are each seed's own: every layer is one ``torch.baddbmm`` over the seeds,
+and for the shapes where that adds in another order than the single seed's
+``F.linear`` (a one-unit output, which torch computes as a matrix-vector product, and the
+products small enough for torch's unblocked ``bmm`` kernel, ``in * rows * out < 400``)
+the layer runs seed by seed on the stacked weights' slices instead (:func:`_linear`).  A
+sum of the seeds' losses gives each seed exactly its own gradient.  Adam runs the
+kernels ``agent.adam`` runs for one seed, on a list of every seed's slices with each
+seed's own optimizer state (one list call: fused Adam on a stacked tensor would not
+round as it does on each seed's tensor).  The target networks' lerp is elementwise.
+``tests/test_batched.py`` checks each piece and whole group runs against single runs.
+
+The seeds' :class:`~zrob_imrl.agent.DDPG` and :class:`~zrob_imrl.agent.Curiosity`
+objects keep everything else (buffers, generators, noise, memories, Adam moments, the
+counts), so each stays a complete single-seed agent: :meth:`BatchedSeeds.store` copies
+the stacked weights back into seed k's own networks (before its checkpoint), and a
+checkpoint of it is exactly a single run's.  Between two calls of ``store`` its own
+networks are stale; only this object steps them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from .adam import _SAME_TORCH, adam_kernels, adam_state, plain
+from .curiosity import Curiosity
+from .ddpg import DDPG
+from .errors import AgentError
+
+#: torch's ``bmm`` uses an unblocked kernel below this many multiply-adds per product
+_SMALL_BMM = 400
+
+
+def _linear(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """``F.linear`` of each seed: ``x`` (K, rows, in), ``w`` (K, out, in), ``b`` (K, out).
+
+    One ``baddbmm`` where it adds as each seed's ``F.linear`` does; seed by seed on the
+    weights' slices where it would not (see the module docstring)."""
+    k, rows, n_in = x.shape
+    out = w.shape[1]
+    if out == 1 or n_in * rows * out < _SMALL_BMM:
+        return torch.stack([F.linear(x[i], w[i], b[i]) for i in range(k)])
+    return torch.baddbmm(b.unsqueeze(1), x, w.transpose(1, 2))
+
+
+def _relu_stack(x: torch.Tensor, pairs: Sequence[tuple[torch.Tensor, torch.Tensor]]) -> torch.Tensor:
+    for w, b in pairs:
+        x = torch.relu(_linear(x, w, b))
+    return x
+
+
+def actor_forward(layout: Any, obs: torch.Tensor) -> torch.Tensor:
+    """:class:`~zrob_imrl.agent.nets.Actor` ``forward`` for stacked weights."""
+    hidden, (w, b) = layout
+    return torch.tanh(_linear(_relu_stack(obs, hidden), w, b))
+
+
+def two_path_forward(layout: Any, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+    """:class:`~zrob_imrl.agent.nets.TwoPathNet` ``forward`` for stacked weights."""
+    state_path, action_path, merged, (w, b) = layout
+    h = torch.cat((_relu_stack(obs, state_path), _relu_stack(act, action_path)), dim=-1)
+    return _linear(_relu_stack(h, merged), w, b)
+
+
+def _map(tree: Any, fn) -> Any:
+    if isinstance(tree, tuple):
+        return tuple(_map(t, fn) for t in tree)
+    return fn(tree)
+
+
+class _Stack:
+    """One network of K seeds as stacked parameters, laid out as its forward pass reads them."""
+
+    def __init__(self, nets: Sequence[torch.nn.Module], grad: bool) -> None:
+        self.nets = list(nets)
+        own = [list(n.parameters()) for n in self.nets]
+        shapes = [[tuple(p.shape) for p in ps] for ps in own]
+        if any(s != shapes[0] for s in shapes):
+            raise AgentError("the seeds of a batched group need networks of one architecture")
+        with torch.no_grad():
+            self.params = [torch.stack([ps[i].detach() for ps in own]) for i in range(len(own[0]))]
+        for p in self.params:
+            p.requires_grad_(grad)
+        index = {id(p): i for i, p in enumerate(own[0])}
+        self._where = _map(self.nets[0]._build_wb(), lambda t: index[id(t)])
+        self.full = self.layout(None)
+
+    def layout(self, idx: torch.Tensor | None) -> Any:
+        """The forward pass's (weight, bias) structure over all seeds, or the seeds ``idx``
+        (a differentiable selection, so gradients reach the stacked parameters)."""
+        params = self.params if idx is None else [p.index_select(0, idx) for p in self.params]
+        return _map(self._where, lambda i: params[i])
+
+    def slices(self, ks: Sequence[int]) -> list[torch.Tensor]:
+        """Seed by seed, each parameter's slice (views of the stacked memory)."""
+        return [p.detach()[k] for k in ks for p in self.params]
+
+    def grads(self, ks: Sequence[int]) -> list[torch.Tensor]:
+        return [p.grad[k] for k in ks for p in self.params]
+
+    def own(self, ks: Sequence[int]) -> list[torch.Tensor]:
+        """Seed by seed, the seeds' own parameters (in the order of :meth:`slices`)."""
+        return [p for k in ks for p in self.nets[k].parameters()]
+
+    def zero_grad(self) -> None:
+        for p in self.params:
+            p.grad = None
+
+    def store(self, k: int) -> None:
+        """Seed k's own network gets its stacked weights."""
+        with torch.no_grad():
+            for mine, p in zip(self.nets[k].parameters(), self.params):
+                mine.copy_(p[k])
+
+
+def _adam(opts: Sequence[torch.optim.Adam], stack: _Stack, ks: Sequence[int]) -> None:
+    """One Adam step of the seeds ``ks``: each seed's own optimizer state, one kernel call."""
+    states = [adam_state(opts[k], p) for k in ks for p in stack.nets[k].parameters()]
+    adam_kernels(opts[ks[0]].param_groups[0], stack.slices(ks), stack.grads(ks),
+                 [s["exp_avg"] for s in states], [s["exp_avg_sq"] for s in states], [s["step"] for s in states])
+
+
+def _same(objs: Sequence[Any], what: str) -> None:
+    cfgs = [dataclasses.asdict(o.cfg) for o in objs]
+    if any(c != cfgs[0] for c in cfgs):
+        raise AgentError(f"the seeds of a batched group need one {what} config")
+
+
+def batchable(agents: Sequence[DDPG], curiosities: Sequence[Curiosity]) -> bool:
+    """Whether these seeds' optimizers are ones the batched step reproduces (plain Adam on the
+    pinned torch, as :func:`~zrob_imrl.agent.adam.adam_step` steps them)."""
+    opts = [o for a in agents for o in (a.actor_opt, a.critic_opt)] + [c.opt for c in curiosities]
+    return _SAME_TORCH and all(plain(o) for o in opts)
+
+
+class BatchedSeeds:
+    """The learning of K seeds (their agents and internal models) as one computation."""
+
+    def __init__(self, agents: Sequence[DDPG], curiosities: Sequence[Curiosity]) -> None:
+        if not agents or len(agents) != len(curiosities):
+            raise AgentError("a batched group needs one agent and one internal model per seed")
+        _same(agents, "agent")
+        _same(curiosities, "curiosity")
+        if not batchable(agents, curiosities):
+            raise AgentError("the batched group needs plain Adam on the pinned torch")
+        self.agents, self.curiosities = list(agents), list(curiosities)
+        self.K = len(agents)
+        self.actor = _Stack([a.actor for a in agents], grad=True)
+        self.critic = _Stack([a.critic for a in agents], grad=True)
+        self.actor_target = _Stack([a.actor_target for a in agents], grad=False)
+        self.critic_target = _Stack([a.critic_target for a in agents], grad=False)
+        self.model = _Stack([c.model for c in curiosities], grad=True)
+        self._online = self.actor.params + self.critic.params
+        self._targets = self.actor_target.params + self.critic_target.params
+
+    def _idx(self, ks: Sequence[int]) -> torch.Tensor | None:
+        return None if list(ks) == list(range(self.K)) else torch.tensor(list(ks), dtype=torch.int64)
+
+    def store(self, k: int) -> None:
+        """Seed k's own networks (agent and internal model) get their current weights."""
+        for s in (self.actor, self.critic, self.actor_target, self.critic_target, self.model):
+            s.store(k)
+
+    # ------------------------------------------------------------------ acting
+
+    def act(self, ks: Sequence[int], obs: Sequence[np.ndarray]) -> list[np.ndarray]:
+        """``DDPG.act(obs, explore=True)`` of each seed in ``ks``."""
+        out: dict[int, np.ndarray] = {}
+        policy = []
+        for k, o in zip(ks, obs):
+            ag = self.agents[k]
+            o = ag._obs(o)
+            if o.ndim != 1:
+                raise AgentError("act(explore=True) takes one observation, not a batch")
+            if ag.steps < ag.cfg.warmup_steps:
+                out[k] = ag.act(o)  # uniform warm-up action, from the seed's own generator
+            else:
+                policy.append((k, o))
+        if policy:
+            sel = [k for k, _ in policy]
+            x = torch.from_numpy(np.stack([o for _, o in policy])).unsqueeze(1)
+            with torch.no_grad():
+                mu = actor_forward(self.actor.layout(self._idx(sel)), x).squeeze(1).numpy()
+            for row, k in enumerate(sel):
+                out[k] = self.agents[k].add_noise(mu[row])
+        return [out[k] for k in ks]
+
+    # ------------------------------------------------------------ Algorithm 2
+
+    def reward(self, ks: Sequence[int], s: Sequence[Any], a: Sequence[Any], s2: Sequence[Any]) -> list[float]:
+        """``Curiosity.reward(s, a, s')`` of each seed in ``ks``."""
+        for k, x, y, z in zip(ks, s, a, s2):
+            self.curiosities[k].remember(x, y, z)
+        by_n: dict[int, list[int]] = {}
+        for k in ks:  # seeds at one step of an episode have memories of one length
+            by_n.setdefault(len(self.curiosities[k]), []).append(k)
+        out: dict[int, float] = {}
+        for n, group in by_n.items():
+            out.update(self._reward(group, n))
+        return [out[k] for k in ks]
+
+    def _reward(self, ks: list[int], n: int) -> dict[int, float]:
+        curs = [self.curiosities[k] for k in ks]
+        S, A, S2, S2d = (torch.stack([c._views[i][:n] for c in curs]) for i in range(4))
+        layout = self.model.layout(self._idx(ks))
+        with torch.no_grad():
+            rows = (two_path_forward(layout, S, A).double() - S2d).pow(2).sum(-1)
+        before, surprise = rows.sum(-1).tolist(), rows[:, -1].tolist()
+
+        loss = (two_path_forward(layout, S[:, -1:], A[:, -1:]) - S2[:, -1:]).pow(2).sum()
+        self.model.zero_grad()
+        loss.backward()
+        _adam([c.opt for c in self.curiosities], self.model, ks)
+
+        layout = self.model.layout(self._idx(ks))  # the selection again: the weights changed
+        with torch.no_grad():
+            after = (two_path_forward(layout, S, A).double() - S2d).pow(2).sum(-1).sum(-1).tolist()
+        return {k: c.conclude(b, e, u) for k, c, b, e, u in zip(ks, curs, before, after, surprise)}
+
+    # ------------------------------------------------------------------ DDPG
+
+    def update(self, ks: Sequence[int]) -> list[dict[str, float]]:
+        """``DDPG.update()`` of each seed in ``ks``."""
+        learn = [k for k in ks if self._learns(self.agents[k])]
+        out: dict[int, dict[str, float]] = {k: {} for k in ks}
+        if learn:
+            for _ in range(self.agents[learn[0]].cfg.gradient_steps):
+                critic_loss, actor_loss, q = self._gradient_step(learn)
+            for k, c, a_, q_ in zip(learn, critic_loss, actor_loss, q):
+                out[k] = {"critic_loss": c, "actor_loss": a_, "q": q_}
+        return [out[k] for k in ks]
+
+    @staticmethod
+    def _learns(ag: DDPG) -> bool:
+        return not (ag.cfg.gradient_steps == 0 or ag.steps <= ag.cfg.warmup_steps or ag.buffer.size == 0)
+
+    def _gradient_step(self, ks: list[int]) -> tuple[list[float], list[float], list[float]]:
+        agents = [self.agents[k] for k in ks]
+        batches = []
+        for ag in agents:  # each seed's batch from its own generator and buffer
+            idx = torch.from_numpy(ag.rng.integers(0, ag.buffer.size, ag.cfg.batch_size))
+            batches.append(ag.buffer.sample(idx))
+        obs, act, rew, next_obs, done = (torch.stack(f) for f in zip(*batches))
+        sel = self._idx(ks)
+        actor, critic = self.actor.layout(sel), self.critic.layout(sel)
+        gamma = agents[0].cfg.gamma
+        with torch.no_grad():  # DDPG.td_target
+            q_next = two_path_forward(self.critic_target.layout(sel), next_obs,
+                                      actor_forward(self.actor_target.layout(sel), next_obs)).squeeze(-1)
+            y = rew + gamma * (1.0 - done) * q_next
+        q = two_path_forward(critic, obs, act).squeeze(-1)
+        critic_loss = (q - y).pow(2).mean(1)  # F.mse_loss of each seed
+        self.critic.zero_grad()
+        critic_loss.sum().backward()
+        _adam([a.critic_opt for a in self.agents], self.critic, ks)
+
+        critic = self.critic.layout(sel)  # the critic's new weights, as in the single step
+        actor_loss = -two_path_forward(critic, obs, actor_forward(actor, obs)).squeeze(-1).mean(1)
+        self.actor.zero_grad()
+        actor_loss.sum().backward(inputs=self.actor.params)
+        _adam([a.actor_opt for a in self.agents], self.actor, ks)
+
+        with torch.no_grad():  # theta' <- theta' + tau (theta - theta')
+            tau = agents[0].cfg.tau
+            if sel is None:
+                torch._foreach_lerp_(self._targets, self._online, tau)
+            else:
+                targets = self.actor_target.slices(ks) + self.critic_target.slices(ks)
+                online = self.actor.slices(ks) + self.critic.slices(ks)
+                torch._foreach_lerp_(targets, online, tau)
+        for ag in agents:
+            ag.n_updates += 1
+        return critic_loss.tolist(), actor_loss.tolist(), q.detach().mean(1).tolist()
+
+
+__all__ = ["BatchedSeeds", "actor_forward", "batchable", "two_path_forward"]

@@ -1,0 +1,95 @@
+"""Several seeds' learning as one batched computation (agent.batched), against each seed alone."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from zrob_imrl.agent import DDPG, Curiosity
+from zrob_imrl.agent.batched import BatchedSeeds
+from zrob_imrl.config import AgentConfig, CuriosityConfig
+
+OBS, ACT = 75, 4
+
+
+def _pair(seed: int, agent: AgentConfig, cur: CuriosityConfig) -> tuple[DDPG, Curiosity]:
+    return DDPG(OBS, ACT, agent, seed=seed), Curiosity(OBS, ACT, cur, seed=seed + 1)
+
+
+def _tensors(state, prefix=""):
+    """Every tensor of a nested state dict, by path."""
+    out = {}
+    if isinstance(state, dict):
+        for k, v in state.items():
+            out.update(_tensors(v, f"{prefix}{k}."))
+    elif isinstance(state, (list, tuple)):
+        for i, v in enumerate(state):
+            out.update(_tensors(v, f"{prefix}{i}."))
+    elif isinstance(state, torch.Tensor):
+        out[prefix] = state
+    return out
+
+
+def _same_state(a, b) -> None:
+    ta, tb = _tensors(a), _tensors(b)
+    assert ta.keys() == tb.keys()
+    bad = [k for k in ta if not torch.equal(ta[k], tb[k])]
+    assert not bad, f"{len(bad)} tensors differ, e.g. {bad[:3]}"
+
+
+@pytest.mark.parametrize("agent, cur, episode", [
+    (AgentConfig(), CuriosityConfig(), 12),
+    (AgentConfig(warmup_steps=7, gradient_steps=2, noise="gaussian", start_offset=0.5),
+     CuriosityConfig(kind="iac", normalize=True, window=3), 9),
+])
+def test_batched_seeds_step_as_each_seed_alone_bit_for_bit(agent, cur, episode):
+    """K = 3 seeds through 30 takes (episode memory reset every ``episode`` takes; from take
+    16 seed 1 runs one take behind, so batches of a subset and memories of two lengths
+    occur): every action, r_int and loss, and every tensor of the final agents and models
+    (Adam moments included), exactly as three single seeds."""
+    torch.set_num_threads(1)
+    seeds = [3, 11, 12]
+    single = [_pair(s, agent, cur) for s in seeds]
+    group = [_pair(s, agent, cur) for s in seeds]
+    batched = BatchedSeeds([g[0] for g in group], [g[1] for g in group])
+    rng = np.random.default_rng(0)
+    obs = {k: np.zeros(OBS, np.float32) for k in range(3)}
+    obs_b = {k: np.zeros(OBS, np.float32) for k in range(3)}
+    takes = {k: 0 for k in range(3)}
+
+    def next_obs():
+        return (rng.random(OBS) < 0.15).astype(np.float32) * rng.random(OBS).astype(np.float32)
+
+    for tick in range(31):
+        ks = [k for k in range(3) if not (k == 1 and tick == 16) and takes[k] < 30]
+        for k in ks:
+            if takes[k] % episode == 0:
+                for ag, c in (single[k], group[k]):
+                    c.reset()
+                    ag.reset_noise()
+        acts = batched.act(ks, [obs_b[k] for k in ks])
+        s2s = [next_obs() for _ in ks]
+        r_b = batched.reward(ks, [obs_b[k] for k in ks], acts, s2s)
+        for k, a, s2, r in zip(ks, acts, s2s, r_b):
+            group[k][0].store(obs_b[k], a, r, s2, False)
+        loss_b = batched.update(ks)
+        for i, k in enumerate(ks):
+            ag, c = single[k]
+            a = ag.act(obs[k])
+            assert np.array_equal(a, acts[i]), (tick, k)
+            r = c.reward(obs[k], a, s2s[i])
+            assert r == r_b[i] and c.last == group[k][1].last, (tick, k)
+            ag.store(obs[k], a, r, s2s[i], False)
+            assert ag.update() == loss_b[i], (tick, k)
+            obs[k] = obs_b[k] = s2s[i]
+            takes[k] += 1
+    assert all(n == 30 for n in takes.values())
+    for k in range(3):
+        batched.store(k)
+        _same_state(single[k][0].state_dict(), group[k][0].state_dict())
+        _same_state(single[k][1].state_dict(), group[k][1].state_dict())
+        assert single[k][0].rng.bit_generator.state == group[k][0].rng.bit_generator.state
+        assert single[k][1].stats.state_dict() == group[k][1].stats.state_dict()
