@@ -250,9 +250,13 @@ def _new_run_dir(cfg: Config, midi: Path, intrinsic: bool) -> Path:
 
 
 @contextmanager
-def _deferred_interrupt() -> Iterator[threading.Event]:
-    """First Ctrl-C sets the event (the loop stops at the next step boundary); a second raises."""
-    flag = threading.Event()
+def _deferred_interrupt(flag: threading.Event | None = None) -> Iterator[threading.Event]:
+    """First Ctrl-C sets the event (the loop stops at the next step boundary); a second raises.
+
+    ``flag``: the event to set (a group of seeds, :mod:`zrob_imrl.group`, shares one among
+    its loops, which run on threads of their own where no signal handler can be installed).
+    """
+    flag = threading.Event() if flag is None else flag
     if threading.current_thread() is not threading.main_thread():
         yield flag
         return
@@ -300,6 +304,7 @@ class Trainer:
         self.elapsed = 0.0
         self.in_step = False
         self.recorder = None
+        self.stop_flag: threading.Event | None = None  # set to stop at the next step boundary
         if cfg.train.record:  # every take as a dataset (zrob_imrl.data), written off the loop's thread
             from .data import TakeRecorder
 
@@ -517,7 +522,7 @@ class Trainer:
         interrupted = False
         try:
             self._write_info("running")
-            with _deferred_interrupt() as stop, self._open_log() as log:
+            with _deferred_interrupt(self.stop_flag) as stop, self._open_log() as log:
                 while self.episode < N:
                     if self.step == 0:
                         self.curiosity.reset()          # Algorithm 1: reset memory per episode
@@ -706,21 +711,42 @@ def train(midi: str | Path | None = None, intrinsic: bool | None = None, episode
         if value is not None:
             sets.append(f"{key}={json.dumps(value)}")
     cfg = load_config(config, sets, base=cfg)
-    run, lock = _create_run(midi, cfg, cfg.train.intrinsic, run_dir)
+    trainer, lock = new_trainer(midi, cfg, run_dir, quiet=quiet, save_audio=save_audio, save_onsets=save_onsets)
     with lock:
-        trainer = Trainer(run, cfg, quiet=quiet, save_audio=save_audio, save_onsets=save_onsets)
+        return trainer.train()
+
+
+def new_trainer(midi: str | Path, cfg: Config, run_dir: str | Path | None = None,
+                **kw: Any) -> tuple[Trainer, RunLock]:
+    """A new run for ``midi`` and its :class:`Trainer`, ready to :meth:`~Trainer.train`,
+    with the run's lock held (the caller releases it)."""
+    run, lock = _create_run(midi, cfg, cfg.train.intrinsic, run_dir)
+    try:
+        trainer = Trainer(run, cfg, **kw)
         try:
             trainer.record_start()
             trainer.save_checkpoint()  # so that even a run killed in its first take can be resumed
         except BaseException:
             trainer.close()
             raise
-        return trainer.train()
+    except BaseException:
+        lock.release()
+        raise
+    return trainer, lock
 
 
 def _resume(run: Run, episodes: int | None, **kw: Any) -> Run:
     """Continue ``run`` from its checkpoint (holding its lock), extended to ``episodes`` if given."""
-    with RunLock(run.path):
+    trainer, lock = resumed_trainer(run, episodes, **kw)
+    with lock:
+        return trainer.train()
+
+
+def resumed_trainer(run: Run, episodes: int | None = None, **kw: Any) -> tuple[Trainer, RunLock]:
+    """The :class:`Trainer` of ``run`` from its checkpoint (extended to ``episodes`` if
+    given), with the run's lock held (the caller releases it)."""
+    lock = RunLock(run.path).acquire()
+    try:
         if not (run.path / "checkpoint.pt").exists():
             raise RunError(f"{str(run.path)!r} has no checkpoint (it stopped before its first take); "
                            "start it again")
@@ -737,7 +763,10 @@ def _resume(run: Run, episodes: int | None, **kw: Any) -> Run:
         except BaseException:
             trainer.close()
             raise
-        return trainer.train()
+    except BaseException:
+        lock.release()
+        raise
+    return trainer, lock
 
 
 class _TrainModule(types.ModuleType):

@@ -1,0 +1,77 @@
+"""Seeds trained together (zrob_imrl.group) make the very runs they make alone, and resume."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from zrob_imrl.agent import load_state
+from zrob_imrl.group import Seat, train_group
+from zrob_imrl.train import Run, train
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests"))
+from test_run_reference import state_digest  # noqa: E402
+
+SEEDS = (5, 6, 7)
+COMMON = ("train.intrinsic=true", "train.record=false")
+
+
+def _sets(seed: int, episodes: int, steps: int, extra=()) -> tuple[str, ...]:
+    return (*COMMON, f"train.episodes={episodes}", f"train.steps={steps}", f"seed={seed}", *extra)
+
+
+def _files(path: Path) -> dict:
+    """What a run leaves: every metrics line, best.json, the final policy and the
+    checkpoint's agent and internal model (every tensor, Adam moments included)."""
+    state = load_state(path / "checkpoint.pt", "zrob-run")
+    policy = load_state(path / "policy.pt", "ddpg") if (path / "policy.pt").exists() else None
+    info = Run(path).info
+    return {"metrics": (path / "metrics.jsonl").read_text(), "best": (path / "best.json").read_text(),
+            "agent": state_digest({k: v for k, v in state["agent"].items() if isinstance(v, (dict, torch.Tensor))}),
+            "rng": state["agent"]["rng"], "curiosity": state_digest(state["curiosity"]),
+            "policy": None if policy is None else state_digest(policy),
+            "status": info["status"], "steps_done": info["steps_done"],
+            "obs": state["obs"], "rig_takes": state["rig_takes"]}
+
+
+def _alone(tmp: Path, midi: str, sets) -> Path:
+    return train(midi=ROOT / "midi" / midi, overrides=sets, quiet=True, run_dir=tmp).path
+
+
+@pytest.mark.parametrize("midi, episodes, steps, extra", [
+    ("straight_eighths.mid", 2, 5, ()),
+    ("triplets.mid", 2, 4, ("agent.warmup_steps=3", "agent.noise=gaussian", "curiosity.kind=iac",
+                            "curiosity.window=2", "curiosity.normalize=true", "agent.gradient_steps=2",
+                            "agent.buffer_size=6", "agent.batch_size=8")),
+])
+def test_a_group_of_seeds_makes_each_seeds_own_run_byte_for_byte(tmp_path, midi, episodes, steps, extra):
+    alone = {s: _alone(tmp_path / f"alone-{s}", midi, _sets(s, episodes, steps, extra)) for s in SEEDS}
+    seats = [Seat(tmp_path / f"group-{s}", ROOT / "midi" / midi, None, _sets(s, episodes, steps, extra))
+             for s in SEEDS]
+    results = train_group(seats)
+    assert all(isinstance(r, Run) for r in results), results
+    for s in SEEDS:
+        assert _files(tmp_path / f"group-{s}") == _files(alone[s]), s
+
+
+def test_seeds_at_different_takes_train_together_as_each_alone(tmp_path):
+    """Seed 6 went on alone for an episode, so the group starts with its seeds at different
+    takes: the others learn in batches of their own until they reach it, and every run
+    ends as the uninterrupted single run."""
+    midi = "syncopated.mid"
+    alone = {s: _alone(tmp_path / f"alone-{s}", midi, _sets(s, 3, 4)) for s in SEEDS}
+    seats = [Seat(tmp_path / f"group-{s}", ROOT / "midi" / midi, None, _sets(s, 1, 4)) for s in SEEDS]
+    assert all(isinstance(r, Run) for r in train_group(seats))
+    train(resume=tmp_path / "group-6", episodes=2, quiet=True)
+    results = train_group([Seat(tmp_path / f"group-{s}", episodes=3) for s in SEEDS])
+    assert all(isinstance(r, Run) for r in results), results
+    for s in SEEDS:
+        assert _files(tmp_path / f"group-{s}") == _files(alone[s]), s
