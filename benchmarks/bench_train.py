@@ -20,6 +20,14 @@ both at once, one per core (``PYTHONPATH=OTHER/src taskset -c 0 python
 benchmarks/bench_train.py`` beside ``taskset -c 1 python benchmarks/bench_train.py``);
 ``benchmarks/proto_batched_seeds.py`` measures what batching several seeds' learning
 would save.
+
+    taskset -c 1 python benchmarks/bench_train.py --seeds 10 [--episodes 20] --set train.record=false
+
+``--seeds K``: K single runs (seeds 0 .. K-1) one after another, then the same K seeds as
+one group (``zrob_imrl.group``, their learning batched), in one process on one core.
+Printed side by side: CPU s per run (process CPU, writer processes included) and per
+take, the learning's CPU ms per seed and take (act, DDPG update, internal model), and
+whether each group run's ``metrics.jsonl`` is byte for byte its single run's.
 """
 
 from __future__ import annotations
@@ -92,6 +100,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--goal-s", type=float, default=30.0, help="CPU s per paper-scale run aimed at")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="config override, e.g. train.record=false (repeatable)")
+    ap.add_argument("--seeds", type=int, default=0, metavar="K",
+                    help="K single runs against one group of the same K seeds (zrob_imrl.group)")
     args = ap.parse_args(argv)
 
     import zrob_imrl.env as env_mod
@@ -112,6 +122,9 @@ def main(argv: list[str] | None = None) -> int:
     timed(SimRig, "perform", "rig total")
     timed(train_mod.Trainer, "save_checkpoint", "checkpoints")
     timed(train_mod.Trainer, "_one_step", "step total")
+
+    if args.seeds:
+        return seeds_mode(args, train_mod)
 
     with tempfile.TemporaryDirectory() as tmp:
         t, c, c_main = time.perf_counter(), time.process_time(), time.thread_time()
@@ -157,6 +170,58 @@ def main(argv: list[str] | None = None) -> int:
     ok = paper <= args.goal_s
     print(f"  goal {args.goal_s:.0f} CPU s per paper-scale run: {'MET' if ok else 'NOT MET'}")
     return 0
+
+
+LEARNING_SINGLE = ("agent: act", "agent: DDPG update", "internal model and r_int")
+LEARNING_GROUP = ("batched: act", "batched: DDPG update", "batched: internal model and r_int")
+
+
+def seeds_mode(args, train_mod) -> int:
+    """``--seeds K``: K single runs, then one group of the same seeds, CPU side by side."""
+    from zrob_imrl.agent.batched import BatchedSeeds
+    from zrob_imrl.group import Seat, train_group
+
+    for name, label in zip(("act", "update", "reward"), LEARNING_GROUP):
+        timed(BatchedSeeds, name, label)
+    K, N, T = args.seeds, args.episodes, args.steps
+    sets = ["train.intrinsic=true", f"train.episodes={N}", f"train.steps={T}", *args.set]
+    with tempfile.TemporaryDirectory() as tmp:
+        single, wall_single = [], 0.0
+        for seed in range(K):
+            t, c, kids = time.perf_counter(), time.process_time(), _children_cpu()
+            train_mod.train(midi=args.midi, overrides=[*sets, f"seed={seed}"], quiet=True,
+                            run_dir=Path(tmp) / f"single-{seed}")
+            single.append(time.process_time() - c + _children_cpu() - kids)
+            wall_single += time.perf_counter() - t
+        learn_single = sum(CPU[x] for x in LEARNING_SINGLE)
+        t, c, kids = time.perf_counter(), time.process_time(), _children_cpu()
+        results = train_group([Seat(Path(tmp) / f"group-{seed}", args.midi, None, (*sets, f"seed={seed}"))
+                               for seed in range(K)])
+        group = time.process_time() - c + _children_cpu() - kids
+        wall_group = time.perf_counter() - t
+        failed = [r for r in results if isinstance(r, BaseException)]
+        same = sum((Path(tmp) / f"group-{s}" / "metrics.jsonl").read_bytes()
+                   == (Path(tmp) / f"single-{s}" / "metrics.jsonl").read_bytes() for s in range(K))
+    learn_group = sum(CPU[x] for x in LEARNING_GROUP)
+    takes = N * T
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"bench_train --seeds {K}: N = {N}, T = {T}, intrinsic, simulated rig, {Path(args.midi).name}; "
+          f"load average {load:.1f}" + (f"; --set {' '.join(args.set)}" if args.set else ""))
+    one, per = sum(single) / K, group / K
+    scale = PAPER_EPISODES * PAPER_STEPS / takes
+    print(f"  {'CPU per run':34s} {'single':>9} {'group':>9} {'ratio':>6}")
+    print(f"  {'this run (s)':34s} {one:9.2f} {per:9.2f} {per / one:6.2f}")
+    print(f"  {'per take (ms)':34s} {1e3 * one / takes:9.2f} {1e3 * per / takes:9.2f}")
+    print(f"  {'learning per seed and take (ms)':34s} {1e3 * learn_single / (K * takes):9.2f} "
+          f"{1e3 * learn_group / (K * takes):9.2f} {learn_group / max(learn_single, 1e-12):6.2f}")
+    print(f"  {'paper-scale run (s)':34s} {one * scale:9.1f} {per * scale:9.1f}"
+          + ("   (scaled from this run's takes)" if scale != 1 else ""))
+    print(f"  {'paper-scale runs per hour, 2 cores':34s} {2 * 3600 / (one * scale):9.0f} "
+          f"{2 * 3600 / (per * scale):9.0f}")
+    print(f"  wall: {wall_single:.1f} s for the {K} single runs, {wall_group:.1f} s for the group")
+    print(f"  group runs whose metrics.jsonl is byte for byte the single run's: {same}/{K}"
+          + (f"; {len(failed)} failed: {failed[0]!r}" if failed else ""))
+    return 0 if same == K and not failed else 1
 
 
 if __name__ == "__main__":

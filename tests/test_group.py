@@ -75,3 +75,40 @@ def test_seeds_at_different_takes_train_together_as_each_alone(tmp_path):
     assert all(isinstance(r, Run) for r in results), results
     for s in SEEDS:
         assert _files(tmp_path / f"group-{s}") == _files(alone[s]), s
+
+
+_GROUP = """
+import sys
+from zrob_imrl.group import Seat, train_group
+midi, out, *sets = sys.argv[1:]
+seeds = [5, 6, 7]
+train_group([Seat(f"{out}/group-{s}", midi, None, tuple(sets) + (f"seed={s}",)) for s in seeds])
+"""
+
+
+def test_a_group_killed_mid_run_resumes_as_a_group_and_alone(tmp_path):
+    """SIGKILL in the second episode; then seed 5 resumes alone (``zrob train --resume``) and
+    the other two as a group: every run ends as its uninterrupted single run."""
+    midi, episodes, steps = "straight_eighths.mid", 3, 4
+    alone = {s: _alone(tmp_path / f"alone-{s}", midi, _sets(s, episodes, steps)) for s in SEEDS}
+    sets = [x for x in _sets(0, episodes, steps) if not x.startswith("seed=")]
+    proc = subprocess.Popen([sys.executable, "-c", _GROUP, str(ROOT / "midi" / midi), str(tmp_path), *sets],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    metrics = [tmp_path / f"group-{s}" / "metrics.jsonl" for s in SEEDS]
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and proc.poll() is None:
+        lines = sum(p.read_bytes().count(b"\n") for p in metrics if p.exists())
+        if lines >= 3 * steps + 4:  # past every seed's first checkpoint, in the middle of episode 2
+            break
+        time.sleep(0.01)
+    assert proc.poll() is None, proc.stderr.read().decode()
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert all(Run(tmp_path / f"group-{s}").info["status"] == "running" for s in SEEDS)
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
+    subprocess.run([sys.executable, "-m", "zrob_imrl.cli", "train", "--resume", str(tmp_path / "group-5"),
+                    "--quiet"], check=True, env=env, capture_output=True)
+    results = train_group([Seat(tmp_path / f"group-{s}") for s in (6, 7)])
+    assert all(isinstance(r, Run) for r in results), results
+    for s in SEEDS:
+        assert _files(tmp_path / f"group-{s}") == _files(alone[s]), s

@@ -363,3 +363,20 @@ def test_runs_start_seed_by_seed_so_a_partial_sweep_holds_whole_pairs(tmp_path):
     assert order[:4] == ["straight_eighths/ext/seed-5", "straight_eighths/int/seed-5",
                          "triplets/ext/seed-5", "triplets/int/seed-5"]
     assert {k.rsplit("-", 1)[1] for k in order[4:]} == {"3"}
+
+
+def test_the_seeds_of_a_pattern_and_setting_are_grouped_into_tasks(tmp_path):
+    """At most group_seeds seeds a task, few enough that every CPU gets a task, in the runs' order."""
+    from zrob_imrl.sweep import execution_order, grid_from_dict, plan, tasks
+
+    grid = grid_from_dict({**GRID, "seeds": [5, 3, 8, 1]}, ROOT)
+    todo = execution_order(plan(grid, tmp_path / "sweep"))              # 2 patterns x 2 settings x 4 seeds
+    keys = lambda ts: [[s.key.replace("straight_eighths", "se") for s in t] for t in ts]  # noqa: E731
+    assert keys(tasks(todo, capacity=2, group_seeds=10))[:2] == [
+        [f"se/ext/seed-{n}" for n in (5, 3, 8, 1)], [f"se/int/seed-{n}" for n in (5, 3, 8, 1)]]
+    assert len(tasks(todo, capacity=8, group_seeds=10)) == 8          # 16 runs, 8 CPUs: groups of 2
+    two = keys(tasks(todo, capacity=8, group_seeds=3))
+    assert two[:4] == [["se/ext/seed-5", "se/ext/seed-3"], ["se/int/seed-5", "se/int/seed-3"],
+                       ["triplets/ext/seed-5", "triplets/ext/seed-3"], ["triplets/int/seed-5", "triplets/int/seed-3"]]
+    assert [len(t) for t in tasks(todo, capacity=2, group_seeds=1)] == [1] * 16
+    assert sorted(s.key for t in tasks(todo, 2, 3) for s in t) == sorted(s.key for s in todo)

@@ -544,7 +544,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise ConfigError("zrob sweep needs a grid file (GRID.yaml) or --report DIR")
     res = run_sweep(load_grid(args.grid), out=args.out, address=args.address, cpus_per_run=args.cpus_per_run,
                     max_concurrent=args.max_concurrent, quiet=args.quiet, config=args.config,
-                    overrides=args.overrides)
+                    overrides=args.overrides, group_seeds=args.group_seeds)
     print(f"sweep: {res.out} ({res.runs} runs: {len(res.skipped)} already finished, "
           f"{len(res.finished)} run now, {len(res.failed)} failed)")
     for p in res.report:
@@ -680,7 +680,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="the sweep directory (default sweeps/<grid name>)")
     p.add_argument("--address", metavar="ADDR", help="an existing Ray cluster (default: a local one)")
     p.add_argument("--cpus-per-run", type=float, default=1, metavar="N", help="CPUs each run reserves (default 1)")
-    p.add_argument("--max-concurrent", type=int, metavar="N", help="at most N runs at once")
+    p.add_argument("--max-concurrent", type=int, metavar="N",
+                   help="at most N tasks (runs, or groups of seeds) at once")
+    p.add_argument("--group-seeds", type=int, default=10, metavar="K",
+                   help="train up to K seeds of one pattern and setting together in one task, their "
+                        "learning batched, each still its own run (default 10; 1: a task per run)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--report", metavar="DIR", help="only re-make the report of the sweep in DIR")
     p.add_argument("--replay", action="store_true", help="with --report: play every final policy again")

@@ -24,6 +24,12 @@ again skips the finished runs (and their files), resumes the others from their
 checkpoints and starts afresh those that had none.  The whole grid is checked before
 anything starts.  The report (``zrob_imrl.sweep_report``) is made from the run
 directories alone; each run's outcome (``outcome.evaluate``) is kept in ``RUN/eval.json``.
+
+The seeds of one (pattern, setting) are trained together, up to ``group_seeds`` of them
+(``--group-seeds``, default 10) in one Ray task on one CPU (:mod:`zrob_imrl.group`: their
+learning batched, each run byte for byte the run it would be alone, in its own
+directory); the groups are made small enough that the cluster's CPUs all get one when
+there are runs enough.  ``--group-seeds 1`` makes every run a task of its own.
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ from __future__ import annotations
 import difflib
 import json
 import logging
+import math
 import os
 import re
 import shutil
@@ -55,6 +62,8 @@ EVALUATE_KEYS = ("takes",)
 DEFAULT_BASELINE = "ext"
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 INSTALL_HINT = 'zrob sweep needs Ray: pip install -e ".[sweep]"'
+#: seeds of one (pattern, setting) trained together in one task by default (zrob_imrl.group)
+GROUP_SEEDS = 10
 
 
 class SweepError(ZRobError):
@@ -352,6 +361,66 @@ def execute(spec: RunSpec) -> dict:
     return {"run": spec.key, "was": state, "seconds": time.perf_counter() - t0}
 
 
+def tasks(todo: Sequence[RunSpec], capacity: int, group_seeds: int = GROUP_SEEDS) -> list[list[RunSpec]]:
+    """The runs to do (in :func:`execution_order`) as tasks: the seeds of one (pattern,
+    setting) together, at most ``group_seeds`` a task and few enough a task that the
+    ``capacity`` CPUs all get one when there are runs enough.  The tasks keep the runs'
+    order: a group starts where its first seed would have started alone."""
+    size = max(1, min(group_seeds, math.ceil(len(todo) / max(capacity, 1))))
+    open_chunk: dict[tuple[str, str], list[RunSpec]] = {}
+    out: list[list[RunSpec]] = []
+    for spec in todo:
+        key = (spec.pattern, spec.setting)
+        chunk = open_chunk.get(key)
+        if chunk is None or len(chunk) == size:
+            chunk = open_chunk[key] = []
+            out.append(chunk)
+        chunk.append(spec)
+    return out
+
+
+def execute_group(specs: Sequence[RunSpec]) -> list[dict]:
+    """Train (or resume, or skip) the runs of one task together and evaluate each; what a
+    Ray task does.  One summary per run; a run that failed has its reason in ``error``
+    (the others of its group go on)."""
+    from .group import Seat, train_group
+
+    t0 = time.perf_counter()
+    if len(specs) == 1:
+        try:
+            return [{**execute(specs[0]), "error": None}]
+        except Exception as exc:  # noqa: BLE001 - reported as this run's failure
+            return [{"run": specs[0].key, "was": "?", "seconds": time.perf_counter() - t0, "error": _reason(exc)}]
+    states = {s.key: run_state(s.path) for s in specs}
+    errors: dict[str, str] = {}
+    seats, trained = [], []
+    for spec in specs:
+        state = states[spec.key]
+        if state == "done":
+            continue
+        try:
+            if state == "fresh" and spec.path.exists():
+                shutil.rmtree(spec.path)
+        except OSError as exc:
+            errors[spec.key] = _reason(exc)
+            continue
+        seats.append(Seat(spec.path) if state == "resume" else Seat(spec.path, spec.midi, spec.config, spec.sets))
+        trained.append(spec)
+    for spec, result in zip(trained, train_group(seats)):
+        if isinstance(result, BaseException):
+            errors[spec.key] = _reason(result)
+    out = []
+    for spec in specs:
+        if spec.key not in errors:
+            try:
+                run_outcome(spec.path, spec.takes)
+            except Exception as exc:  # noqa: BLE001 - reported as this run's failure
+                errors[spec.key] = _reason(exc)
+        out.append({"run": spec.key, "was": states[spec.key], "error": errors.get(spec.key),
+                    "seconds": (time.perf_counter() - t0) / len(specs)})
+    return out
+
+
 # ------------------------------------------------------------------ on Ray
 
 
@@ -449,12 +518,14 @@ def write_manifest(grid: Grid, specs: list[RunSpec], out: Path) -> None:
 def run_sweep(grid: Grid, out: str | Path | None = None, address: str | None = None, cpus_per_run: float = 1,
               max_concurrent: int | None = None, num_cpus: int | None = None, quiet: bool = False,
               config: str | Path | None = None, overrides: Iterable[str] = (), report_at_end: bool = True,
-              log=sys.stderr) -> SweepResult:
-    """Run every run of ``grid`` that is not finished, one Ray task each; then the report.
+              log=sys.stderr, group_seeds: int = GROUP_SEEDS) -> SweepResult:
+    """Run every run of ``grid`` that is not finished, on Ray; then the report.
 
     ``address``: an existing Ray cluster (default: a local one on ``num_cpus`` cores, all
     by default); ``cpus_per_run``: the CPUs each task reserves; ``max_concurrent``: at
-    most this many runs at once.  A failed run is reported on ``log`` and the rest go on.
+    most this many tasks at once; ``group_seeds``: at most this many seeds of one
+    (pattern, setting) in one task, trained together (:func:`tasks`; 1: a task per run).
+    A failed run is reported on ``log`` and the rest go on.
     """
     from tqdm import tqdm
 
@@ -463,6 +534,8 @@ def run_sweep(grid: Grid, out: str | Path | None = None, address: str | None = N
         raise SweepError(f"--cpus-per-run must be positive, got {cpus_per_run}")
     if max_concurrent is not None and max_concurrent < 1:
         raise SweepError(f"--max-concurrent must be at least 1, got {max_concurrent}")
+    if group_seeds < 1:
+        raise SweepError(f"--group-seeds must be at least 1, got {group_seeds}")
     specs = plan(grid, out, config, overrides)   # everything checked before anything starts
     ray = _ray(local=not address)
     result = SweepResult(out, len(specs))
@@ -479,7 +552,8 @@ def run_sweep(grid: Grid, out: str | Path | None = None, address: str | None = N
         out.mkdir(parents=True, exist_ok=True)
         write_manifest(grid, specs, out)
         if todo:
-            _drive(ray, todo, totals, result, cpus_per_run, max_concurrent, quiet, log, tqdm, grid.name)
+            _drive(ray, todo, totals, result, cpus_per_run, max_concurrent, quiet, log, tqdm, grid.name,
+                   group_seeds)
     finally:
         if todo:
             ray.shutdown()
@@ -491,11 +565,11 @@ def run_sweep(grid: Grid, out: str | Path | None = None, address: str | None = N
 
 
 def _drive(ray, todo: list[RunSpec], totals: dict[str, int], result: SweepResult, cpus_per_run: float,
-           max_concurrent: int | None, quiet: bool, log, tqdm, name: str) -> None:
-    task = ray.remote(num_cpus=cpus_per_run, max_retries=1)(execute)
+           max_concurrent: int | None, quiet: bool, log, tqdm, name: str, group_seeds: int = GROUP_SEEDS) -> None:
+    task = ray.remote(num_cpus=cpus_per_run, max_retries=1)(execute_group)
     capacity = max(1, int(ray.cluster_resources().get("CPU", 1) // cpus_per_run))
     limit = max_concurrent or capacity
-    pending, inflight = list(todo), {}
+    pending, inflight = tasks(todo, min(limit, capacity), group_seeds), {}
     base = sum(totals.values()) - sum(totals[s.key] for s in todo)  # steps of the runs already finished
     start = {s.key: _steps_done(s) for s in todo}
     tty = getattr(log, "isatty", lambda: False)()
@@ -507,27 +581,30 @@ def _drive(ray, todo: list[RunSpec], totals: dict[str, int], result: SweepResult
         steps = base + sum(totals[s.key] if s.key in finished else _steps_done(s) for s in todo)
         bar.update(steps - bar.n)
         bar.set_postfix_str(f"runs done {len(result.skipped) + len(result.finished)}/{result.runs}, "
-                            f"running {len(inflight)}, failed {len(result.failed)}", refresh=False)
+                            f"running {sum(map(len, inflight.values()))}, failed {len(result.failed)}", refresh=False)
 
     try:
         while pending or inflight:
             while pending and len(inflight) < limit:
-                spec = pending.pop(0)
-                inflight[task.remote(spec)] = spec
+                chunk = pending.pop(0)
+                inflight[task.remote(chunk)] = chunk
             status()
             ready, _ = ray.wait(list(inflight), num_returns=1, timeout=1.0)
             for ref in ready:
-                spec = inflight.pop(ref)
+                chunk = inflight.pop(ref)
                 try:
-                    summary = ray.get(ref)
-                except Exception as exc:  # noqa: BLE001 - a failed run is reported, the sweep goes on
-                    reason = _reason(exc)
-                    result.failed.append((spec.key, reason))
-                    bar.write(f"run {spec.key} failed: {reason}", file=log)
-                    continue
-                finished.add(spec.key)
-                result.finished.append(spec.key)
-                result.seconds[spec.key] = summary["seconds"]
+                    summaries = ray.get(ref)
+                except Exception as exc:  # noqa: BLE001 - a failed task is reported, the sweep goes on
+                    summaries = [{"run": spec.key, "error": _reason(exc)} for spec in chunk]
+                for summary in summaries:
+                    key, reason = summary["run"], summary["error"]
+                    if reason is not None:
+                        result.failed.append((key, reason))
+                        bar.write(f"run {key} failed: {reason}", file=log)
+                        continue
+                    finished.add(key)
+                    result.finished.append(key)
+                    result.seconds[key] = summary["seconds"]
         status()
     except KeyboardInterrupt:
         bar.write("sweep interrupted: the same command continues it (each run from its last checkpoint)",

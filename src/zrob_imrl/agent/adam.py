@@ -68,25 +68,29 @@ def adam_step(opt: torch.optim.Adam) -> None:
 
 
 def adam_kernels(g: dict, params: list[torch.Tensor], grads: list[torch.Tensor], exp_avgs: list[torch.Tensor],
-                 exp_avg_sqs: list[torch.Tensor], steps: list[torch.Tensor]) -> None:
+                 exp_avg_sqs: list[torch.Tensor], steps: list[torch.Tensor], counted: bool = False) -> None:
     """The kernels of one step of an optimizer whose parameter group is ``g`` (fused or
     foreach, as :func:`adam_step` checked) on these lists, as ``torch.optim.adam`` calls them.
 
     :func:`adam_step` passes the optimizer's own lists; a group of seeds
     (:mod:`zrob_imrl.agent.batched`) passes every seed's parameters (views into its stacked
     weights) with each seed's own optimizer state, so that one call steps them all.
+    ``counted``: the step counters were already advanced by one (the group adds 1 to all
+    of them at once); else this adds it, as torch does, before the kernels.
     """
     beta1, beta2 = g["betas"]
     lr, eps = g["lr"], g["eps"]
     with torch.no_grad():
         if g["fused"]:  # torch.optim.adam._fused_adam
-            torch._foreach_add_(steps, 1)
+            if not counted:
+                torch._foreach_add_(steps, 1)
             torch._fused_adam_(params, grads, exp_avgs, exp_avg_sqs, [], steps,
                                amsgrad=False, lr=lr, beta1=beta1, beta2=beta2, weight_decay=g["weight_decay"],
                                eps=eps, maximize=False, grad_scale=None, found_inf=None)
             return
         # torch.optim.adam._multi_tensor_adam, CPU step counters, no weight decay
-        torch._foreach_add_(steps, _ONE, alpha=1.0)
+        if not counted:
+            torch._foreach_add_(steps, _ONE, alpha=1.0)
         torch._foreach_lerp_(exp_avgs, grads, 1 - beta1)
         torch._foreach_mul_(exp_avg_sqs, beta2)
         torch._foreach_addcmul_(exp_avg_sqs, grads, grads, 1 - beta2)

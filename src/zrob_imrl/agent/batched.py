@@ -131,11 +131,38 @@ class _Stack:
                 mine.copy_(p[k])
 
 
-def _adam(opts: Sequence[torch.optim.Adam], stack: _Stack, ks: Sequence[int]) -> None:
-    """One Adam step of the seeds ``ks``: each seed's own optimizer state, one kernel call."""
-    states = [adam_state(opts[k], p) for k in ks for p in stack.nets[k].parameters()]
-    adam_kernels(opts[ks[0]].param_groups[0], stack.slices(ks), stack.grads(ks),
-                 [s["exp_avg"] for s in states], [s["exp_avg_sq"] for s in states], [s["step"] for s in states])
+class _Adam:
+    """The seeds' optimizers of one network, stepped by one kernel call over every seed's
+    slices with each seed's own state.  Made at the group's first step of the network (so
+    that, as in a single run, an optimizer has no state before its first step); each
+    seed's step counters then become views of one tensor, so that one ``add_`` counts
+    them all (the same values: integers in float32)."""
+
+    def __init__(self, opts: Sequence[torch.optim.Adam], stack: _Stack) -> None:
+        self.group, self.stack = opts[0].param_groups[0], stack
+        self.states = [[adam_state(o, p) for p in net.parameters()] for o, net in zip(opts, stack.nets)]
+        self.steps = torch.tensor([[float(s["step"]) for s in row] for row in self.states], dtype=torch.float32)
+        for k, row in enumerate(self.states):
+            for i, s in enumerate(row):
+                s["step"] = self.steps[k, i]
+        self._lists: dict[tuple[int, ...], tuple[list[torch.Tensor], ...]] = {}
+
+    def step(self, ks: Sequence[int]) -> None:
+        key = tuple(ks)
+        lists = self._lists.get(key)
+        if lists is None:
+            states = [s for k in ks for s in self.states[k]]
+            lists = (self.stack.slices(ks), [s["exp_avg"] for s in states], [s["exp_avg_sq"] for s in states],
+                     [s["step"] for s in states])
+            if len(self._lists) < 4:
+                self._lists[key] = lists
+        params, exp_avgs, exp_avg_sqs, steps = lists
+        with torch.no_grad():
+            if len(ks) == len(self.stack.nets):
+                self.steps.add_(1)
+            else:
+                torch._foreach_add_(steps, 1)
+        adam_kernels(self.group, params, self.stack.grads(ks), exp_avgs, exp_avg_sqs, steps, counted=True)
 
 
 def _same(objs: Sequence[Any], what: str) -> None:
@@ -168,8 +195,18 @@ class BatchedSeeds:
         self.actor_target = _Stack([a.actor_target for a in agents], grad=False)
         self.critic_target = _Stack([a.critic_target for a in agents], grad=False)
         self.model = _Stack([c.model for c in curiosities], grad=True)
+        self._adams: dict[str, _Adam] = {}
         self._online = self.actor.params + self.critic.params
         self._targets = self.actor_target.params + self.critic_target.params
+
+    def _adam(self, name: str, ks: Sequence[int]) -> None:
+        """One Adam step of network ``name`` (actor, critic, model) for the seeds ``ks``."""
+        adam = self._adams.get(name)
+        if adam is None:
+            opts = ([c.opt for c in self.curiosities] if name == "model"
+                    else [getattr(a, f"{name}_opt") for a in self.agents])
+            adam = self._adams[name] = _Adam(opts, getattr(self, name))
+        adam.step(ks)
 
     def _idx(self, ks: Sequence[int]) -> torch.Tensor | None:
         return None if list(ks) == list(range(self.K)) else torch.tensor(list(ks), dtype=torch.int64)
@@ -228,7 +265,7 @@ class BatchedSeeds:
         loss = (two_path_forward(layout, S[:, -1:], A[:, -1:]) - S2[:, -1:]).pow(2).sum()
         self.model.zero_grad()
         loss.backward()
-        _adam([c.opt for c in self.curiosities], self.model, ks)
+        self._adam("model", ks)
 
         layout = self.model.layout(self._idx(ks))  # the selection again: the weights changed
         with torch.no_grad():
@@ -270,13 +307,13 @@ class BatchedSeeds:
         critic_loss = (q - y).pow(2).mean(1)  # F.mse_loss of each seed
         self.critic.zero_grad()
         critic_loss.sum().backward()
-        _adam([a.critic_opt for a in self.agents], self.critic, ks)
+        self._adam("critic", ks)
 
         critic = self.critic.layout(sel)  # the critic's new weights, as in the single step
         actor_loss = -two_path_forward(critic, obs, actor_forward(actor, obs)).squeeze(-1).mean(1)
         self.actor.zero_grad()
         actor_loss.sum().backward(inputs=self.actor.params)
-        _adam([a.actor_opt for a in self.agents], self.actor, ks)
+        self._adam("actor", ks)
 
         with torch.no_grad():  # theta' <- theta' + tau (theta - theta')
             tau = agents[0].cfg.tau
