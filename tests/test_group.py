@@ -112,3 +112,26 @@ def test_a_group_killed_mid_run_resumes_as_a_group_and_alone(tmp_path):
     assert all(isinstance(r, Run) for r in results), results
     for s in SEEDS:
         assert _files(tmp_path / f"group-{s}") == _files(alone[s]), s
+
+
+def test_ctrl_c_stops_every_seed_with_its_checkpoint_and_the_group_resumes(tmp_path):
+    midi, episodes, steps = "triplets.mid", 3, 4
+    alone = {s: _alone(tmp_path / f"alone-{s}", midi, _sets(s, episodes, steps)) for s in SEEDS}
+    sets = [x for x in _sets(0, episodes, steps) if not x.startswith("seed=")]
+    proc = subprocess.Popen([sys.executable, "-c", _GROUP, str(ROOT / "midi" / midi), str(tmp_path), *sets],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    metrics = [tmp_path / f"group-{s}" / "metrics.jsonl" for s in SEEDS]
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and proc.poll() is None:
+        if sum(p.read_bytes().count(b"\n") for p in metrics if p.exists()) >= 3 * steps + 2:
+            break
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=300)
+    for s in SEEDS:
+        assert f"resume with: zrob train --resume {tmp_path / f'group-{s}'}" in err
+        assert Run(tmp_path / f"group-{s}").info["status"] == "interrupted"
+    results = train_group([Seat(tmp_path / f"group-{s}") for s in SEEDS])
+    assert all(isinstance(r, Run) for r in results), results
+    for s in SEEDS:
+        assert _files(tmp_path / f"group-{s}") == _files(alone[s]), s

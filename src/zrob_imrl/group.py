@@ -75,7 +75,7 @@ class _Rendezvous:
 
     def call(self, k: int, phase: str, args: Any) -> Any:
         with self.cond:
-            take, i = self.next[k]
+            i = self.next[k][1]
             if PHASES[i] != phase:
                 raise RuntimeError(f"seed {k} asked for {phase} where {PHASES[i]} was due")
             self.pending[k] = args
@@ -198,8 +198,10 @@ def train_group(seats: Sequence[Seat], log=sys.stderr) -> list[Run | BaseExcepti
                     out[i] = _guarded(trainer, lock)
                 opened = []
                 return out  # type: ignore[return-value]
-            _together(opened, out, BatchedSeeds([t.agent for t in trainers], [t.curiosity for t in trainers]))
-            opened = []
+            trainers[0]._compile_first()  # the simulator, once for all, before the seeds' threads start
+            batched = BatchedSeeds([t.agent for t in trainers], [t.curiosity for t in trainers])
+            mine, opened = opened, []  # from here each seed's thread closes its own trainer and lock
+            _together(mine, out, batched)
     finally:
         for _, trainer, lock in opened:  # given up before training: rigs and recorders closed
             trainer.close()
@@ -224,7 +226,6 @@ def _together(opened: list[tuple[int, Trainer, RunLock]], out: list, batched) ->
         trainer.agent = _SeatAgent(trainer.agent, k, rv)
         trainer.curiosity = _SeatCuriosity(trainer.curiosity, k, rv)
         trainer.stop_flag = stop
-    opened[0][1]._compile_first()  # once for all, before the seeds' threads start
 
     def seed(k: int, i: int, trainer: Trainer, lock: RunLock) -> None:
         try:
