@@ -12,9 +12,12 @@ memory of n rows), for K seeds
   ``baddbmm``, losses summed over seeds (so each seed's gradient is its own), one fused
   Adam over the stacked parameters, one lerp for all targets.
 
-Printed: CPU ms per seed and take for both, at K = 1, 2, 5, 10, 20.  The batched form is
-not bit-identical to a single seed's run (a batched matrix product adds in another
-order), which is why it is a prototype here and not the package's trainer.
+Printed: CPU ms per seed and take for both, at K = 1, 2, 5, 10, 20.  This form (every
+layer a ``bmm``, fused Adam on the stacked tensors) is not bit-identical to a single
+seed's run; the package's batched learner (``zrob_imrl.agent.batched``, used by
+``zrob_imrl.group`` and ``zrob sweep``) is, by running the few layers where ``bmm`` adds
+in another order seed by seed and Adam on every seed's slices.  ``bench_train.py
+--seeds K`` measures that one in whole runs.
 
     taskset -c 1 python benchmarks/proto_batched_seeds.py
 """
