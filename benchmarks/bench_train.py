@@ -23,8 +23,9 @@ would save.
 
     taskset -c 1 python benchmarks/bench_train.py --seeds 10 [--episodes 20] --set train.record=false
 
-``--seeds K``: K single runs (seeds 0 .. K-1) one after another, then the same K seeds as
-one group (``zrob_imrl.group``, their learning batched), in one process on one core.
+``--seeds K``: K single runs (seeds 0 .. K-1) one after another and, at the same time in a
+forked process on the same cores, the same K seeds as one group (``zrob_imrl.group``,
+their learning batched), so that both meet the same load.
 Printed side by side: CPU s per run (process CPU, writer processes included) and per
 take, the learning's CPU ms per seed and take (act, DDPG update, internal model), and
 whether each group run's ``metrics.jsonl`` is byte for byte its single run's.
@@ -177,7 +178,13 @@ LEARNING_GROUP = ("batched: act", "batched: DDPG update", "batched: internal mod
 
 
 def seeds_mode(args, train_mod) -> int:
-    """``--seeds K``: K single runs, then one group of the same seeds, CPU side by side."""
+    """``--seeds K``: K single runs and one group of the same seeds, CPU side by side.
+
+    After a short warm-up run (imports, first calls), the process forks: the child trains
+    the group while the parent trains the single runs one after another, both on the same
+    cores at the same time, so that both see the same load (each counts its own CPU)."""
+    import json
+
     from zrob_imrl.agent.batched import BatchedSeeds
     from zrob_imrl.group import Seat, train_group
 
@@ -186,6 +193,23 @@ def seeds_mode(args, train_mod) -> int:
     K, N, T = args.seeds, args.episodes, args.steps
     sets = ["train.intrinsic=true", f"train.episodes={N}", f"train.steps={T}", *args.set]
     with tempfile.TemporaryDirectory() as tmp:
+        train_mod.train(midi=args.midi, overrides=[*sets[:1], "train.episodes=1", "train.steps=2", *args.set],
+                        quiet=True, run_dir=Path(tmp) / "warm-up")
+        for d in (CPU, WALL, CALLS):
+            d.clear()
+        r, w = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # the group
+            os.close(r)
+            t, c, kids = time.perf_counter(), time.process_time(), _children_cpu()
+            results = train_group([Seat(Path(tmp) / f"group-{seed}", args.midi, None, (*sets, f"seed={seed}"))
+                                   for seed in range(K)])
+            doc = {"cpu": time.process_time() - c + _children_cpu() - kids, "wall": time.perf_counter() - t,
+                   "learn": sum(CPU[x] for x in LEARNING_GROUP),
+                   "failed": [repr(x) for x in results if isinstance(x, BaseException)]}
+            os.write(w, json.dumps(doc).encode())
+            os._exit(0)
+        os.close(w)
         single, wall_single = [], 0.0
         for seed in range(K):
             t, c, kids = time.perf_counter(), time.process_time(), _children_cpu()
@@ -194,19 +218,17 @@ def seeds_mode(args, train_mod) -> int:
             single.append(time.process_time() - c + _children_cpu() - kids)
             wall_single += time.perf_counter() - t
         learn_single = sum(CPU[x] for x in LEARNING_SINGLE)
-        t, c, kids = time.perf_counter(), time.process_time(), _children_cpu()
-        results = train_group([Seat(Path(tmp) / f"group-{seed}", args.midi, None, (*sets, f"seed={seed}"))
-                               for seed in range(K)])
-        group = time.process_time() - c + _children_cpu() - kids
-        wall_group = time.perf_counter() - t
-        failed = [r for r in results if isinstance(r, BaseException)]
+        with os.fdopen(r) as f:
+            doc = json.loads(f.read())
+        os.waitpid(pid, 0)
+        group, wall_group, learn_group, failed = doc["cpu"], doc["wall"], doc["learn"], doc["failed"]
         same = sum((Path(tmp) / f"group-{s}" / "metrics.jsonl").read_bytes()
                    == (Path(tmp) / f"single-{s}" / "metrics.jsonl").read_bytes() for s in range(K))
-    learn_group = sum(CPU[x] for x in LEARNING_GROUP)
     takes = N * T
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"bench_train --seeds {K}: N = {N}, T = {T}, intrinsic, simulated rig, {Path(args.midi).name}; "
           f"load average {load:.1f}" + (f"; --set {' '.join(args.set)}" if args.set else ""))
+    print("  single runs and the group at the same time, in two processes on the same cores")
     one, per = sum(single) / K, group / K
     scale = PAPER_EPISODES * PAPER_STEPS / takes
     print(f"  {'CPU per run':34s} {'single':>9} {'group':>9} {'ratio':>6}")
@@ -220,7 +242,7 @@ def seeds_mode(args, train_mod) -> int:
           f"{2 * 3600 / (per * scale):9.0f}")
     print(f"  wall: {wall_single:.1f} s for the {K} single runs, {wall_group:.1f} s for the group")
     print(f"  group runs whose metrics.jsonl is byte for byte the single run's: {same}/{K}"
-          + (f"; {len(failed)} failed: {failed[0]!r}" if failed else ""))
+          + (f"; {len(failed)} failed: {failed[0]}" if failed else ""))
     return 0 if same == K and not failed else 1
 
 
