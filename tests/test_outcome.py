@@ -55,10 +55,46 @@ def test_rebounds_from_the_simulators_hits_count_per_arm():
     # the stick's chatter on the head (a bounce at a tenth of the stroke's speed) is not a rebound
     chatter = [Hit(0.0, "R", 20.0), Hit(0.012, "R", 6.0), Hit(0.026, "R", 2.0), Hit(0.045, "R", 8.0)]
     assert hit_rebounds(chatter, np.array([0.0]), ["R"], 0.05).tolist() == [1]   # only the 8 m/s one
-    assert hit_rebounds(chatter, np.array([0.0]), ["R"], 0.05, min_velocity=0.0).tolist() == [2]
+    # without the speed rule the 2 m/s bounce is still chatter: 14 ms after a faster hit
+    assert hit_rebounds(chatter, np.array([0.0]), ["R"], 0.05, min_velocity=0.0).tolist() == [1]
     take = take_outcome([0.0, 0.125, 0.25, 0.375], notes, 0.050, hits, arms)
     assert (take["multi"], take["multi_hits"], take["triple_hits"]) == (0.0, 0.5, 0.25)
     assert take_outcome([0.0], notes, 0.050)["multi_hits"] is None  # no hits: not the simulated rig
+
+
+def test_a_bouncing_sticks_chatter_is_one_hit_however_fast_its_bounces():
+    # protocol change 5, a take of the tuning grid (straight eighths, literal, seed 0): the
+    # right arm's stick bounces 15 and 25 ms after each 17 m/s stroke at 8 and 3.8 m/s;
+    # the third bounce is 25 ms after the stroke and 22 % of its speed, but only 10 ms
+    # after the bounce before: chatter, not a double stroke (version 3 counted it)
+    hits = [Hit(0.0057, "right", 16.95), Hit(0.0205, "right", 7.99), Hit(0.0309, "right", 3.80),
+            Hit(0.2563, "right", 17.34), Hit(0.2714, "right", 8.19), Hit(0.2819, "right", 3.86)]
+    assert hit_rebounds(hits, np.array([0.0, 0.25]), ["right", "right"], 0.05).tolist() == [0, 0]
+    # a stick that flies 25 ms or more between two hits played two strokes
+    hits = [Hit(0.0, "right", 17.0), Hit(0.014, "right", 8.0), Hit(0.040, "right", 5.0)]
+    assert hit_rebounds(hits, np.array([0.0]), ["right"], 0.05).tolist() == [1]
+
+
+def test_a_stroke_played_early_whose_rebound_lands_on_the_beat_is_that_notes_double_stroke():
+    # protocol change 5, a take of the tuning grid (straight eighths, norm-0.1, seed 1): the
+    # left arm strikes 29 ms before its note at 19 m/s and rebounds at 11 m/s 7 ms after
+    # it; the rebound is nearest the note, so the one-to-one match takes it as the stroke
+    notes, arms = np.array([0.0, 0.125, 0.25]), ["right", "left", "right"]
+    hits = [Hit(0.0079, "right", 16.8), Hit(0.0964, "left", 19.1), Hit(0.132, "left", 11.4),
+            Hit(0.1666, "left", 2.0), Hit(0.2575, "right", 16.9)]
+    # the stroke is the faster hit; its rebound 36 ms later counts, the 2 m/s hit after it not
+    assert hit_rebounds(hits, notes, arms, 0.05).tolist() == [0, 1, 0]
+    onsets = np.array([0.0077, 0.0962, 0.1318, 0.2573])
+    strengths = np.array([0.144, 0.136, 0.100, 0.149])
+    # detected: the louder onset 36 ms before the matched one is the left note's stroke ...
+    assert detected_rebounds(onsets, notes, 0.05, strengths).tolist() == [0, 1, 0]
+    # ... where version 3 (no strengths) called it a rebound of the right arm's note before
+    assert detected_rebounds(onsets, notes, 0.05).tolist() == [1, 0, 0]
+    # a softer onset before the matched one stays what it was (here the right note's rebound)
+    soft = np.array([0.144, 0.090, 0.100, 0.149])
+    assert detected_rebounds(onsets, notes, 0.05, soft).tolist() == [1, 0, 0]
+    take = take_outcome(onsets, notes, 0.05, hits, arms, strengths)
+    assert (take["recall"], take["extra"], take["multi"], take["multi_hits"]) == (1.0, 1.0, 1 / 3, 1 / 3)
 
 
 def test_a_double_stroke_run_needs_the_share_and_the_recall():
