@@ -107,6 +107,7 @@ onsets:  # Onset detection tuned for robot drumming (see ``docs/onsets.md``).
   method: learned  # learned: the onset model picks the envelope peaks that are strokes; rules: the thresholds below do (docs/onsets.md)
   candidate_threshold: 0.4  # learned: envelope peaks the model looks at [dB]
   min_prob: 0.5  # learned: probability a peak belongs to a stroke that keeps it
+  model: ''  # learned: onset model file calibrated on this drum by zrob calibrate --onsets (relative to the config file); empty = the shipped model
   frame: 0.0232  # analysis window (rounded to a power of two in samples) [s]
   hop: 0.0029  # hop between frames [s]
   n_mels: 64  # mel bands

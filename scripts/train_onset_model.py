@@ -34,14 +34,12 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 import onset_scenes  # noqa: E402
 
 from zrob_imrl.audio import onset_model as M  # noqa: E402
+from zrob_imrl.audio import onset_tuning as tuning  # noqa: E402
+from zrob_imrl.audio.onset_tuning import OFFSET_SCALE, WINDOW, labels  # noqa: E402,F401
 from zrob_imrl.audio import onsets as O  # noqa: E402
 from zrob_imrl.config import OnsetConfig  # noqa: E402
 
 SR = 44100
-# a candidate belongs to an onset from 12 ms before it to 30 ms after (where its
-# envelope peaks: a sharp attack about 10 ms early, a slow rebound up to 20 ms late)
-WINDOW = (-0.012, 0.030)
-OFFSET_SCALE = 0.01  # the network's offset output is in units of 10 ms
 RECIPE = 1  # onset_scenes.make_training_scene's recipe
 FEATURES = 1  # the feature version the model reads (onset_model.LAYOUTS)
 
@@ -52,21 +50,6 @@ def candidates(y: np.ndarray, p: OnsetConfig, version: int = max(M.LAYOUTS)):
     env, P, bg, n_fft, hop = O.onset_envelope(y, SR, p)
     idx, _, _, f = O.candidates(len(y), env, P, bg, n_fft, hop, p, version)
     return idx, hop, f
-
-
-def labels(times: np.ndarray, truth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """1 and the offset (s) to its onset for a stroke's candidate, 0 for the others."""
-    lab = np.zeros(len(times), dtype=np.float32)
-    off = np.zeros(len(times), dtype=np.float32)
-    best = np.full(len(times), np.inf)
-    centre = (WINDOW[0] + WINDOW[1]) / 2
-    for o in truth:
-        w = np.nonzero((times >= o + WINDOW[0]) & (times <= o + WINDOW[1]))[0]
-        d = np.abs(times[w] - (o + centre))
-        closer = d < best[w]
-        w = w[closer]
-        lab[w], off[w], best[w] = 1.0, o - times[w], d[closer]
-    return lab, off
 
 
 def scene_block(job: tuple[range, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -108,58 +91,9 @@ def train(X, S, Y, D, epochs: int, seed: int):
     Xt = torch.tensor(X / patch_scale)
     St = torch.tensor((S - s_mean) / s_std)
     Yt, Dt = torch.tensor(Y), torch.tensor(D / OFFSET_SCALE)
-    C, T, H = X.shape[1], X.shape[2], 32
-
-    class Net(torch.nn.Module):
-        def __init__(self):
-            super().__init__()
-            self.c1 = torch.nn.Conv1d(C, H, 5)
-            self.c2 = torch.nn.Conv1d(H, H, 5, stride=2)
-            self.c3 = torch.nn.Conv1d(H, H, 5, stride=2)
-            with torch.no_grad():
-                n = self.conv(torch.zeros(1, C, T)).shape[1]
-            self.f1 = torch.nn.Linear(n + S.shape[1], 64)
-            self.f2 = torch.nn.Linear(64, 2)
-
-        def conv(self, x):
-            x = torch.relu(self.c1(x))
-            x = torch.relu(self.c2(x))
-            return torch.relu(self.c3(x)).flatten(1)
-
-        def forward(self, x, z):
-            return self.f2(torch.relu(self.f1(torch.cat([self.conv(x), z], 1))))
-
-    net = Net()
-    opt = torch.optim.Adam(net.parameters(), 1e-3, weight_decay=1e-4)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, epochs)
-    perm = torch.randperm(len(X))
-    val, tr = perm[: len(X) // 20], perm[len(X) // 20:]
-    for epoch in range(epochs):
-        net.train()
-        order = tr[torch.randperm(len(tr))]
-        for b in range(0, len(order), 512):
-            j = order[b:b + 512]
-            out = net(Xt[j], St[j])
-            pos = Yt[j] > 0
-            loss = torch.nn.functional.binary_cross_entropy_with_logits(out[:, 0], Yt[j])
-            if pos.any():
-                loss = loss + torch.nn.functional.smooth_l1_loss(out[pos, 1], Dt[j][pos])
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-        sched.step()
-        net.eval()
-        with torch.no_grad():
-            out = net(Xt[val], St[val])
-            guess = (out[:, 0] > 0).float()
-            pos = Yt[val] > 0
-            tp = float(((guess == 1) & pos).sum())
-            mae = float((out[pos, 1] - Dt[val][pos]).abs().mean()) * OFFSET_SCALE * 1e3
-        print(f"  epoch {epoch + 1:2d}/{epochs}: held-out candidates: accuracy {float((guess == Yt[val]).float().mean()):.4f}, "
-              f"precision {tp / max(1.0, float(guess.sum())):.3f}, recall {tp / max(1.0, float(pos.sum())):.3f}, "
-              f"offset error {mae:.2f} ms", flush=True)
-    weights = {k.replace(".", "_"): v.detach().numpy().astype(np.float32) for k, v in net.state_dict().items()}
-    return weights, patch_scale, s_mean, s_std
+    net = tuning.make_net(X.shape[1], X.shape[2], S.shape[1])
+    tuning.fit(net, Xt, St, Yt, Dt, epochs, log=lambda line: print(line, flush=True))
+    return tuning.net_weights(net), patch_scale, s_mean, s_std
 
 
 def main(argv: list[str] | None = None) -> int:

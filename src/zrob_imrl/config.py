@@ -263,6 +263,7 @@ class OnsetConfig:
     method: str = fld("learned", doc="learned: the onset model picks the envelope peaks that are strokes; rules: the thresholds below do (docs/onsets.md)")
     candidate_threshold: float = fld(0.4, 0.0, 60.0, "dB", "learned: envelope peaks the model looks at")
     min_prob: float = fld(0.5, 0.0, 1.0, "", "learned: probability a peak belongs to a stroke that keeps it")
+    model: str = fld("", doc="learned: onset model file calibrated on this drum by zrob calibrate --onsets (relative to the config file); empty = the shipped model")
 
     frame: float = fld(0.0232, 0.002, 0.1, "s", "analysis window (rounded to a power of two in samples)")
     hop: float = fld(0.0029, 0.0005, 0.05, "s", "hop between frames")
@@ -738,12 +739,22 @@ def _read_yaml(path: Path) -> dict:
     return data
 
 
+def _beside(data: dict, path: Path) -> dict:
+    """``onsets.model`` given relative in the file ``path`` names a file beside it (where
+    ``zrob calibrate --onsets`` stores it): made absolute, so a run's saved config finds it."""
+    onsets = data.get("onsets")
+    model = onsets.get("model") if isinstance(onsets, dict) else None
+    if isinstance(model, str) and model and not Path(model).expanduser().is_absolute():
+        data = dict(data, onsets=dict(onsets, model=str((path.parent / model).absolute())))
+    return data
+
+
 def load_config(path: str | Path | None = None, overrides: Iterable[str] = (),
                 base: Config | None = None) -> Config:
     """Load the default config (or ``base``), a YAML file over it, then ``dotted.key=value`` overrides."""
     tree = to_dict(base if base is not None else Config())
     if path is not None:
-        tree = _merge(tree, _read_yaml(Path(path)))
+        tree = _merge(tree, _beside(_read_yaml(Path(path)), Path(path)))
     for text in overrides:
         key, value = parse_override(text)
         _set_dotted(tree, key, value)

@@ -211,6 +211,7 @@ class OnsetModel:
         self.w = {k: np.asarray(v, dtype=np.float32) for k, v in weights.items()
                   if np.issubdtype(np.asarray(v).dtype, np.number)}
         self.offset_scale = float(weights["offset_scale"])
+        self.weights = dict(weights)  # everything the file holds, to save it again (``save``)
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> "OnsetModel":
@@ -223,6 +224,14 @@ class OnsetModel:
         except (OSError, ValueError, KeyError) as e:
             raise AudioError(f"cannot read the onset model {path or MODEL_FILE}: {e}") from e
         return cls(data)
+
+    def save(self, path: str | Path) -> Path:
+        """Write the model as an ``.npz`` file that :meth:`load` reads, atomically (never half a file)."""
+        from ..fsio import atomic_file
+
+        with atomic_file(path) as f:
+            np.savez(f, **self.weights)
+        return Path(path)
 
     def predict(self, f: Features, plain: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Probability and onset offset (s) per candidate.  ``plain=True`` runs the
@@ -260,6 +269,25 @@ def _blas() -> ThreadpoolController:
 def default_model() -> OnsetModel:
     """The shipped model, read once."""
     return OnsetModel.load()
+
+
+def model_for(path: str) -> OnsetModel:
+    """The model of ``onsets.model``: the shipped one for ``""``, else the file ``path`` (one
+    calibrated on a drum by ``zrob calibrate --onsets``), read once per version of the file."""
+    if not path:
+        return default_model()
+    p = Path(path).expanduser()
+    try:
+        st = p.stat()
+    except OSError as e:
+        raise AudioError(f"onsets.model {path!r} cannot be read ({e.strerror or e}); "
+                         "make one with zrob calibrate --onsets, or set onsets.model to ''") from None
+    return _model_file(str(p.resolve()), st.st_mtime_ns, st.st_size)
+
+
+@lru_cache(maxsize=4)
+def _model_file(path: str, mtime_ns: int, size: int) -> OnsetModel:
+    return OnsetModel.load(path)
 
 
 def vote(times: np.ndarray, prob: np.ndarray, strengths: np.ndarray,

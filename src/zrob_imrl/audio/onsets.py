@@ -443,7 +443,7 @@ def _refine(w: Waveform, centre: int, n_fft: int, hop: int, p: OnsetConfig) -> i
     return max(0, fine - int(round(p.soft_lead * w.sr)))
 
 
-def detect_onsets(y: np.ndarray, sr: int, cfg=None, *, plain: bool = False) -> Onsets:
+def detect_onsets(y: np.ndarray, sr: int, cfg=None, *, plain: bool = False, model=None) -> Onsets:
     """Detect drum onsets in ``y`` (mono or multichannel) sampled at ``sr`` Hz.
 
     ``cfg`` may be a full :class:`~zrob_imrl.config.Config`, an
@@ -451,6 +451,8 @@ def detect_onsets(y: np.ndarray, sr: int, cfg=None, *, plain: bool = False) -> O
     :class:`Onsets` with times in seconds from the first sample.  ``plain=True`` runs
     the numpy/scipy reference forms of the pieces that otherwise run as compiled
     kernels (``kernels.py``): the same onsets, bit for bit, about twice the time.
+    ``model``: an :class:`~zrob_imrl.audio.onset_model.OnsetModel` for ``method: learned``
+    in place of the config's (``onsets.model``: the shipped one unless a drum was calibrated).
     """
     if cfg is None:
         p = OnsetConfig()  # the defaults, without building a whole config per call
@@ -465,7 +467,7 @@ def detect_onsets(y: np.ndarray, sr: int, cfg=None, *, plain: bool = False) -> O
         return EMPTY
     env, P, background, n_fft, hop = onset_envelope(y, int(sr), p, plain)
     if p.method == "learned":
-        samples, strengths = _learned(y, int(sr), env, P, background, n_fft, hop, p, plain)
+        samples, strengths = _learned(y, int(sr), env, P, background, n_fft, hop, p, plain, model)
     else:
         samples, strengths = _rules(y, int(sr), env, P, background, n_fft, hop, p, plain)
     return Onsets(samples.astype(float) / sr, strengths.astype(float))
@@ -518,13 +520,14 @@ def candidates(n: int, env: np.ndarray, P: np.ndarray, background: np.ndarray, n
 
 
 def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background: np.ndarray,
-             n_fft: int, hop: int, p: OnsetConfig, plain: bool = False) -> tuple[np.ndarray, np.ndarray]:
+             n_fft: int, hop: int, p: OnsetConfig, plain: bool = False, model=None) -> tuple[np.ndarray, np.ndarray]:
     """Every envelope peak over ``candidate_threshold`` is a candidate; the onset model keeps
     the strokes' and says when each began (``audio/onset_model.py``), the waveform's attack
     gives the exact sample where it is visible."""
-    from .onset_model import default_model, vote
+    from .onset_model import default_model, model_for, vote
 
-    model = default_model()
+    if model is None:
+        model = model_for(p.model) if p.model else default_model()
     idx, strengths, snr, f = candidates(len(y), env, P, background, n_fft, hop, p, model.version, plain)
     if len(idx) == 0:
         return np.zeros(0, dtype=int), np.zeros(0)

@@ -1,0 +1,191 @@
+"""Training the onset model: labels, the network in torch, and fine-tuning it on one drum.
+
+``scripts/train_onset_model.py`` trains the shipped model from many drums with this code;
+``zrob calibrate --onsets`` (``calibrate.calibrate_onsets``) fine-tunes it briefly on the
+user's own drum: the rig's recorded single strokes, mixed into scenes of single, double
+and triple strokes (:func:`drum_scene`: a rebound is another, softer hit of the same head,
+delayed) over the recorded noise floor, labelled by where each copy was placed.
+
+torch is imported only here, inside the functions (inference stays numpy).
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import numpy as np
+
+from . import onset_model as M
+
+# a candidate belongs to an onset from 12 ms before it to 30 ms after (where its
+# envelope peaks: a sharp attack about 10 ms early, a slow rebound up to 20 ms late)
+WINDOW = (-0.012, 0.030)
+OFFSET_SCALE = 0.01  # the network's offset output is in units of 10 ms
+HIDDEN = 32          # channels of the three convolutions
+UNITS = 64           # units of the dense layer
+
+
+def labels(times: np.ndarray, truth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """1 and the offset (s) to its onset for a stroke's candidate, 0 for the others."""
+    lab = np.zeros(len(times), dtype=np.float32)
+    off = np.zeros(len(times), dtype=np.float32)
+    best = np.full(len(times), np.inf)
+    centre = (WINDOW[0] + WINDOW[1]) / 2
+    for o in truth:
+        w = np.nonzero((times >= o + WINDOW[0]) & (times <= o + WINDOW[1]))[0]
+        d = np.abs(times[w] - (o + centre))
+        closer = d < best[w]
+        w = w[closer]
+        lab[w], off[w], best[w] = 1.0, o - times[w], d[closer]
+    return lab, off
+
+
+def make_net(channels: int, frames: int, n_scalars: int):
+    """The onset network in torch (as ``OnsetModel`` runs it in numpy): three temporal
+    convolutions (kernel 5, the last two of stride 2), then ``UNITS`` units with the scalars,
+    two outputs (stroke logit, onset offset in ``OFFSET_SCALE``)."""
+    import torch
+
+    class Net(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.c1 = torch.nn.Conv1d(channels, HIDDEN, 5)
+            self.c2 = torch.nn.Conv1d(HIDDEN, HIDDEN, 5, stride=2)
+            self.c3 = torch.nn.Conv1d(HIDDEN, HIDDEN, 5, stride=2)
+            with torch.no_grad():
+                n = self.conv(torch.zeros(1, channels, frames)).shape[1]
+            self.f1 = torch.nn.Linear(n + n_scalars, UNITS)
+            self.f2 = torch.nn.Linear(UNITS, 2)
+
+        def conv(self, x):
+            x = torch.relu(self.c1(x))
+            x = torch.relu(self.c2(x))
+            return torch.relu(self.c3(x)).flatten(1)
+
+        def forward(self, x, z):
+            return self.f2(torch.relu(self.f1(torch.cat([self.conv(x), z], 1))))
+
+    return Net()
+
+
+def fit(net, Xt, St, Yt, Dt, epochs: int, lr: float = 1e-3, weight_decay: float = 1e-4,
+        log: Callable[[str], None] | None = None) -> None:
+    """Train ``net`` in place: binary cross-entropy on the stroke logit plus a smooth-L1 loss
+    on the offset of strokes' candidates, Adam with a cosine schedule, batches of 512; a
+    twentieth of the candidates (drawn first) is held out and scored after each epoch."""
+    import torch
+
+    opt = torch.optim.Adam(net.parameters(), lr, weight_decay=weight_decay)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, epochs)
+    perm = torch.randperm(len(Xt))
+    val, tr = perm[: len(Xt) // 20], perm[len(Xt) // 20:]
+    for epoch in range(epochs):
+        net.train()
+        order = tr[torch.randperm(len(tr))]
+        for b in range(0, len(order), 512):
+            j = order[b:b + 512]
+            out = net(Xt[j], St[j])
+            pos = Yt[j] > 0
+            loss = torch.nn.functional.binary_cross_entropy_with_logits(out[:, 0], Yt[j])
+            if pos.any():
+                loss = loss + torch.nn.functional.smooth_l1_loss(out[pos, 1], Dt[j][pos])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        sched.step()
+        if log is None:
+            continue
+        net.eval()
+        with torch.no_grad():
+            out = net(Xt[val], St[val])
+            guess = (out[:, 0] > 0).float()
+            pos = Yt[val] > 0
+            tp = float(((guess == 1) & pos).sum())
+            mae = float((out[pos, 1] - Dt[val][pos]).abs().mean()) * OFFSET_SCALE * 1e3
+        log(f"  epoch {epoch + 1:2d}/{epochs}: held-out candidates: accuracy {float((guess == Yt[val]).float().mean()):.4f}, "
+            f"precision {tp / max(1.0, float(guess.sum())):.3f}, recall {tp / max(1.0, float(pos.sum())):.3f}, "
+            f"offset error {mae:.2f} ms")
+
+
+def net_weights(net) -> dict[str, np.ndarray]:
+    """The network's parameters under the names ``OnsetModel`` reads (``c1_weight``, ...)."""
+    return {k.replace(".", "_"): v.detach().numpy().astype(np.float32) for k, v in net.state_dict().items()}
+
+
+def model_weights(weights: dict[str, np.ndarray], patch_scale: float, s_mean: np.ndarray, s_std: np.ndarray,
+                  version: int, **meta) -> dict:
+    """Everything a model file holds: the weights, the input normalisation, the layout, ``meta``."""
+    return dict(weights, patch_scale=np.float32(patch_scale), scalar_mean=np.asarray(s_mean, np.float32),
+                scalar_std=np.asarray(s_std, np.float32), offset_scale=np.float32(OFFSET_SCALE),
+                feature_version=version, bands=M.BANDS, before=M.BEFORE, after=M.AFTER,
+                n_scalars=M.LAYOUTS[version][1], **meta)
+
+
+def fine_tune(model: M.OnsetModel, X: np.ndarray, S: np.ndarray, Y: np.ndarray, D: np.ndarray,
+              epochs: int, lr: float, seed: int = 0, log: Callable[[str], None] | None = None,
+              **meta) -> M.OnsetModel:
+    """``model`` trained further on the candidates ``(X, S)`` with labels ``Y`` and offsets ``D``
+    (s), keeping its input normalisation (so what it learnt of other drums stays in the same
+    coordinates).  Deterministic for a given seed and thread count."""
+    import torch
+
+    torch.manual_seed(seed)
+    w = model.w
+    X, S = X[:, :model.channels], S[:, :model.n_scalars]
+    net = make_net(model.channels, X.shape[2], model.n_scalars)
+    net.load_state_dict({k: torch.tensor(w[k.replace(".", "_")]) for k in net.state_dict()})
+    Xt = torch.tensor(X / w["patch_scale"])
+    St = torch.tensor((S - w["scalar_mean"]) / w["scalar_std"])
+    Yt, Dt = torch.tensor(Y), torch.tensor(D / OFFSET_SCALE)
+    fit(net, Xt, St, Yt, Dt, epochs, lr, log=log)
+    return M.OnsetModel(model_weights(net_weights(net), float(w["patch_scale"]), w["scalar_mean"],
+                                      w["scalar_std"], model.version, **meta))
+
+
+def drum_scene(hits: Sequence[np.ndarray], pre: int, noise: Sequence[np.ndarray], rng: np.random.Generator,
+               sr: int, duration: float = 3.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A training scene of one drum: ``(audio, onset times, is_rebound)``.
+
+    ``hits``: recorded single strokes, each with its onset at sample ``pre``; ``noise``: recorded
+    stretches without strokes (the floor under everything: tiled in random pieces).  Groups of
+    1-3 strokes every 150-450 ms; the first at 0.5-1.2 times a recorded hit's level, each next
+    one 25-90 ms after the previous at 15-70 % of the first (a rebound is another, softer hit
+    of the same head: that hit or another, and 1 in 2 of them 0.97-1.03 times as fast) - a
+    third of the groups are single strokes, whose tail alone must give no onset.
+    """
+    n = int(duration * sr)
+    y = np.zeros(n + sr, dtype=np.float32)
+    pos = 0
+    while pos < n:  # the floor: random stretches of the recorded noise, end to end
+        piece = noise[int(rng.integers(len(noise)))]
+        a = int(rng.integers(max(1, len(piece) - sr // 10)))
+        seg = piece[a:a + int(rng.integers(sr // 10, sr // 2))]
+        y[pos:pos + len(seg)] += seg[: len(y) - pos]
+        pos += max(1, len(seg))
+    times, rebound = [], []
+    t = 0.15 + rng.uniform(0, 0.05)
+    while t < duration - 0.35:
+        size = int(rng.choice([1, 2, 3]))
+        level = rng.uniform(0.5, 1.2)
+        tt, h = t, hits[int(rng.integers(len(hits)))]
+        for k in range(size):
+            lv = level
+            if k:
+                tt += rng.uniform(0.025, 0.090)
+                lv = level * rng.uniform(0.15, 0.70)
+                if rng.random() < 0.5:
+                    h = hits[int(rng.integers(len(hits)))]
+                if rng.random() < 0.5:
+                    r = rng.uniform(0.97, 1.03)
+                    h = np.interp(np.arange(0, len(h) - 1, r), np.arange(len(h)), h).astype(np.float32)
+            start = int(round(tt * sr)) - pre
+            m = min(len(h), len(y) - start)
+            y[start:start + m] += lv * h[:m]
+            times.append(tt)
+            rebound.append(k > 0)
+        t = tt + rng.uniform(0.15, 0.45)
+    return np.clip(y[:n], -1.0, 1.0), np.array(times), np.array(rebound, dtype=bool)
+
+
+__all__ = ["WINDOW", "OFFSET_SCALE", "labels", "make_net", "fit", "net_weights", "model_weights", "fine_tune",
+           "drum_scene"]
