@@ -11,6 +11,7 @@ rig's YAML config in place, keeping its comments.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from dataclasses import asdict, dataclass, field
@@ -96,39 +97,44 @@ def calibrate(rig, cfg, strokes: int = 10, arm: str | None = None, f: float | No
     return cal
 
 
-_LATENCY = re.compile(r"^(?P<head>(?P<indent>[ \t]+)latency:[ \t]*)(?P<value>[^#\n]*?)(?P<tail>[ \t]*#.*)?$")
 _NOTE = "  # written by zrob calibrate"
 
 
 def save_latency(path: str | Path, latency: float) -> Path:
-    """Set ``audio.latency`` in the YAML file ``path`` in place; add an ``audio:`` section
-    when the file has none.  Every comment stays, the one on the rewritten line too (a
-    line without one gets ``# written by zrob calibrate``), and so does every other byte
+    """Set ``audio.latency`` in the YAML file ``path`` in place (:func:`save_setting`)."""
+    return save_setting(path, "audio", "latency", f"{latency:.6f}")
+
+
+def save_setting(path: str | Path, section: str, key: str, value: str) -> Path:
+    """Set ``section.key`` to ``value`` (YAML text) in the YAML file ``path`` in place; add the
+    section when the file has none.  Every comment stays, the one on the rewritten line too
+    (a line without one gets ``# written by zrob calibrate``), and so does every other byte
     of the file except the old value."""
     from .fsio import atomic_write_text, read_text
 
     path = Path(path)
     text = read_text(path) if path.exists() else ""
+    pattern = re.compile(r"^(?P<head>(?P<indent>[ \t]+)" + re.escape(key)
+                         + r":[ \t]*)(?P<value>[^#\n]*?)(?P<tail>[ \t]*#.*)?$")
     lines = text.splitlines()
-    value = f"{latency:.6f}"
     out: list[str] = []
-    in_audio, done = False, False
-    indent: str | None = None      # the indentation of the audio section's own keys
+    in_section, done = False, False
+    indent: str | None = None      # the indentation of the section's own keys
     last_key = -1                  # index in ``out`` of the section's last key line
     for line in lines:
         bare = line.split("#")[0].strip()
         if bare and re.match(r"^\S", line):        # a top-level key: sections change here only
-            if in_audio and not done:                 # audio section without latency: add it
-                out.insert(last_key + 1, f"{indent or '  '}latency: {value}{_NOTE}")
+            if in_section and not done:               # section without the key: add it
+                out.insert(last_key + 1, f"{indent or '  '}{key}: {value}{_NOTE}")
                 done = True
-            in_audio = bare == "audio:"
+            in_section = bare == f"{section}:"
             indent, last_key = None, len(out)
             out.append(line)
             continue
-        if in_audio and not done and bare:
+        if in_section and not done and bare:
             here = line[:len(line) - len(line.lstrip())]
             indent = here if indent is None else indent
-            m = _LATENCY.match(line)
+            m = pattern.match(line)
             if m and m.group("indent") == indent:
                 tail = m.group("tail") or _NOTE
                 out.append(f"{m.group('head')}{value}{tail}")
@@ -136,18 +142,15 @@ def save_latency(path: str | Path, latency: float) -> Path:
                 continue
             last_key = len(out)
         out.append(line)
-    if in_audio and not done:
-        out.insert(last_key + 1, f"{indent or '  '}latency: {value}{_NOTE}")
+    if in_section and not done:
+        out.insert(last_key + 1, f"{indent or '  '}{key}: {value}{_NOTE}")
         done = True
     if not done:
-        if re.search(r"^audio:\s*\{", text, re.M):
-            raise ConfigError(f"{path}: write audio.latency = {value} by hand (flow-style audio section)")
-        out += ["", "audio:", f"  latency: {value}{_NOTE}"]
+        if re.search(r"^" + re.escape(section) + r":\s*\{", text, re.M):
+            raise ConfigError(f"{path}: write {section}.{key} = {value} by hand (flow-style {section} section)")
+        out += ["", f"{section}:", f"  {key}: {value}{_NOTE}"]
     atomic_write_text(path, "\n".join(out).rstrip("\n") + "\n")  # comments kept, never half a file
     return path
-
-
-
 
 
 # ------------------------------------------------------------- zrob calibrate --identify
@@ -224,5 +227,238 @@ def record_identification(rig, cfg, run_dir: str | Path, takes: int = 60, seed: 
         recorder.close()
     return run_dir
 
-__all__ = ["Calibration", "calibrate", "calibration_plan", "save_latency", "identification_plans",
-           "record_identification"]
+
+
+# ------------------------------------------------------------- zrob calibrate --onsets
+
+#: a recorded stroke starts this long before its onset (the attack stays whole) and lasts this long
+HIT_PRE, HIT_LEN = 0.002, 0.6
+#: soft strokes' amplitudes: the lowest ``SOFT_SPAN`` of the arm's A_range (the stiff arm does not
+#: rebound there); loud strokes are at the top of it
+SOFT_SPAN = 0.1
+#: a stroke followed within ``HIT_LEN`` (and after ``min_gap``) by an onset of at least this
+#: fraction of its strength bounced: it is not used as a single stroke
+BOUNCE = 0.2
+
+
+@dataclass
+class DrumFigures:
+    """Detection on the check scenes (strokes of this drum left out of the fine-tuning)."""
+
+    onsets: int = 0
+    rebounds: int = 0
+    found: int = 0
+    rebounds_found: int = 0
+    detected: int = 0
+
+    @property
+    def f1(self) -> float:
+        return 2 * self.found / max(1, self.onsets + self.detected)
+
+    @property
+    def rebound_recall(self) -> float:
+        return self.rebounds_found / max(1, self.rebounds)
+
+    @property
+    def extra(self) -> int:
+        return self.detected - self.found
+
+    def to_dict(self) -> dict:
+        return dict(asdict(self), f1=self.f1, rebound_recall=self.rebound_recall, extra=self.extra)
+
+
+@dataclass
+class OnsetCalibration:
+    """What ``zrob calibrate --onsets`` did: strokes heard, scenes, and the figures on check
+    scenes before (the shipped model) and after (``model``, fine-tuned on this drum)."""
+
+    arm: str
+    takes: int
+    heard: int
+    missed: int
+    bad_takes: int
+    bounced: int
+    scenes: int
+    epochs: int
+    candidates: int
+    before: DrumFigures
+    after: DrumFigures
+    model: object = field(repr=False, default=None)
+
+    def to_dict(self) -> dict:
+        d = {k: v for k, v in asdict(self).items() if k not in ("model", "before", "after")}
+        return dict(d, before=self.before.to_dict(), after=self.after.to_dict())
+
+
+def stiff_arm(cfg) -> str:
+    """The arm with the stiffest gripper spring: its soft strokes do not rebound."""
+    return max(cfg.arms, key=lambda a: a.physics.k).name
+
+
+def onset_calibration_plans(cfg, arm: str, soft: int = 16, loud: int = 4, seed: int = 0) -> list:
+    """One stroke a take: ``soft`` strokes at amplitudes in the lowest ``SOFT_SPAN`` of the arm's
+    A_range and ``loud`` at its top, each at a frequency spread over its f_range (so the drum
+    is heard over the range of loudness training will play)."""
+    if soft < 2 or loud < 0:
+        raise ConfigError(f"calibrate --onsets needs at least 2 soft strokes and no negative count "
+                          f"of loud ones, got {soft} and {loud}")
+    a = cfg.arm(arm)
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0x0A5E7]))
+    lo, hi = a.A_range
+    plans = []
+    for n, amp in ((soft, lambda u: lo + SOFT_SPAN * (hi - lo) * u), (loud, lambda u: hi)):
+        fs = a.f_range[0] + (a.f_range[1] - a.f_range[0]) * (rng.permutation(n) + rng.uniform(size=n)) / max(n, 1)
+        for f, u in zip(fs, rng.uniform(size=n)):
+            plans.append(calibration_plan(cfg, arm, float(f), float(amp(u))))
+    return plans
+
+
+def record_strokes(rig, cfg, plans: list, search: float = 0.1, progress=None):
+    """Play ``plans`` and cut each take's stroke out of it, as heard by the shipped detector:
+    ``(hits, noise, missed, bad_takes, bounced)``.  A hit starts ``HIT_PRE`` before the strongest
+    onset within ``search`` of the commanded lowest point and lasts ``HIT_LEN``; a stroke heard
+    again within it (an onset of ``BOUNCE`` of its strength or more) bounced and is left out.
+    The take's audio before the stroke (more than 50 ms before the onset) is its noise floor."""
+    from .audio.onsets import detect_onsets
+
+    p = dataclasses.replace(cfg.onsets, model="")
+    hits, noise, missed, bad, bounced = [], [], 0, 0, 0
+    pre, length = int(round(HIT_PRE * cfg.audio.sr)), int(round(HIT_LEN * cfg.audio.sr))
+    for k, plan in enumerate(plans):
+        take = rig.perform(plan)
+        retakes = 0
+        while take.bad and retakes < 3:
+            retakes += 1
+            take = rig.perform(plan)
+        if take.bad:
+            bad += 1
+            continue
+        if take.sr != cfg.audio.sr:
+            raise ConfigError(f"the rig recorded at {take.sr} Hz, the config says audio.sr = {cfg.audio.sr}")
+        y = np.asarray(take.audio, dtype=np.float32)
+        y = y.mean(axis=1) if y.ndim == 2 else y
+        on = detect_onsets(y, take.sr, p)
+        target = plan.strokes[0].time - take.t0 - cfg.audio.latency   # in seconds from the first sample
+        near = np.abs(on.times - target) <= search
+        j = int(np.flatnonzero(near)[np.argmax(on.strengths[near])]) if near.any() else -1
+        i0 = int(round(on.times[j] * take.sr)) if j >= 0 else -1
+        if i0 - pre < 0 or i0 + length > len(y):
+            missed += 1
+            continue
+        after = (on.times > on.times[j] + p.min_gap) & (on.times < on.times[j] + HIT_LEN)
+        if (on.strengths[after] >= BOUNCE * on.strengths[j]).any():
+            bounced += 1
+            continue
+        hits.append(y[i0 - pre:i0 + length].copy())
+        floor = y[:i0 - int(0.05 * take.sr)]
+        if len(floor) >= int(0.1 * take.sr):
+            noise.append(floor.copy())
+        if progress is not None and (k + 1) % 5 == 0:
+            progress(f"stroke {k + 1}/{len(plans)} recorded ({len(hits)} heard)")
+    return hits, noise, missed, bad, bounced
+
+
+def drum_candidates(hits: list, noise: list, sr: int, p, version: int, scenes: int, seed: int):
+    """Candidates (patch, scalars, labels, offsets) of ``scenes`` scenes of ``drum_scene``."""
+    from .audio.onset_tuning import drum_scene, labels
+    from .audio.onsets import candidates, onset_envelope
+
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5CE4E]))
+    X, S, Y, D = [], [], [], []
+    pre = int(round(HIT_PRE * sr))
+    for _ in range(scenes):
+        y, truth, _ = drum_scene(hits, pre, noise, rng, sr)
+        env, P, bg, n_fft, hop = onset_envelope(y, sr, p)
+        idx, _, _, f = candidates(len(y), env, P, bg, n_fft, hop, p, version)
+        if f is None:
+            continue
+        lab, off = labels(idx * hop / sr, truth)
+        X.append(f.patch), S.append(f.scalars), Y.append(lab), D.append(off)
+    return tuple(np.concatenate(v) for v in (X, S, Y, D))
+
+
+def drum_figures(scenes: list, sr: int, p, model) -> DrumFigures:
+    """``model``'s detection on ``scenes`` (``(audio, onsets, is_rebound)``), at +-20 ms."""
+    from .audio.onsets import detect_onsets
+    from .reward import match_times
+
+    fig = DrumFigures()
+    for y, truth, rebound in scenes:
+        est = detect_onsets(y, sr, p, model=model).times
+        m = match_times(truth, est, 0.02)
+        found = np.zeros(len(truth), dtype=bool)
+        for i, _ in m.pairs:
+            found[i] = True
+        fig.onsets += len(truth)
+        fig.rebounds += int(rebound.sum())
+        fig.found += int(found.sum())
+        fig.rebounds_found += int(found[rebound].sum())
+        fig.detected += len(est)
+    return fig
+
+
+def calibrate_onsets(rig, cfg, arm: str | None = None, soft: int = 16, loud: int = 4, scenes: int = 160,
+                     check_scenes: int = 24, epochs: int = 6, lr: float = 3e-4, seed: int = 0,
+                     progress=None) -> OnsetCalibration:
+    """Adapt the onset model to the rig's drum (``docs/onsets.md``, "Self-calibration").
+
+    The stiff arm (``stiff_arm``) plays ``soft`` single strokes of small amplitude, which do not
+    rebound, and ``loud`` strong ones (:func:`onset_calibration_plans`); each is cut out of its
+    take where the shipped detector hears it nearest the command (:func:`record_strokes`).  Every
+    fourth is kept for checking.  The others, mixed as single, double and triple strokes over the
+    recorded noise floor (``onset_tuning.drum_scene``: a rebound is another, softer hit of the same
+    head), label ``scenes`` scenes by where each was placed, on which the shipped model is trained
+    further for ``epochs`` (``onset_tuning.fine_tune``).  The figures before and after are on
+    ``check_scenes`` scenes of the strokes kept for checking.
+    """
+    from .audio.onset_model import default_model
+    from .audio.onset_tuning import drum_scene, fine_tune
+
+    arm = arm or stiff_arm(cfg)
+    if arm not in cfg.arm_names:
+        raise ConfigError(f"no arm {arm!r} in the config (arms: {', '.join(cfg.arm_names)})")
+    if scenes < 1 or check_scenes < 1 or epochs < 1:
+        raise ConfigError(f"calibrate --onsets needs at least 1 scene, check scene and epoch, "
+                          f"got {scenes}, {check_scenes} and {epochs}")
+    say = progress or (lambda line: None)
+    plans = onset_calibration_plans(cfg, arm, soft, loud, seed)
+    say(f"playing {len(plans)} single strokes of arm {arm!r} ({soft} soft, {loud} loud)")
+    hits, noise, missed, bad, bounced = record_strokes(rig, cfg, plans, progress=say)
+    if len(hits) < 4 or not noise:
+        raise ZRobError(f"calibrate --onsets heard {len(hits)} single strokes of the {len(plans)} of arm {arm!r} "
+                        f"({bad} bad takes, {bounced} bounced): it needs at least 4; is the microphone on and "
+                        "the drum in reach (or, if they bounced, try the stiffer arm with --arm)?")
+    sr = cfg.audio.sr
+    p = dataclasses.replace(cfg.onsets, model="", method="learned")
+    base = default_model()
+    check, train = hits[3::4], [h for i, h in enumerate(hits) if i % 4 != 3]
+    say(f"{len(hits)} single strokes heard ({bounced} bounced, {missed} missed): {len(train)} to train on, {len(check)} to check; "
+        f"building {scenes} scenes")
+    X, S, Y, D = drum_candidates(train, noise, sr, p, base.version, scenes, seed)
+    say(f"{len(Y)} candidates, {int(Y.sum())} of them strokes'; fine-tuning {epochs} epochs")
+    model = fine_tune(base, X, S, Y, D, epochs, lr, seed, log=progress,
+                      calibrated_on=np.array(f"{len(train)} strokes of arm {arm}, {scenes} scenes, {epochs} epochs"))
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0xC4EC]))
+    pre = int(round(HIT_PRE * sr))
+    held = [drum_scene(check, pre, noise, rng, sr) for _ in range(check_scenes)]
+    before, after = drum_figures(held, sr, p, base), drum_figures(held, sr, p, model)
+    return OnsetCalibration(arm, len(plans), len(hits), missed, bad, bounced, scenes, epochs, len(Y), before, after, model)
+
+
+def save_onset_model(model, out: str | Path, config: str | Path | None = None) -> str:
+    """Write ``model`` to ``out`` and, given the rig's ``config`` file, set its ``onsets.model``
+    (the file name alone when it lies beside the config).  Returns the value to set."""
+    import json
+
+    out = Path(out)
+    model.save(out)
+    value = str(out.absolute())
+    if config is not None:
+        if out.absolute().parent == Path(config).absolute().parent:
+            value = out.name
+        save_setting(config, "onsets", "model", json.dumps(value))
+    return value
+
+__all__ = ["Calibration", "calibrate", "calibration_plan", "save_latency", "save_setting", "identification_plans",
+           "record_identification", "OnsetCalibration", "DrumFigures", "calibrate_onsets", "onset_calibration_plans",
+           "record_strokes", "save_onset_model", "stiff_arm"]

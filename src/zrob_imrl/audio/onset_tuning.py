@@ -148,8 +148,8 @@ def drum_scene(hits: Sequence[np.ndarray], pre: int, noise: Sequence[np.ndarray]
 
     ``hits``: recorded single strokes, each with its onset at sample ``pre``; ``noise``: recorded
     stretches without strokes (the floor under everything: tiled in random pieces).  Groups of
-    1-3 strokes every 150-450 ms; the first at 0.5-1.2 times a recorded hit's level, each next
-    one 25-90 ms after the previous at 15-70 % of the first (a rebound is another, softer hit
+    1-3 strokes every 150-450 ms; the first with a peak from half the softest recorded hit's to
+    twice the loudest's (log-uniform: the rig plays louder than it was heard), each next one 25-90 ms after the previous at 25-70 % of the first (a rebound is another, softer hit
     of the same head: that hit or another, and 1 in 2 of them 0.97-1.03 times as fast) - a
     third of the groups are single strokes, whose tail alone must give no onset.
     """
@@ -163,16 +163,19 @@ def drum_scene(hits: Sequence[np.ndarray], pre: int, noise: Sequence[np.ndarray]
         y[pos:pos + len(seg)] += seg[: len(y) - pos]
         pos += max(1, len(seg))
     times, rebound = [], []
+    peaks = np.array([float(np.abs(h).max()) + 1e-12 for h in hits])
+    lo, hi = np.log(0.5 * peaks.min()), np.log(2.0 * peaks.max())
     t = 0.15 + rng.uniform(0, 0.05)
     while t < duration - 0.35:
         size = int(rng.choice([1, 2, 3]))
-        level = rng.uniform(0.5, 1.2)
-        tt, h = t, hits[int(rng.integers(len(hits)))]
+        i = int(rng.integers(len(hits)))
+        tt, h = t, hits[i]
+        level = float(np.exp(rng.uniform(lo, hi))) / peaks[i]
         for k in range(size):
             lv = level
             if k:
                 tt += rng.uniform(0.025, 0.090)
-                lv = level * rng.uniform(0.15, 0.70)
+                lv = level * rng.uniform(0.25, 0.70)
                 if rng.random() < 0.5:
                     h = hits[int(rng.integers(len(hits)))]
                 if rng.random() < 0.5:
