@@ -451,12 +451,18 @@ def save_onset_model(model, out: str | Path, config: str | Path | None = None) -
     import json
 
     out = Path(out)
+    existed = out.exists()
     model.save(out)
     value = str(out.absolute())
     if config is not None:
         if out.absolute().parent == Path(config).absolute().parent:
             value = out.name
-        save_setting(config, "onsets", "model", json.dumps(value))
+        try:
+            save_setting(config, "onsets", "model", json.dumps(value))
+        except BaseException:
+            if not existed:  # nothing half-done: no model file that no config names
+                out.unlink(missing_ok=True)
+            raise
     return value
 
 __all__ = ["Calibration", "calibrate", "calibration_plan", "save_latency", "save_setting", "identification_plans",

@@ -444,13 +444,17 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from .rig import make_rig
 
     cfg = _cfg(args)
+    if args.identify and args.onsets:
+        raise ConfigError("--identify and --onsets are two calibrations; run one at a time")
     if args.identify:
         return _calibrate_identify(args, cfg)
+    if args.onsets:
+        return _calibrate_onsets(args, cfg)
     if args.save and not args.config:
         raise ConfigError("--save writes audio.latency into the --config FILE of the rig; give --config")
     rig = make_rig(cfg)
     try:
-        cal = calibrate(rig, cfg, strokes=args.strokes, arm=args.arm, f=args.f, A=args.A)
+        cal = calibrate(rig, cfg, strokes=10 if args.strokes is None else args.strokes, arm=args.arm, f=args.f, A=args.A)
     finally:
         rig.close()
     doc = cal.to_dict()
@@ -470,6 +474,41 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         print(f"stored audio.latency = {cal.latency:.6f} s in {doc['saved']}")
     else:
         print(f"use it: {doc['set']}  (or --save to store it in the --config file)")
+    return 0
+
+
+def _calibrate_onsets(args: argparse.Namespace, cfg: Config) -> int:
+    """Play single strokes, fine-tune the onset model on them, store it beside the config."""
+    import torch
+
+    from .calibrate import calibrate_onsets, save_onset_model
+    from .errors import ConfigError
+    from .rig import make_rig
+
+    if args.out is None and args.config is None:
+        raise ConfigError("--onsets stores the model beside the --config FILE of the rig; give --config (or --out FILE)")
+    _check_out(args.out)
+    out = Path(args.out) if args.out else Path(args.config).with_suffix(".onsets.npz")
+    say = None if args.quiet or args.json else (lambda line: print(line, flush=True))
+    torch.set_num_threads(cfg.train.threads)
+    with make_rig(cfg) as rig:
+        cal = calibrate_onsets(rig, cfg, arm=args.arm, soft=16 if args.strokes is None else args.strokes,
+                               loud=args.loud, scenes=args.scenes, epochs=args.epochs, seed=args.seed, progress=say)
+    value = save_onset_model(cal.model, out, args.config)
+    doc = dict(cal.to_dict(), model=str(out), set=f"--set onsets.model={value}", saved=args.config)
+    if args.json:
+        _print_json(doc)
+        return 0
+    for name, fig in (("before", cal.before), ("after", cal.after)):
+        print(f"{name:6s} on {fig.onsets} onsets of strokes held out ({fig.rebounds} rebounds): F1 {fig.f1:.3f} at +-20 ms, "
+              f"rebounds found {fig.rebound_recall:.3f}, extra detections {fig.extra}")
+    if cal.after.f1 < cal.before.f1:
+        print("note: the calibrated model scores lower than the shipped one on this drum's strokes held out; "
+              "play more strokes (--strokes) or keep the shipped model (onsets.model: '')")
+    if args.config:
+        print(f"wrote {out}; stored onsets.model = {value} in {args.config}")
+    else:
+        print(f"wrote {out}; use it: {doc['set']}")
     return 0
 
 
@@ -562,7 +601,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _fit_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", metavar="FILE", help="write the fitted keys as a config overlay (YAML)")
+    p.add_argument("--out", metavar="FILE", help="write the fitted keys as a config overlay (YAML); calibrate --onsets: the model file (default: CONFIG.onsets.npz beside the config)")
     p.add_argument("--restarts", type=int, default=4, metavar="N", help="CMA-ES starts (default 4)")
     p.add_argument("--evals", type=int, default=600, metavar="N", help="evaluations per start (default 600)")
     p.add_argument("--processes", type=int, metavar="N", help="worker processes (default: one per core)")
@@ -644,7 +683,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("calibrate", parents=[common],
                        help="measure the command -> onset latency and jitter of the rig")
-    p.add_argument("--strokes", type=int, default=10, metavar="N", help="identical strokes (default 10)")
+    p.add_argument("--strokes", type=int, metavar="N",
+                   help="identical strokes (default 10); with --onsets, soft single strokes (default 16)")
     p.add_argument("--arm", metavar="ARM", help="the arm that plays (default: the first)")
     p.add_argument("--f", type=float, metavar="HZ", help="stroke frequency (default: middle of f_range)")
     p.add_argument("--A", type=float, metavar="RAD", help="stroke amplitude (default: middle of A_range)")
@@ -654,6 +694,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="play designed takes (--takes, a few f and A per arm), record them and fit the simulator")
     p.add_argument("--takes", type=int, default=60, metavar="N", help="with --identify: designed takes (default 60)")
     p.add_argument("--runs-dir", default="runs", metavar="DIR", help="with --identify: where the takes are recorded")
+    p.add_argument("--onsets", action="store_true",
+                   help="play single strokes and adapt the onset model to this drum; store it beside the --config "
+                        "file (or --out FILE) and set onsets.model there")
+    p.add_argument("--loud", type=int, default=4, metavar="N", help="with --onsets: loud single strokes (default 4)")
+    p.add_argument("--scenes", type=int, default=160, metavar="N",
+                   help="with --onsets: training scenes mixed from the strokes (default 160)")
+    p.add_argument("--epochs", type=int, default=6, metavar="N", help="with --onsets: fine-tuning epochs (default 6)")
     _fit_options(p)
     p.set_defaults(func=cmd_calibrate)
 
