@@ -184,13 +184,9 @@ class Scene:
 
 
 def _room_ir(sr: int, rng: np.random.Generator, rt60: float = 0.5) -> np.ndarray:
-    n = int(rt60 * sr)
-    t = np.arange(n) / sr
-    ir = rng.standard_normal(n) * np.exp(-6.9 * t / rt60)
-    ir[: int(0.003 * sr)] = 0.0          # first reflections after 3 ms
-    ir *= 0.5 / np.sqrt(np.sum(ir ** 2))  # reverberant energy 6 dB under the direct sound
-    ir[0] = 1.0
-    return ir.astype(np.float32)
+    from zrob_imrl.audio.onset_tuning import room_ir
+
+    return room_ir(sr, rng, rt60)
 
 
 def make_scene(seed: int, condition: str = "clean", sr: int = 44100, duration: float = 3.0) -> Scene:

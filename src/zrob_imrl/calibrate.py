@@ -239,6 +239,8 @@ SOFT_SPAN = 0.1
 #: a stroke followed within ``HIT_LEN`` (and after ``min_gap``) by an onset of at least this
 #: fraction of its strength bounced: it is not used as a single stroke
 BOUNCE = 0.2
+#: the fraction of training scenes heard through another room as well
+REVERB = 0.25
 
 
 @dataclass
@@ -367,7 +369,7 @@ def drum_candidates(hits: list, noise: list, sr: int, p, version: int, scenes: i
     X, S, Y, D = [], [], [], []
     pre = int(round(HIT_PRE * sr))
     for _ in range(scenes):
-        y, truth, _ = drum_scene(hits, pre, noise, rng, sr)
+        y, truth, _ = drum_scene(hits, pre, noise, rng, sr, reverb=REVERB)
         env, P, bg, n_fft, hop = onset_envelope(y, sr, p)
         idx, _, _, f = candidates(len(y), env, P, bg, n_fft, hop, p, version)
         if f is None:

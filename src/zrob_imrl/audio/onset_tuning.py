@@ -142,8 +142,20 @@ def fine_tune(model: M.OnsetModel, X: np.ndarray, S: np.ndarray, Y: np.ndarray, 
                                       w["scalar_std"], model.version, **meta))
 
 
+def room_ir(sr: int, rng: np.random.Generator, rt60: float = 0.5) -> np.ndarray:
+    """A room's impulse response: the direct sound, then exponentially decaying noise from 3 ms
+    on (``rt60``: 60 dB of decay), its energy 6 dB under the direct sound's."""
+    n = int(rt60 * sr)
+    t = np.arange(n) / sr
+    ir = rng.standard_normal(n) * np.exp(-6.9 * t / rt60)
+    ir[: int(0.003 * sr)] = 0.0          # first reflections after 3 ms
+    ir *= 0.5 / np.sqrt(np.sum(ir ** 2))  # reverberant energy 6 dB under the direct sound
+    ir[0] = 1.0
+    return ir.astype(np.float32)
+
+
 def drum_scene(hits: Sequence[np.ndarray], pre: int, noise: Sequence[np.ndarray], rng: np.random.Generator,
-               sr: int, duration: float = 3.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+               sr: int, duration: float = 3.0, reverb: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A training scene of one drum: ``(audio, onset times, is_rebound)``.
 
     ``hits``: recorded single strokes, each with its onset at sample ``pre``; ``noise``: recorded
@@ -151,7 +163,9 @@ def drum_scene(hits: Sequence[np.ndarray], pre: int, noise: Sequence[np.ndarray]
     1-3 strokes every 150-450 ms; the first with a peak from half the softest recorded hit's to
     twice the loudest's (log-uniform: the rig plays louder than it was heard), each next one 25-90 ms after the previous at 25-70 % of the first (a rebound is another, softer hit
     of the same head: that hit or another, and 1 in 2 of them 0.97-1.03 times as fast) - a
-    third of the groups are single strokes, whose tail alone must give no onset.
+    third of the groups are single strokes, whose tail alone must give no onset.  ``reverb``: the
+    fraction of scenes heard through a room of RT60 0.2-0.9 s besides the one recorded (so a
+    room's decay stays no stroke for the model).
     """
     n = int(duration * sr)
     y = np.zeros(n + sr, dtype=np.float32)
@@ -187,8 +201,13 @@ def drum_scene(hits: Sequence[np.ndarray], pre: int, noise: Sequence[np.ndarray]
             times.append(tt)
             rebound.append(k > 0)
         t = tt + rng.uniform(0.15, 0.45)
-    return np.clip(y[:n], -1.0, 1.0), np.array(times), np.array(rebound, dtype=bool)
+    y = y[:n]
+    if reverb and rng.random() < reverb:  # another room than the calibration's (rooms change)
+        import scipy.signal as ss
+
+        y = ss.fftconvolve(y, room_ir(sr, rng, rt60=rng.uniform(0.2, 0.9)))[:n].astype(np.float32)
+    return np.clip(y, -1.0, 1.0), np.array(times), np.array(rebound, dtype=bool)
 
 
 __all__ = ["WINDOW", "OFFSET_SCALE", "labels", "make_net", "fit", "net_weights", "model_weights", "fine_tune",
-           "drum_scene"]
+           "room_ir", "drum_scene"]
