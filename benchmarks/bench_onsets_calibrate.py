@@ -17,7 +17,9 @@ clicks; rebounds at 20-70 %), F1 at +-20 ms, rebound recall binned by level agai
 tail, extra detections, detections on clips without strokes.  ``rig``: takes of the soft arm
 of the stand-in playing the calibration recording, scored against the simulator's contacts.
 
-    nice -n 10 python benchmarks/bench_onsets_calibrate.py [--scenes 6] [--takes 40]
+    nice -n 10 python benchmarks/bench_onsets_calibrate.py [--scenes 6] [--takes 40] [--seed 0] [--only DRUM ...]
+
+About 4 minutes on the loaded 2-core machine (one torch thread); deterministic.
 """
 
 from __future__ import annotations
@@ -93,6 +95,7 @@ def main(argv=None) -> int:
     ap.add_argument("--scenes", type=int, default=6, help="test scenes per condition and drum")
     ap.add_argument("--takes", type=int, default=40, help="soft-arm rig takes per drum")
     ap.add_argument("--only", nargs="*", help="drums to run (default all)")
+    ap.add_argument("--seed", type=int, default=0, help="the calibration's seed (plans, scenes, fine-tuning)")
     args = ap.parse_args(argv)
     if not KIT.is_dir():
         print("bench_onsets_calibrate: hydrogen-drumkits is not installed")
@@ -114,9 +117,10 @@ def main(argv=None) -> int:
         sound, glob = DRUMS[name]
         cfg = load_config(ROOT / "configs" / "standin.yaml", ["standin.seed=2", f"standin.sound={KIT / sound}"])
         tc = time.process_time()
-        cal = C.calibrate_onsets(HeardRig(cfg, seed=0), cfg)
+        cal = C.calibrate_onsets(HeardRig(cfg, seed=0), cfg, seed=args.seed)
         cpu = time.process_time() - tc
-        hits, noise, *_ = C.record_strokes(HeardRig(cfg, seed=0), cfg, C.onset_calibration_plans(cfg, C.stiff_arm(cfg)))
+        hits, noise, *_ = C.record_strokes(HeardRig(cfg, seed=0), cfg,
+                                           C.onset_calibration_plans(cfg, C.stiff_arm(cfg), seed=args.seed))
         q = pick_threshold(cfg, hits, noise)
         others = tuple(s for s in S.load_samples(SR, globs=(glob,)) if s.name != Path(sound).name)
         detectors = {"shipped": (cfg.onsets, default_model()),
