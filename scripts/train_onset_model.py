@@ -35,7 +35,7 @@ import onset_scenes  # noqa: E402
 
 from zrob_imrl.audio import onset_model as M  # noqa: E402
 from zrob_imrl.audio import onset_tuning as tuning  # noqa: E402
-from zrob_imrl.audio.onset_tuning import OFFSET_SCALE, WINDOW, labels  # noqa: E402,F401
+from zrob_imrl.audio.onset_tuning import OFFSET_SCALE, labels  # noqa: E402
 from zrob_imrl.audio import onsets as O  # noqa: E402
 from zrob_imrl.config import OnsetConfig  # noqa: E402
 
