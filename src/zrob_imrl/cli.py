@@ -685,7 +685,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="measure the command -> onset latency and jitter of the rig")
     p.add_argument("--strokes", type=int, metavar="N",
                    help="identical strokes (default 10); with --onsets, soft single strokes (default 16)")
-    p.add_argument("--arm", metavar="ARM", help="the arm that plays (default: the first)")
+    p.add_argument("--arm", metavar="ARM", help="the arm that plays (default: the first; with --onsets the stiffest)")
     p.add_argument("--f", type=float, metavar="HZ", help="stroke frequency (default: middle of f_range)")
     p.add_argument("--A", type=float, metavar="RAD", help="stroke amplitude (default: middle of A_range)")
     p.add_argument("--save", action="store_true", help="write audio.latency into the --config file")
