@@ -122,7 +122,7 @@ class SimResult:
 _STOP_MARGIN = 0.01
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _command(t, k, times, half, w, A, B, bounds, hold, n):
     """Commanded (angle, velocity, acceleration, k) at time ``t``; mirrors Plan.evaluate.
 
@@ -141,7 +141,7 @@ def _command(t, k, times, half, w, A, B, bounds, hold, n):
     return B[k] + A[k], 0.0, 0.0, k
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _deriv(p, t, th, thd, ph, phd, k, times, half, w, A, B, bounds, hold, n):
     """Right-hand side: returns (theta', theta'', phi', phi'', stroke index)."""
     thc, thcd, thcdd, k = _command(t, k, times, half, w, A, B, bounds, hold, n)
@@ -194,7 +194,7 @@ def _deriv(p, t, th, thd, ph, phd, k, times, half, w, A, B, bounds, hold, n):
     return thd, thdd, phd, phdd, k
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _tip(p, th, thd, ph, phd):
     """Tip gap to the membrane (m, +inf beside the drum), its rate, and the tip height."""
     ps = th + ph
