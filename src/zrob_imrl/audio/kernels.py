@@ -131,20 +131,25 @@ def mel_power(spec, indptr, indices, data, out, first):
 
     Each bin's power is ``re * re + im * im``; per band and frame the band's weights
     times the bins' power are added in CSR order, starting from zero, as scipy's
-    ``csr_matvecs`` does.
+    ``csr_matvecs`` does.  The frames of the block are the inner loop: each (band,
+    frame) sum is still its own chain of additions in that order, but the chains of
+    neighbouring frames run side by side (SIMD lanes) instead of one after the other.
     """
     n_frames, n_bins = spec.shape
-    power = np.empty(n_bins, dtype=np.float32)
-    for f in range(n_frames):
-        for j in range(n_bins):
+    power = np.empty((n_bins, n_frames), dtype=np.float32)  # bins x frames
+    for j in range(n_bins):  # written row by row (a column-wise write thrashes the cache)
+        for f in range(n_frames):
             re = spec[f, j].real
             im = spec[f, j].imag
-            power[j] = re * re + im * im
-        for i in range(out.shape[0]):
-            acc = np.float32(0.0)
-            for jj in range(indptr[i], indptr[i + 1]):
-                acc += data[jj] * power[indices[jj]]
-            out[i, first + f] = acc
+            power[j, f] = re * re + im * im
+    for i in range(out.shape[0]):
+        row = out[i, first:first + n_frames]
+        row[:] = np.float32(0.0)
+        for jj in range(indptr[i], indptr[i + 1]):
+            d = data[jj]
+            src = power[indices[jj]]
+            for f in range(n_frames):
+                row[f] += d * src[f]
 
 
 @njit(cache=True)
