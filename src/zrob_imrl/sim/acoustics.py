@@ -28,6 +28,7 @@ from scipy.signal import butter, sosfilt
 
 from ..config import AcousticParams
 from ..errors import SimError
+from .noise import standard_normal_f32
 
 #: frequency ratio of the circular membrane's (1,1) mode to its (0,1) mode
 _MODE_RATIO = 1.594
@@ -112,7 +113,7 @@ def render(hits: Iterable | np.ndarray | None, duration: float, sr: int = 44100,
     rng = np.random.default_rng(seed)
     out = np.zeros(n, dtype=np.float32)
     if params.noise_level > 0:
-        out += rng.standard_normal(n, dtype=np.float32) * np.float32(params.noise_level)
+        out += standard_normal_f32(rng, n) * np.float32(params.noise_level)
     if params.hum_level > 0 and params.hum_harmonics > 0:
         offset = int(rng.integers(sr))
         buf = _hum_buffer(params, sr)
