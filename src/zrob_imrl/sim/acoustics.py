@@ -24,6 +24,7 @@ from functools import lru_cache
 from typing import Iterable
 
 import numpy as np
+from numba import njit
 from scipy.signal import butter, sosfilt
 
 from ..config import AcousticParams
@@ -134,7 +135,20 @@ def _add_hits(out: np.ndarray, times: np.ndarray, vels: np.ndarray, sr: int,
     starts = np.round((times + params.latency - t_start) * sr).astype(np.int64)
     amps = params.amplitude(vels).astype(np.float32)
     which = rng.integers(templates.shape[0], size=times.size)
-    for s, a, w in zip(starts, amps, which):
+    _add_templates(out, templates, starts, amps, which)
+
+
+@njit(cache=True)
+def _add_templates(out, templates, starts, amps, which):
+    """``out[lo:hi] += a * templates[w, lo - s:hi - s]`` for each hit in turn (float32, as numpy
+    does it on the slices): the template cut to the recording, silent hits skipped."""
+    m = templates.shape[1]
+    n = out.shape[0]
+    for i in range(starts.shape[0]):
+        s, a, w = starts[i], amps[i], which[i]
         lo, hi = max(s, 0), min(s + m, n)
         if lo < hi and a > 0:
-            out[lo:hi] += a * templates[w, lo - s:hi - s]
+            dst = out[lo:hi]
+            src = templates[w, lo - s:hi - s]
+            for k in range(hi - lo):
+                dst[k] += a * src[k]
