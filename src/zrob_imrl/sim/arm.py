@@ -142,9 +142,9 @@ def _command(t, k, times, half, w, A, B, bounds, hold, n):
 
 
 @njit(cache=True, inline="always")
-def _deriv(p, t, th, thd, ph, phd, k, times, half, w, A, B, bounds, hold, n):
-    """Right-hand side: returns (theta', theta'', phi', phi'', stroke index)."""
-    thc, thcd, thcdd, k = _command(t, k, times, half, w, A, B, bounds, hold, n)
+def _deriv(p, thc, thcd, thcdd, th, thd, ph, phd):
+    """Right-hand side for the command (angle, velocity, acceleration) at this time:
+    returns (theta', theta'', phi', phi'')."""
     wn = p[_WN]
     if wn > 0.0:
         thdd = wn * wn * (thc - th) + 2.0 * wn * (thcd - thd)
@@ -191,7 +191,7 @@ def _deriv(p, t, th, thd, ph, phd, k, times, half, w, A, B, bounds, hold, n):
         if f > 0.0:
             tau += f
     phdd = (tau - (p[_DELTA] + p[_BETA] * cph) * thdd - p[_BETA] * sph * thd * thd) / p[_DELTA]
-    return thd, thdd, phd, phdd, k
+    return thd, thdd, phd, phdd
 
 
 @njit(cache=True, inline="always")
@@ -251,6 +251,9 @@ def _integrate(p, times, half, w, A, B, bounds, hold, breaks, t0, t1, th0, ph0,
     nb = breaks.shape[0]
     wn = p[_WN]
     g, gd, y = _tip(p, th, thd, ph, phd)
+    # the command at the step's start; an RK4 step needs it at t, t + h/2 (stages 2 and 3)
+    # and t + h (stage 4, which is the next step's t): each is evaluated once
+    q0, q1, q2, k = _command(t, k, times, half, w, A, B, bounds, hold, n)
     while t < t1 - 1e-12:
         while ib < nb and breaks[ib] <= t + 1e-12:
             ib += 1
@@ -265,22 +268,21 @@ def _integrate(p, times, half, w, A, B, bounds, hold, breaks, t0, t1, th0, ph0,
             h = t_lim - t
         # one RK4 step (theta is a state only when the tracking lag is modelled)
         while True:
-            a1, b1, c1, e1, kk = _deriv(p, t, th, thd, ph, phd, k, times, half, w, A, B, bounds, hold, n)
-            a2, b2, c2, e2, kk = _deriv(p, t + 0.5 * h, th + 0.5 * h * a1, thd + 0.5 * h * b1,
-                                        ph + 0.5 * h * c1, phd + 0.5 * h * e1, kk, times, half, w, A, B,
-                                        bounds, hold, n)
-            a3, b3, c3, e3, kk = _deriv(p, t + 0.5 * h, th + 0.5 * h * a2, thd + 0.5 * h * b2,
-                                        ph + 0.5 * h * c2, phd + 0.5 * h * e2, kk, times, half, w, A, B,
-                                        bounds, hold, n)
-            a4, b4, c4, e4, kk = _deriv(p, t + h, th + h * a3, thd + h * b3, ph + h * c3, phd + h * e3,
-                                        kk, times, half, w, A, B, bounds, hold, n)
+            a1, b1, c1, e1 = _deriv(p, q0, q1, q2, th, thd, ph, phd)
+            m0, m1, m2, kk = _command(t + 0.5 * h, k, times, half, w, A, B, bounds, hold, n)
+            a2, b2, c2, e2 = _deriv(p, m0, m1, m2, th + 0.5 * h * a1, thd + 0.5 * h * b1,
+                                     ph + 0.5 * h * c1, phd + 0.5 * h * e1)
+            a3, b3, c3, e3 = _deriv(p, m0, m1, m2, th + 0.5 * h * a2, thd + 0.5 * h * b2,
+                                    ph + 0.5 * h * c2, phd + 0.5 * h * e2)
+            tn = t + h
+            n0, n1, n2, kk = _command(tn, kk, times, half, w, A, B, bounds, hold, n)
+            a4, b4, c4, e4 = _deriv(p, n0, n1, n2, th + h * a3, thd + h * b3, ph + h * c3, phd + h * e3)
             nth = th + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
             nthd = thd + h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
             nph = ph + h / 6.0 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
             nphd = phd + h / 6.0 * (e1 + 2.0 * e2 + 2.0 * e3 + e4)
-            tn = t + h
             if wn <= 0.0:
-                nth, nthd, _, kk = _command(tn, kk, times, half, w, A, B, bounds, hold, n)
+                nth, nthd = n0, n1
             ng, ngd, ny = _tip(p, nth, nthd, nph, nphd)
             if h > dt_fine and (ng < margin or nph > p[_PHI_MAX] - _STOP_MARGIN
                                 or nph < p[_PHI_MIN] + _STOP_MARGIN):
@@ -299,6 +301,7 @@ def _integrate(p, times, half, w, A, B, bounds, hold, breaks, t0, t1, th0, ph0,
                 hits[nh, 1] = -slope
                 nh += 1
         t, th, thd, ph, phd, k = tn, nth, nthd, nph, nphd, kk
+        q0, q1, q2 = n0, n1, n2
         g, gd, y = ng, ngd, ny
         if not (math.isfinite(ph) and math.isfinite(phd)):
             return rt[:0], rth[:0], rthd[:0], rph[:0], rphd[:0], ry[:0], hits[:0], False
