@@ -3,9 +3,11 @@
 For every shipped pattern (midi/*.mid, 1 s each) the default action's plan is played
 on the simulated rig's physics and rendered to 1 s of 44.1 kHz audio, exactly as
 ``SimRig.perform`` does, timed in two parts.  A warm-up run compiles the numba
-integrator (or loads it from the cache) and is not timed.  Prints the median and the
-p10/p90 spread over the repeats, and exits 1 if a median total exceeds the budget
-(10 ms by default).  The full default take (pre-roll + 1.5 s window) is timed too.
+integrator (or loads it from the cache) and is not timed.  Times are CPU time of this
+thread (``time.thread_time``: what counts on a shared, loaded machine, where wall time
+grows with the others' load).  Prints the median and the p10/p90 spread over the
+repeats, and exits 1 if a median total exceeds the budget (10 ms by default).  The full
+default take (pre-roll + 1.5 s window) is timed too.
 
     python benchmarks/bench_sim.py [--repeats 50] [--budget-ms 10]
 """
@@ -28,12 +30,12 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def one_take(plan, cfg, seed: int) -> tuple[float, float, int]:
     """Time (physics s, audio s, hit count) of 1 s of both arms, rendered."""
-    t0 = time.perf_counter()
+    t0 = time.thread_time()
     result = simulate(plan, {a.name: a.physics for a in cfg.arms}, cfg.drum, cfg.sim,
                       t_start=0.0, t_end=1.0)
-    t1 = time.perf_counter()
+    t1 = time.thread_time()
     audio = render(result.hits, 1.0, sr=44100, params=cfg.acoustics, seed=seed)
-    t2 = time.perf_counter()
+    t2 = time.thread_time()
     assert audio.size == 44100
     return t1 - t0, t2 - t1, len(result.hits)
 
@@ -46,13 +48,13 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     cfg = load_config()
     action = [float(x) for x in args.action.split(",")]
-    t = time.perf_counter()
+    t = time.thread_time()
     warm_plan = plan_from_action(load_midi(ROOT / "midi" / "straight_eighths.mid", cfg), action, cfg)
     one_take(warm_plan, cfg, 0)  # warm-up: JIT compile or cache load, template build
-    warm = time.perf_counter() - t
+    warm = time.thread_time() - t
     n = max(args.repeats, 30)
     print(f"bench_sim: 1 s of both arms + 1 s of 44.1 kHz audio, action {action}, "
-          f"{n} repeats per pattern (warm-up {warm * 1e3:.0f} ms excluded)")
+          f"{n} repeats per pattern (warm-up {warm * 1e3:.0f} ms excluded), CPU ms")
     print(f"  {'pattern':18s} {'hits':>4}  {'physics':>8}  {'audio':>7}  {'total':>7}  {'p10':>6}  {'p90':>6}   (ms)")
     worst = 0.0
     for path in sorted((ROOT / "midi").glob("*.mid")):
@@ -68,9 +70,9 @@ def main(argv: list[str] | None = None) -> int:
     rig.perform(warm_plan)
     full = []
     for _ in range(n):
-        t = time.perf_counter()
+        t = time.thread_time()
         rig.perform(warm_plan)
-        full.append(time.perf_counter() - t)
+        full.append(time.thread_time() - t)
     p10, p50, p90 = np.percentile(np.array(full) * 1e3, [10, 50, 90])
     print(f"  SimRig.perform, default take ({cfg.audio.pre_roll + cfg.pattern.window:.1f} s): "
           f"median {p50:.2f} ms (p10 {p10:.2f}, p90 {p90:.2f})")
