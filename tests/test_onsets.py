@@ -270,3 +270,19 @@ def test_onset_model_on_isolated_real_snare_strokes():
     for t, s in extra:
         k = int(np.argmin(np.abs(o.times - truth[truth < t].max())))
         assert t - truth[truth < t].max() > 0.025 and s < o.strengths[k]
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_band_medians_are_numpys_median_bit_for_bit(dtype):
+    """The detector's band medians (one np.partition) against np.median: odd and even row
+    lengths, ties, signed zeros, the spectrogram's 621 frames."""
+    from zrob_imrl.audio.onsets import _band_medians
+
+    rng = np.random.default_rng(0)
+    for n in [*range(1, 24), 620, 621, 622]:
+        x = rng.standard_normal((5, n)).astype(dtype)
+        for case in (x, np.round(2 * x), np.abs(x) ** 3, -np.zeros_like(x)):
+            want = np.median(case, axis=1, keepdims=True)
+            got = _band_medians(case)
+            assert got.dtype == want.dtype and got.shape == want.shape
+            assert got.tobytes() == want.tobytes(), (n, case[:, :4])

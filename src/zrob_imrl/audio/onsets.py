@@ -203,13 +203,23 @@ def onset_envelope(y: np.ndarray, sr: int, p: OnsetConfig, plain: bool = False) 
         env[p.lag:] = _flux(L, p.lag, p.top, plain)
     # the level the stationary background sits at (a running minimum sits below the
     # mean of a fluctuating noise): each band's median over the whole signal
-    if plain:
-        level = np.median(S, axis=1, keepdims=True)
-    else:
-        from .kernels import row_median
-
-        level = row_median(S)
+    level = np.median(S, axis=1, keepdims=True) if plain else _band_medians(S)
     return Envelope(env, P, np.maximum(floor, level), n_fft, hop)
+
+
+def _band_medians(x: np.ndarray) -> np.ndarray:
+    """``np.median(x, axis=1, keepdims=True)`` for a 2-D array without NaN, by one
+    ``np.partition`` (numpy 2's vectorised selection: a quarter of the time of a compiled
+    quickselect, and of ``np.median``'s checks around the same partition).  The middle
+    order statistic is exact; it is then averaged as ``np.median`` does (``np.mean`` of the
+    middle one or two, a sum from zero: ``(0 + a + b) / 2`` in the array's precision, so
+    even a -0.0 comes out as numpy's +0.0)."""
+    h = x.shape[1] // 2
+    zero = x.dtype.type(0)
+    if x.shape[1] % 2:
+        return zero + np.partition(x, h, axis=1)[:, h:h + 1]
+    part = np.partition(x, (h - 1, h), axis=1)
+    return (zero + part[:, h - 1:h] + part[:, h:h + 1]) / x.dtype.type(2)
 
 
 def _window_max(x: np.ndarray, idx: np.ndarray, width: int, plain: bool = False) -> np.ndarray:
