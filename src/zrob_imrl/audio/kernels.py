@@ -90,14 +90,15 @@ def im2col(x, k, stride):
     n, c, length = x.shape
     t_out = (length - k) // stride + 1
     out = np.empty((c * k, n * t_out), dtype=x.dtype)
-    for i in range(n):
-        base = i * t_out
-        for ci in range(c):
-            src = x[i, ci]
-            for j in range(k):
-                dst = out[ci * k + j]
+    for ci in range(c):
+        for j in range(k):
+            row = out[ci * k + j]
+            for i in range(n):
+                # slices (not computed indices) let the copy run without index checks
+                src = x[i, ci, j:j + stride * (t_out - 1) + 1:stride]
+                dst = row[i * t_out:(i + 1) * t_out]
                 for t in range(t_out):
-                    dst[base + t] = src[t * stride + j]
+                    dst[t] = src[t]
     return out
 
 
