@@ -90,14 +90,15 @@ def im2col(x, k, stride):
     n, c, length = x.shape
     t_out = (length - k) // stride + 1
     out = np.empty((c * k, n * t_out), dtype=x.dtype)
-    for i in range(n):
-        base = i * t_out
-        for ci in range(c):
-            src = x[i, ci]
-            for j in range(k):
-                dst = out[ci * k + j]
+    for ci in range(c):
+        for j in range(k):
+            row = out[ci * k + j]
+            for i in range(n):
+                # slices (not computed indices) let the copy run without index checks
+                src = x[i, ci, j:j + stride * (t_out - 1) + 1:stride]
+                dst = row[i * t_out:(i + 1) * t_out]
                 for t in range(t_out):
-                    dst[base + t] = src[t * stride + j]
+                    dst[t] = src[t]
     return out
 
 
@@ -131,20 +132,25 @@ def mel_power(spec, indptr, indices, data, out, first):
 
     Each bin's power is ``re * re + im * im``; per band and frame the band's weights
     times the bins' power are added in CSR order, starting from zero, as scipy's
-    ``csr_matvecs`` does.
+    ``csr_matvecs`` does.  The frames of the block are the inner loop: each (band,
+    frame) sum is still its own chain of additions in that order, but the chains of
+    neighbouring frames run side by side (SIMD lanes) instead of one after the other.
     """
     n_frames, n_bins = spec.shape
-    power = np.empty(n_bins, dtype=np.float32)
-    for f in range(n_frames):
-        for j in range(n_bins):
+    power = np.empty((n_bins, n_frames), dtype=np.float32)  # bins x frames
+    for j in range(n_bins):  # written row by row (a column-wise write thrashes the cache)
+        for f in range(n_frames):
             re = spec[f, j].real
             im = spec[f, j].imag
-            power[j] = re * re + im * im
-        for i in range(out.shape[0]):
-            acc = np.float32(0.0)
-            for jj in range(indptr[i], indptr[i + 1]):
-                acc += data[jj] * power[indices[jj]]
-            out[i, first + f] = acc
+            power[j, f] = re * re + im * im
+    for i in range(out.shape[0]):
+        row = out[i, first:first + n_frames]
+        row[:] = np.float32(0.0)
+        for jj in range(indptr[i], indptr[i + 1]):
+            d = data[jj]
+            src = power[indices[jj]]
+            for f in range(n_frames):
+                row[f] += d * src[f]
 
 
 @njit(cache=True)

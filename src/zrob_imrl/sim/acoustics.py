@@ -24,10 +24,12 @@ from functools import lru_cache
 from typing import Iterable
 
 import numpy as np
+from numba import njit
 from scipy.signal import butter, sosfilt
 
 from ..config import AcousticParams
 from ..errors import SimError
+from .noise import standard_normal_f32
 
 #: frequency ratio of the circular membrane's (1,1) mode to its (0,1) mode
 _MODE_RATIO = 1.594
@@ -112,7 +114,7 @@ def render(hits: Iterable | np.ndarray | None, duration: float, sr: int = 44100,
     rng = np.random.default_rng(seed)
     out = np.zeros(n, dtype=np.float32)
     if params.noise_level > 0:
-        out += rng.standard_normal(n, dtype=np.float32) * np.float32(params.noise_level)
+        out += standard_normal_f32(rng, n) * np.float32(params.noise_level)
     if params.hum_level > 0 and params.hum_harmonics > 0:
         offset = int(rng.integers(sr))
         buf = _hum_buffer(params, sr)
@@ -133,7 +135,20 @@ def _add_hits(out: np.ndarray, times: np.ndarray, vels: np.ndarray, sr: int,
     starts = np.round((times + params.latency - t_start) * sr).astype(np.int64)
     amps = params.amplitude(vels).astype(np.float32)
     which = rng.integers(templates.shape[0], size=times.size)
-    for s, a, w in zip(starts, amps, which):
+    _add_templates(out, templates, starts, amps, which)
+
+
+@njit(cache=True)
+def _add_templates(out, templates, starts, amps, which):
+    """``out[lo:hi] += a * templates[w, lo - s:hi - s]`` for each hit in turn (float32, as numpy
+    does it on the slices): the template cut to the recording, silent hits skipped."""
+    m = templates.shape[1]
+    n = out.shape[0]
+    for i in range(starts.shape[0]):
+        s, a, w = starts[i], amps[i], which[i]
         lo, hi = max(s, 0), min(s + m, n)
         if lo < hi and a > 0:
-            out[lo:hi] += a * templates[w, lo - s:hi - s]
+            dst = out[lo:hi]
+            src = templates[w, lo - s:hi - s]
+            for k in range(hi - lo):
+                dst[k] += a * src[k]
