@@ -102,7 +102,9 @@ def cmd_train(args: argparse.Namespace) -> int:
                               "train.steps steps each (--episodes N may extend the run)")
         given = [flag for flag, value in (("--midi", args.midi), ("--config", args.config),
                                           ("--set", args.overrides), ("--seed", args.seed is not None),
-                                          ("--intrinsic", args.intrinsic), ("--runs-dir", args.runs_dir)) if value]
+                                          ("--intrinsic", args.intrinsic), ("--runs-dir", args.runs_dir),
+                                          ("--pretrain", args.pretrain),
+                                          ("--pretrain-episodes", args.pretrain_episodes is not None)) if value]
         if given:
             raise ConfigError("--resume continues a run with its own config and MIDI file; "
                               f"drop {', '.join(given)}")
@@ -116,7 +118,8 @@ def cmd_train(args: argparse.Namespace) -> int:
             sets.append(f"train.runs_dir={args.runs_dir}")
         run = train(midi=args.midi, intrinsic=True if args.intrinsic else None, episodes=args.episodes,
                     steps=args.steps, seed=args.seed, config=args.config, overrides=sets,
-                    quiet=args.quiet, save_audio=args.save_audio, save_onsets=args.save_onsets)
+                    quiet=args.quiet, save_audio=args.save_audio, save_onsets=args.save_onsets,
+                    pretrain=args.pretrain, pretrain_episodes=args.pretrain_episodes)
     best = run.best or {}
     print(f"run: {run.path}")
     if args.resume and args.episodes is not None:
@@ -591,6 +594,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--save-audio", action="store_true", help="keep every take as WAV in RUN/audio/")
     p.add_argument("--save-onsets", action="store_true", help="log every take's onsets in metrics.jsonl")
+    p.add_argument("--pretrain", metavar="CONFIG_OR_RUN", help="start from a run's networks, or from a run "
+                   "first trained on the simulator of CONFIG (e.g. zrob identify's fitted.yaml); docs/sim2real.md")
+    p.add_argument("--pretrain-episodes", type=int, metavar="N",
+                   help="episodes of the simulator run for a CONFIG source (default 200)")
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("play", parents=[common], help="perform a learned action again and report")

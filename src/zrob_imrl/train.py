@@ -29,7 +29,9 @@ or a full disk leaves the last whole checkpoint, config and ``run.json``; ``metr
 is append-only and a resume cuts it back to the checkpoint.  One process at a time trains
 in a run directory: a second one gets :class:`RunBusyError` naming the holder's PID.
 ``train(resume=RUN, episodes=N)`` extends (or shortens, down to the episodes already
-done) a run, a finished one included.
+done) a run, a finished one included.  ``train(pretrain=RUN_OR_CONFIG)`` starts a new run
+from another run's networks (:mod:`zrob_imrl.pretrain`; ``run.json`` says which, under
+``pretrained_from``).
 """
 
 from __future__ import annotations
@@ -681,7 +683,8 @@ def train(midi: str | Path | None = None, intrinsic: bool | None = None, episode
           steps: int | None = None, seed: int | None = None, cfg: Config | None = None,
           config: str | Path | None = None, overrides: Iterable[str] = (), resume: str | Path | None = None,
           quiet: bool = False, save_audio: bool = False, save_onsets: bool = False,
-          run_dir: str | Path | None = None) -> Run:
+          run_dir: str | Path | None = None, pretrain: str | Path | None = None,
+          pretrain_episodes: int | None = None) -> Run:
     """Run Algorithm 1 and return the :class:`Run`; ``resume`` continues a run directory.
 
     ``run_dir`` names the new run's directory (default: date-stamped under ``train.runs_dir``).
@@ -690,10 +693,15 @@ def train(midi: str | Path | None = None, intrinsic: bool | None = None, episode
     only ``episodes`` may be given: it extends the run (a finished one too) to that many
     episodes, or shortens it down to the episodes already done.  While a process trains
     in a run directory it holds the run's lock; a second one raises :class:`RunBusyError`.
+
+    ``pretrain``: start from the networks of a run directory, or of a run first trained on
+    the simulator of a config file for ``pretrain_episodes`` episodes (:mod:`zrob_imrl.pretrain`).
     """
     if resume is not None:
         given = [name for name, value in (("midi", midi), ("intrinsic", intrinsic), ("steps", steps),
-                                          ("seed", seed), ("cfg", cfg), ("config", config)) if value is not None]
+                                          ("seed", seed), ("cfg", cfg), ("config", config),
+                                          ("pretrain", pretrain), ("pretrain_episodes", pretrain_episodes))
+                 if value is not None]
         if given or list(overrides):
             raise RunError(f"a resumed run keeps its own config and MIDI file; only episodes=N may change "
                            f"(got {', '.join(given + (['overrides'] if list(overrides) else []))})")
@@ -706,10 +714,19 @@ def train(midi: str | Path | None = None, intrinsic: bool | None = None, episode
         if value is not None:
             sets.append(f"{key}={json.dumps(value)}")
     cfg = load_config(config, sets, base=cfg)
+    source = None
+    if pretrain is not None:  # checked (and a CONFIG source trained) before the new run exists
+        from . import pretrain as pre
+
+        source = pre.resolve(pretrain, Path(midi), cfg, pretrain_episodes, quiet=quiet)
+    elif pretrain_episodes is not None:
+        raise RunError("pretrain_episodes needs pretrain=CONFIG")
     run, lock = _create_run(midi, cfg, cfg.train.intrinsic, run_dir)
     with lock:
         trainer = Trainer(run, cfg, quiet=quiet, save_audio=save_audio, save_onsets=save_onsets)
         try:
+            if source is not None:
+                pre.apply(trainer, source)
             trainer.record_start()
             trainer.save_checkpoint()  # so that even a run killed in its first take can be resumed
         except BaseException:
