@@ -57,7 +57,7 @@ def test_the_new_run_starts_from_the_sources_networks_and_says_so(tmp_path, sour
     info = run.info
     src = info["pretrained_from"]
     assert src == {"path": str(source.path.resolve()), "run_id": source.path.name, "rig": "sim", "status": "done",
-                   "episodes": 2, "takes": 8, "intrinsic": True}
+                   "episodes": 2, "takes": 8, "intrinsic": True, "replay_rows": 0}
     # the new run counts only its own takes
     assert info["steps_done"] == 2 and len(run.metrics()) == 2
     from zrob_imrl.data import read_takes
@@ -87,6 +87,23 @@ def test_the_internal_model_and_target_networks_are_the_sources_before_the_first
         assert trainer.agent.actor_opt.param_groups[0]["lr"] == cfg.agent.actor_lr
     finally:
         trainer.close()
+
+
+def test_the_replay_buffer_comes_along_when_asked_and_resume_needs_no_source(tmp_path, source):
+    src = tmp_path / "source"
+    shutil.copytree(source.path, src)
+    kw = dict(midi=MIDI, quiet=True, pretrain=src, pretrain_buffer=True, steps=3, seed=11)
+    whole = train(episodes=2, overrides=[f"train.runs_dir={tmp_path / 'a'}"], **kw)
+    part = train(episodes=1, overrides=[f"train.runs_dir={tmp_path / 'b'}"], **kw)
+    assert part.info["pretrained_from"]["replay_rows"] == 8 and part.info["steps_done"] == 3
+    width = 4 * (2 * DDPG.load(source.path / "policy.pt").obs_dim + 4 + 2)
+    # the source's 8 rows are the new run's first transitions, its own 3 takes follow
+    assert (part.path / "replay.bin").read_bytes()[:8 * width] == (source.path / "replay.bin").read_bytes()[:8 * width]
+    assert load_state(part.path / "checkpoint.pt", "zrob-run")["replay_rows"] == 11
+    shutil.rmtree(src)
+    resumed = train(resume=part.path, episodes=2, quiet=True)
+    assert resumed.metrics() == whole.metrics()
+    assert len(whole.metrics()) == 6  # its own takes only
 
 
 def test_a_config_source_is_first_trained_on_the_simulator(tmp_path, capsys):

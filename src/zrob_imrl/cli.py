@@ -104,7 +104,8 @@ def cmd_train(args: argparse.Namespace) -> int:
                                           ("--set", args.overrides), ("--seed", args.seed is not None),
                                           ("--intrinsic", args.intrinsic), ("--runs-dir", args.runs_dir),
                                           ("--pretrain", args.pretrain),
-                                          ("--pretrain-episodes", args.pretrain_episodes is not None)) if value]
+                                          ("--pretrain-episodes", args.pretrain_episodes is not None),
+                                          ("--pretrain-buffer", args.pretrain_buffer)) if value]
         if given:
             raise ConfigError("--resume continues a run with its own config and MIDI file; "
                               f"drop {', '.join(given)}")
@@ -119,7 +120,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         run = train(midi=args.midi, intrinsic=True if args.intrinsic else None, episodes=args.episodes,
                     steps=args.steps, seed=args.seed, config=args.config, overrides=sets,
                     quiet=args.quiet, save_audio=args.save_audio, save_onsets=args.save_onsets,
-                    pretrain=args.pretrain, pretrain_episodes=args.pretrain_episodes)
+                    pretrain=args.pretrain, pretrain_episodes=args.pretrain_episodes,
+                    pretrain_buffer=args.pretrain_buffer)
     best = run.best or {}
     print(f"run: {run.path}")
     if args.resume and args.episodes is not None:
@@ -598,6 +600,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "first trained on the simulator of CONFIG (e.g. zrob identify's fitted.yaml); docs/sim2real.md")
     p.add_argument("--pretrain-episodes", type=int, metavar="N",
                    help="episodes of the simulator run for a CONFIG source (default 200)")
+    p.add_argument("--pretrain-buffer", action="store_true",
+                   help="also start from the source's replay buffer (default: only its networks)")
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("play", parents=[common], help="perform a learned action again and report")

@@ -10,9 +10,12 @@ What the new run takes from the source's last checkpoint (``docs/sim2real.md``):
 
 What it does not take, and why:
 
-- the replay buffer: the source's rewards are those of another rig (the fitted
-  simulator); with the paper's buffer of 100 000 rows they would stay in every batch for
-  the whole fine-tuning and pull the critic towards the simulator's rewards;
+- the replay buffer, unless asked for (``buffer=True``, ``--pretrain-buffer``): the
+  source's rewards are those of another rig (the fitted simulator); with the paper's
+  buffer of 100 000 rows they would stay in most of every batch for the whole fine-tuning
+  and pull the critic towards the simulator's rewards (``docs/sim2real.md`` has the
+  measurement).  Carried, its rows are the new run's first transitions (they count in
+  ``DDPG.steps`` and ``replay.bin``, not as takes);
 - the counters (takes, episodes, gradient steps), the exploration noise and the random
   streams: the new run counts only its own takes and draws from its own seed;
 - the curiosity's episode memory, which is reset at every episode anyway.
@@ -48,6 +51,7 @@ class Source:
     run: Run
     state: dict
     record: dict
+    rows: tuple | None = None  # the replay buffer's rows, oldest first, when carried over
 
 
 def _pattern_doc(midi: Path, cfg: Config) -> dict:
@@ -89,8 +93,26 @@ def _check_fits(src_cfg: Config, src_midi: Path, src_state_shape: dict, what: st
                                 f"{mine[key]}; the networks must have the same shapes")
 
 
-def from_run(path: str | Path, midi: Path, cfg: Config) -> Source:
-    """The last checkpoint of a run directory, checked against the new run's pattern and config."""
+def _buffer_rows(run: Run, state: dict) -> tuple:
+    """The source's replay buffer at its checkpoint, oldest row first (obs, act, rew, next_obs, done)."""
+    import numpy as np
+
+    from .agent.ddpg import ReplayBuffer
+    from .agent.replaylog import ReplayLog
+
+    ag = state["agent"]
+    buf = ReplayBuffer(int(ag["buffer"]["capacity"]), int(ag["obs_dim"]), int(ag["act_dim"]))
+    buf.load_state_dict(ag["buffer"])
+    stored = int(state.get("replay_rows", ag["steps"]))
+    if "replay_rows" in state:
+        ReplayLog(run.path / "replay.bin", buf).restore(buf, stored)
+    slots = np.arange(stored - len(buf), stored) % buf.capacity
+    return tuple(a[slots].copy() for a in (buf.obs, buf.act, buf.rew, buf.next_obs, buf.done))
+
+
+def from_run(path: str | Path, midi: Path, cfg: Config, buffer: bool = False) -> Source:
+    """The last checkpoint of a run directory, checked against the new run's pattern and config
+    (with ``buffer``, also its replay buffer's rows)."""
     from .agent import load_state
 
     p = Path(path)
@@ -104,17 +126,18 @@ def from_run(path: str | Path, midi: Path, cfg: Config) -> Source:
             raise PretrainError(f"{what} has no checkpoint (it stopped before its first take)")
         src_cfg, info = run.cfg, run.info
         state = load_state(run.path / "checkpoint.pt", "zrob-run")
-    try:
-        shape = _state_shape(state)
-    except (KeyError, TypeError) as exc:
-        raise PretrainError(f"{what}: its checkpoint does not hold an agent ({exc})") from None
-    _check_fits(src_cfg, run.midi, shape, what, midi, cfg)
+        try:
+            shape = _state_shape(state)
+        except (KeyError, TypeError) as exc:
+            raise PretrainError(f"{what}: its checkpoint does not hold an agent ({exc})") from None
+        _check_fits(src_cfg, run.midi, shape, what, midi, cfg)
+        rows = _buffer_rows(run, state) if buffer else None
     steps = int(src_cfg.train.steps)
     episode, step = int(state["episode"]), int(state["step"])
     record = {"path": str(run.path.resolve()), "run_id": run.path.name, "rig": src_cfg.rig,
               "status": info.get("status"), "episodes": episode, "takes": episode * steps + step,
-              "intrinsic": bool(info.get("intrinsic"))}
-    return Source(run, state, record)
+              "intrinsic": bool(info.get("intrinsic")), "replay_rows": 0}
+    return Source(run, state, record, rows)
 
 
 def sim_config(config: str | Path, cfg: Config, episodes: int) -> Config:
@@ -135,7 +158,8 @@ def sim_config(config: str | Path, cfg: Config, episodes: int) -> Config:
     return load_config(p, sets, base=cfg)
 
 
-def from_config(config: str | Path, midi: Path, cfg: Config, episodes: int | None, quiet: bool) -> Source:
+def from_config(config: str | Path, midi: Path, cfg: Config, episodes: int | None, quiet: bool,
+                buffer: bool = False) -> Source:
     """Train a run on the simulator of ``config`` (same MIDI, seed and agent), then use it."""
     from .train import train
 
@@ -153,21 +177,21 @@ def from_config(config: str | Path, midi: Path, cfg: Config, episodes: int | Non
 
         sys.stderr.write(f"pretraining on the simulator of {config} ({episodes} episodes) in {run_dir}\n")
     run = train(midi=midi, cfg=sim, quiet=quiet, run_dir=run_dir)
-    source = from_run(run.path, midi, cfg)
+    source = from_run(run.path, midi, cfg, buffer)
     source.record["config"] = str(Path(config).resolve())
     return source
 
 
 def resolve(pretrain: str | Path, midi: Path, cfg: Config, episodes: int | None = None,
-            quiet: bool = False) -> Source:
+            quiet: bool = False, buffer: bool = False) -> Source:
     """A run directory is used as it is; a file is a config to pretrain on first."""
     p = Path(pretrain)
     if p.is_dir():
         if episodes is not None:
             raise PretrainError("--pretrain-episodes is for a CONFIG source; a run directory is used as it is")
-        return from_run(p, midi, cfg)
+        return from_run(p, midi, cfg, buffer)
     if p.is_file():
-        return from_config(p, midi, cfg, episodes, quiet)
+        return from_config(p, midi, cfg, episodes, quiet, buffer)
     raise PretrainError(f"pretrain source {str(p)!r} not found (a run directory or a config file)")
 
 
@@ -192,6 +216,12 @@ def apply(trainer: Any, source: Source) -> None:
     for group in cur.opt.param_groups:
         group["lr"] = cur.cfg.lr
     cur.stats.load_state_dict(csrc["stats"])
+    if source.rows is not None:  # the newest rows that fit, as this run's first transitions
+        n = min(len(source.rows[2]), agent.buffer.capacity)
+        for row in zip(*(a[len(a) - n:] for a in source.rows)):
+            agent.buffer.add(*row)
+        agent.steps = n
+        source.record["replay_rows"] = n
     info = trainer.run.info
     info["pretrained_from"] = source.record
     atomic_write_text(trainer.run.path / "run.json", json.dumps(info, indent=2) + "\n")

@@ -684,7 +684,7 @@ def train(midi: str | Path | None = None, intrinsic: bool | None = None, episode
           config: str | Path | None = None, overrides: Iterable[str] = (), resume: str | Path | None = None,
           quiet: bool = False, save_audio: bool = False, save_onsets: bool = False,
           run_dir: str | Path | None = None, pretrain: str | Path | None = None,
-          pretrain_episodes: int | None = None) -> Run:
+          pretrain_episodes: int | None = None, pretrain_buffer: bool = False) -> Run:
     """Run Algorithm 1 and return the :class:`Run`; ``resume`` continues a run directory.
 
     ``run_dir`` names the new run's directory (default: date-stamped under ``train.runs_dir``).
@@ -695,13 +695,14 @@ def train(midi: str | Path | None = None, intrinsic: bool | None = None, episode
     in a run directory it holds the run's lock; a second one raises :class:`RunBusyError`.
 
     ``pretrain``: start from the networks of a run directory, or of a run first trained on
-    the simulator of a config file for ``pretrain_episodes`` episodes (:mod:`zrob_imrl.pretrain`).
+    the simulator of a config file for ``pretrain_episodes`` episodes (:mod:`zrob_imrl.pretrain`);
+    ``pretrain_buffer``: and its replay buffer's rows.
     """
     if resume is not None:
         given = [name for name, value in (("midi", midi), ("intrinsic", intrinsic), ("steps", steps),
                                           ("seed", seed), ("cfg", cfg), ("config", config),
-                                          ("pretrain", pretrain), ("pretrain_episodes", pretrain_episodes))
-                 if value is not None]
+                                          ("pretrain", pretrain), ("pretrain_episodes", pretrain_episodes),
+                                          ("pretrain_buffer", pretrain_buffer or None)) if value is not None]
         if given or list(overrides):
             raise RunError(f"a resumed run keeps its own config and MIDI file; only episodes=N may change "
                            f"(got {', '.join(given + (['overrides'] if list(overrides) else []))})")
@@ -718,9 +719,9 @@ def train(midi: str | Path | None = None, intrinsic: bool | None = None, episode
     if pretrain is not None:  # checked (and a CONFIG source trained) before the new run exists
         from . import pretrain as pre
 
-        source = pre.resolve(pretrain, Path(midi), cfg, pretrain_episodes, quiet=quiet)
-    elif pretrain_episodes is not None:
-        raise RunError("pretrain_episodes needs pretrain=CONFIG")
+        source = pre.resolve(pretrain, Path(midi), cfg, pretrain_episodes, quiet=quiet, buffer=pretrain_buffer)
+    elif pretrain_episodes is not None or pretrain_buffer:
+        raise RunError("pretrain_episodes and pretrain_buffer need pretrain=CONFIG_OR_RUN")
     run, lock = _create_run(midi, cfg, cfg.train.intrinsic, run_dir)
     with lock:
         trainer = Trainer(run, cfg, quiet=quiet, save_audio=save_audio, save_onsets=save_onsets)
