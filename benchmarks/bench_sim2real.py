@@ -16,6 +16,10 @@ are never read (``zrob_imrl.standin.draw_hidden`` is not imported).  Per pattern
   the stand-in's config, the fitted overlay over it, ``rig: sim``), then a fine-tuning run
   on the stand-in that starts from it (``train(pretrain=RUN)``), as long as the scratch run.
 
+With ``--compare-buffer`` each pretrained pair also fine-tunes a third run from the same
+simulator run with its replay buffer carried over (``--pretrain-buffer``), reported on its
+own lines.
+
 Real takes to reach the threshold: ``T`` times the first episode ``e`` from which the mean
 of episodes ``e .. e + 2`` (``--hold``) is at or above the threshold (reached and held),
 plus, when pretrained, the identification's takes.  A run that never gets there counts
@@ -130,6 +134,21 @@ def job_scratch(args: dict, pattern: str, seed: int) -> dict:
             "cpu_s": _cpu() - c0, "wall_s": time.time() - t0}
 
 
+def job_buffer(args: dict, pattern: str, seed: int, id_takes: int) -> dict:
+    """Fine-tune from the pretrained job's simulator run, with its replay buffer."""
+    from zrob_imrl.train import Run, train
+
+    t0, c0 = time.time(), _cpu()
+    midi = ROOT / "midi" / f"{pattern}.mid"
+    runs = Path(args["out"]) / "runs"
+    fine = _run(runs / f"fineb-{pattern}-s{seed}",
+                lambda p: train(midi=midi, cfg=standin_cfg(args, seed), quiet=True, run_dir=p,
+                                pretrain=Run(runs / f"sim-{pattern}-s{seed}").path, pretrain_buffer=True))
+    return {"kind": "buffer", "pattern": pattern, "seed": seed, "steps": args["steps"], "id_takes": id_takes,
+            "curve": curve(fine), "pretrained_from": fine.info.get("pretrained_from"),
+            "cpu_s": _cpu() - c0, "wall_s": time.time() - t0}
+
+
 def job_pretrained(args: dict, pattern: str, seed: int, fitted: str, id_takes: int) -> dict:
     from zrob_imrl.pretrain import sim_config
     from zrob_imrl.train import train
@@ -173,11 +192,11 @@ def bootstrap_ratio(a: np.ndarray, b: np.ndarray, n: int = 4000, seed: int = 0) 
     return float(np.percentile(r, 2.5)), float(np.percentile(r, 97.5))
 
 
-def analyse(results: dict, patterns: list[str], seeds: list[int], hold: int) -> list[dict]:
+def analyse(results: dict, patterns: list[str], seeds: list[int], hold: int, kind: str = "pretrained") -> list[dict]:
     rows = []
     for pattern in patterns:
         for seed in seeds:
-            s, p = results.get(("scratch", pattern, seed)), results.get(("pretrained", pattern, seed))
+            s, p = results.get(("scratch", pattern, seed)), results.get((kind, pattern, seed))
             if s is None or p is None or not s["curve"] or not p["curve"]:
                 continue
             C = converged(s["curve"])
@@ -190,7 +209,7 @@ def analyse(results: dict, patterns: list[str], seeds: list[int], hold: int) -> 
     return rows
 
 
-def report(rows: list[dict], patterns: list[str]) -> None:
+def report(rows: list[dict], patterns: list[str], title: str = "pretrained") -> None:
     def line(label: str, sel: list[dict]) -> None:
         if not sel:
             print(f"{label:<18} (no complete pairs yet)")
@@ -208,7 +227,7 @@ def report(rows: list[dict], patterns: list[str]) -> None:
               f" {np.median([r['C'] for r in sel]):+8.4f} {np.median([r['final_pretrained'] for r in sel]):+8.4f}"
               f" {np.median([r['first_episode'] for r in sel]):+8.4f}   {never_s}/{never_p}")
 
-    print("real takes to reach within 10 % of the scratch run's converged r_ext (median over seeds; pretrained "
+    print(f"real takes to reach within 10 % of the scratch run's converged r_ext (median over seeds; {title} "
           "includes the identification's takes)")
     print(f"{'pattern':<18} {'seeds':>5}  {'scratch':>10} {'pretrained':>10}  {'ratio [95 % CI]':>21}  "
           f"{'>= 5x':<16} {'final r_ext: scratch, pretrained':>17} {'ep. 1':>8}   never s/p")
@@ -233,6 +252,8 @@ def main() -> int:
     ap.add_argument("--id-evals", type=int, default=400)
     ap.add_argument("--hold", type=int, default=3, help="episodes the threshold must hold on average")
     ap.add_argument("--processes", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--compare-buffer", action="store_true",
+                    help="also fine-tune with the simulator run's replay buffer carried over")
     ap.add_argument("--set", action="append", default=[], dest="sets", metavar="KEY=VALUE",
                     help="a config override for every run (e.g. train.intrinsic=true)")
     ns = ap.parse_args()
@@ -262,6 +283,8 @@ def main() -> int:
     jobs: list[tuple] = [("identify", s) for s in seeds]
     jobs += [("scratch", p, s) for s in seeds for p in patterns]
     jobs += [("pretrained", p, s) for s in seeds for p in patterns]
+    if ns.compare_buffer:
+        jobs += [("buffer", p, s) for s in seeds for p in patterns]
     for key in jobs:
         doc = load(key)
         if doc is not None:
@@ -275,6 +298,8 @@ def main() -> int:
         running: dict = {}
 
         def ready(key: tuple) -> bool:
+            if key[0] == "buffer":
+                return ("pretrained", key[1], key[2]) in results
             return key[0] != "pretrained" or ("identify", key[2]) in results
 
         def submit() -> None:
@@ -283,6 +308,8 @@ def main() -> int:
                     fut = pool.submit(job_identify, args, key[1])
                 elif key[0] == "scratch":
                     fut = pool.submit(job_scratch, args, key[1], key[2])
+                elif key[0] == "buffer":
+                    fut = pool.submit(job_buffer, args, key[1], key[2], results[("identify", key[2])]["takes"])
                 else:
                     ident = results[("identify", key[2])]
                     fut = pool.submit(job_pretrained, args, key[1], key[2], ident["fitted"], ident["takes"])
@@ -306,10 +333,16 @@ def main() -> int:
             submit()
 
     rows = analyse(results, patterns, seeds, ns.hold)
-    _write_json(out / "summary.json", {"rows": rows})
+    summary = {"rows": rows}
     print()
     report(rows, patterns)
-    cpu = {k: sum(d["cpu_s"] for key, d in results.items() if key[0] == k) for k in ("identify", "scratch", "pretrained")}
+    if ns.compare_buffer:
+        summary["buffer_rows"] = analyse(results, patterns, seeds, ns.hold, "buffer")
+        print()
+        report(summary["buffer_rows"], patterns, "pretrained with the simulator's replay buffer")
+    _write_json(out / "summary.json", summary)
+    kinds = ("identify", "scratch", "pretrained") + (("buffer",) if ns.compare_buffer else ())
+    cpu = {k: sum(d["cpu_s"] for key, d in results.items() if key[0] == k) for k in kinds}
     n = {k: sum(1 for key in results if key[0] == k) for k in cpu}
     print("CPU s: " + ", ".join(f"{k} {cpu[k]:.0f} ({cpu[k] / max(1, n[k]):.0f} per job)" for k in cpu)
           + f"; total {sum(cpu.values()):.0f}")

@@ -113,8 +113,10 @@ def test_a_config_source_is_first_trained_on_the_simulator(tmp_path, capsys):
     code = main(["train", "--midi", str(MIDI), "--config", str(ROOT / "configs" / "standin.yaml"),
                  "--set", "standin.sound=", "--episodes", "1", "--steps", "2", "--runs-dir", str(runs),
                  "--pretrain", str(fitted), "--pretrain-episodes", "1", "--quiet"])
-    assert code == 0, capsys.readouterr().err
+    out = capsys.readouterr().out
+    assert code == 0
     (pre,) = runs.glob("*-pretrain")
+    assert f"pretrained from: {pre.resolve()} (2 takes on rig sim)" in out
     (new,) = [p for p in runs.iterdir() if p != pre]
     sim = Run(pre).cfg
     assert sim.rig == "sim" and sim.arm("right").physics.k == 11.5 and not sim.train.record

@@ -124,6 +124,9 @@ def cmd_train(args: argparse.Namespace) -> int:
                     pretrain_buffer=args.pretrain_buffer)
     best = run.best or {}
     print(f"run: {run.path}")
+    src = run.info.get("pretrained_from")
+    if src:
+        print(f"pretrained from: {src['path']} ({src['takes']} takes on rig {src['rig']})")
     if args.resume and args.episodes is not None:
         print(f"episodes: {run.cfg.train.episodes} (train.episodes in its config.yaml and run.json)")
     if best:
