@@ -119,6 +119,7 @@ def job_identify(args: dict, seed: int) -> dict:
     write_overlay(fit, out / "fitted.yaml")
     return {"kind": "identify", "seed": seed, "takes": args["id_takes"], "fitted": str(out / "fitted.yaml"),
             "matched": fit.matched, "timing_rms_ms": fit.timing_rms_ms, "cost": fit.best.cost,
+            "converged": bool(fit.converged),
             "cpu_s": _cpu() - c0, "wall_s": time.time() - t0}
 
 
@@ -327,6 +328,7 @@ def main() -> int:
                 done += 1
                 what = " ".join(str(k) for k in key)
                 extra = (f"{100 * doc['matched']:.0f} % matched, timing RMS {doc['timing_rms_ms']:.2f} ms"
+                         + ("" if doc.get("converged", True) else " (did not converge: its overlay is used anyway)")
                          if key[0] == "identify" else f"final r_ext {converged(doc['curve']):+.4f}")
                 print(f"[{done}/{total}] {what}: {extra}, {doc['cpu_s']:.0f} CPU s "
                       f"({(time.time() - t0) / 60:.1f} min since start)", flush=True)
