@@ -102,7 +102,10 @@ def cmd_train(args: argparse.Namespace) -> int:
                               "train.steps steps each (--episodes N may extend the run)")
         given = [flag for flag, value in (("--midi", args.midi), ("--config", args.config),
                                           ("--set", args.overrides), ("--seed", args.seed is not None),
-                                          ("--intrinsic", args.intrinsic), ("--runs-dir", args.runs_dir)) if value]
+                                          ("--intrinsic", args.intrinsic), ("--runs-dir", args.runs_dir),
+                                          ("--pretrain", args.pretrain),
+                                          ("--pretrain-episodes", args.pretrain_episodes is not None),
+                                          ("--pretrain-buffer", args.pretrain_buffer)) if value]
         if given:
             raise ConfigError("--resume continues a run with its own config and MIDI file; "
                               f"drop {', '.join(given)}")
@@ -116,9 +119,14 @@ def cmd_train(args: argparse.Namespace) -> int:
             sets.append(f"train.runs_dir={args.runs_dir}")
         run = train(midi=args.midi, intrinsic=True if args.intrinsic else None, episodes=args.episodes,
                     steps=args.steps, seed=args.seed, config=args.config, overrides=sets,
-                    quiet=args.quiet, save_audio=args.save_audio, save_onsets=args.save_onsets)
+                    quiet=args.quiet, save_audio=args.save_audio, save_onsets=args.save_onsets,
+                    pretrain=args.pretrain, pretrain_episodes=args.pretrain_episodes,
+                    pretrain_buffer=args.pretrain_buffer)
     best = run.best or {}
     print(f"run: {run.path}")
+    src = run.info.get("pretrained_from")
+    if src:
+        print(f"pretrained from: {src['path']} ({src['takes']} takes on rig {src['rig']})")
     if args.resume and args.episodes is not None:
         print(f"episodes: {run.cfg.train.episodes} (train.episodes in its config.yaml and run.json)")
     if best:
@@ -630,6 +638,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--save-audio", action="store_true", help="keep every take as WAV in RUN/audio/")
     p.add_argument("--save-onsets", action="store_true", help="log every take's onsets in metrics.jsonl")
+    p.add_argument("--pretrain", metavar="CONFIG_OR_RUN", help="start from a run's networks, or from a run "
+                   "first trained on the simulator of CONFIG (e.g. zrob identify's fitted.yaml); docs/sim2real.md")
+    p.add_argument("--pretrain-episodes", type=int, metavar="N",
+                   help="episodes of the simulator run for a CONFIG source (default 200)")
+    p.add_argument("--pretrain-buffer", action="store_true",
+                   help="also start from the source's replay buffer (default: only its networks)")
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("play", parents=[common], help="perform a learned action again and report")
