@@ -102,7 +102,10 @@ def cmd_train(args: argparse.Namespace) -> int:
                               "train.steps steps each (--episodes N may extend the run)")
         given = [flag for flag, value in (("--midi", args.midi), ("--config", args.config),
                                           ("--set", args.overrides), ("--seed", args.seed is not None),
-                                          ("--intrinsic", args.intrinsic), ("--runs-dir", args.runs_dir)) if value]
+                                          ("--intrinsic", args.intrinsic), ("--runs-dir", args.runs_dir),
+                                          ("--pretrain", args.pretrain),
+                                          ("--pretrain-episodes", args.pretrain_episodes is not None),
+                                          ("--pretrain-buffer", args.pretrain_buffer)) if value]
         if given:
             raise ConfigError("--resume continues a run with its own config and MIDI file; "
                               f"drop {', '.join(given)}")
@@ -116,9 +119,14 @@ def cmd_train(args: argparse.Namespace) -> int:
             sets.append(f"train.runs_dir={args.runs_dir}")
         run = train(midi=args.midi, intrinsic=True if args.intrinsic else None, episodes=args.episodes,
                     steps=args.steps, seed=args.seed, config=args.config, overrides=sets,
-                    quiet=args.quiet, save_audio=args.save_audio, save_onsets=args.save_onsets)
+                    quiet=args.quiet, save_audio=args.save_audio, save_onsets=args.save_onsets,
+                    pretrain=args.pretrain, pretrain_episodes=args.pretrain_episodes,
+                    pretrain_buffer=args.pretrain_buffer)
     best = run.best or {}
     print(f"run: {run.path}")
+    src = run.info.get("pretrained_from")
+    if src:
+        print(f"pretrained from: {src['path']} ({src['takes']} takes on rig {src['rig']})")
     if args.resume and args.episodes is not None:
         print(f"episodes: {run.cfg.train.episodes} (train.episodes in its config.yaml and run.json)")
     if best:
@@ -444,13 +452,17 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from .rig import make_rig
 
     cfg = _cfg(args)
+    if args.identify and args.onsets:
+        raise ConfigError("--identify and --onsets are two calibrations; run one at a time")
     if args.identify:
         return _calibrate_identify(args, cfg)
+    if args.onsets:
+        return _calibrate_onsets(args, cfg)
     if args.save and not args.config:
         raise ConfigError("--save writes audio.latency into the --config FILE of the rig; give --config")
     rig = make_rig(cfg)
     try:
-        cal = calibrate(rig, cfg, strokes=args.strokes, arm=args.arm, f=args.f, A=args.A)
+        cal = calibrate(rig, cfg, strokes=10 if args.strokes is None else args.strokes, arm=args.arm, f=args.f, A=args.A)
     finally:
         rig.close()
     doc = cal.to_dict()
@@ -470,6 +482,41 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         print(f"stored audio.latency = {cal.latency:.6f} s in {doc['saved']}")
     else:
         print(f"use it: {doc['set']}  (or --save to store it in the --config file)")
+    return 0
+
+
+def _calibrate_onsets(args: argparse.Namespace, cfg: Config) -> int:
+    """Play single strokes, fine-tune the onset model on them, store it beside the config."""
+    import torch
+
+    from .calibrate import calibrate_onsets, save_onset_model
+    from .errors import ConfigError
+    from .rig import make_rig
+
+    if args.out is None and args.config is None:
+        raise ConfigError("--onsets stores the model beside the --config FILE of the rig; give --config (or --out FILE)")
+    _check_out(args.out)
+    out = Path(args.out) if args.out else Path(args.config).with_suffix(".onsets.npz")
+    say = None if args.quiet or args.json else (lambda line: print(line, flush=True))
+    torch.set_num_threads(cfg.train.threads)
+    with make_rig(cfg) as rig:
+        cal = calibrate_onsets(rig, cfg, arm=args.arm, soft=16 if args.strokes is None else args.strokes,
+                               loud=args.loud, scenes=args.scenes, epochs=args.epochs, seed=args.seed, progress=say)
+    value = save_onset_model(cal.model, out, args.config)
+    doc = dict(cal.to_dict(), model=str(out), set=f"--set onsets.model={value}", saved=args.config)
+    if args.json:
+        _print_json(doc)
+        return 0
+    for name, fig in (("before", cal.before), ("after", cal.after)):
+        print(f"{name:6s} on {fig.onsets} onsets of strokes held out ({fig.rebounds} rebounds): F1 {fig.f1:.3f} at +-20 ms, "
+              f"rebounds found {fig.rebound_recall:.3f}, extra detections {fig.extra}")
+    if cal.after.f1 < cal.before.f1:
+        print("note: the calibrated model scores lower than the shipped one on this drum's strokes held out; "
+              "play more strokes (--strokes) or keep the shipped model (onsets.model: '')")
+    if args.config:
+        print(f"wrote {out}; stored onsets.model = {value} in {args.config}")
+    else:
+        print(f"wrote {out}; use it: {doc['set']}")
     return 0
 
 
@@ -562,7 +609,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _fit_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", metavar="FILE", help="write the fitted keys as a config overlay (YAML)")
+    p.add_argument("--out", metavar="FILE", help="write the fitted keys as a config overlay (YAML); calibrate --onsets: the model file (default: CONFIG.onsets.npz beside the config)")
     p.add_argument("--restarts", type=int, default=4, metavar="N", help="CMA-ES starts (default 4)")
     p.add_argument("--evals", type=int, default=600, metavar="N", help="evaluations per start (default 600)")
     p.add_argument("--processes", type=int, metavar="N", help="worker processes (default: one per core)")
@@ -591,6 +638,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--save-audio", action="store_true", help="keep every take as WAV in RUN/audio/")
     p.add_argument("--save-onsets", action="store_true", help="log every take's onsets in metrics.jsonl")
+    p.add_argument("--pretrain", metavar="CONFIG_OR_RUN", help="start from a run's networks, or from a run "
+                   "first trained on the simulator of CONFIG (e.g. zrob identify's fitted.yaml); docs/sim2real.md")
+    p.add_argument("--pretrain-episodes", type=int, metavar="N",
+                   help="episodes of the simulator run for a CONFIG source (default 200)")
+    p.add_argument("--pretrain-buffer", action="store_true",
+                   help="also start from the source's replay buffer (default: only its networks)")
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("play", parents=[common], help="perform a learned action again and report")
@@ -644,8 +697,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("calibrate", parents=[common],
                        help="measure the command -> onset latency and jitter of the rig")
-    p.add_argument("--strokes", type=int, default=10, metavar="N", help="identical strokes (default 10)")
-    p.add_argument("--arm", metavar="ARM", help="the arm that plays (default: the first)")
+    p.add_argument("--strokes", type=int, metavar="N",
+                   help="identical strokes (default 10); with --onsets, soft single strokes (default 16)")
+    p.add_argument("--arm", metavar="ARM", help="the arm that plays (default: the first; with --onsets the stiffest)")
     p.add_argument("--f", type=float, metavar="HZ", help="stroke frequency (default: middle of f_range)")
     p.add_argument("--A", type=float, metavar="RAD", help="stroke amplitude (default: middle of A_range)")
     p.add_argument("--save", action="store_true", help="write audio.latency into the --config file")
@@ -654,6 +708,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="play designed takes (--takes, a few f and A per arm), record them and fit the simulator")
     p.add_argument("--takes", type=int, default=60, metavar="N", help="with --identify: designed takes (default 60)")
     p.add_argument("--runs-dir", default="runs", metavar="DIR", help="with --identify: where the takes are recorded")
+    p.add_argument("--onsets", action="store_true",
+                   help="play single strokes and adapt the onset model to this drum; store it beside the --config "
+                        "file (or --out FILE) and set onsets.model there")
+    p.add_argument("--loud", type=int, default=4, metavar="N", help="with --onsets: loud single strokes (default 4)")
+    p.add_argument("--scenes", type=int, default=160, metavar="N",
+                   help="with --onsets: training scenes mixed from the strokes (default 160)")
+    p.add_argument("--epochs", type=int, default=6, metavar="N", help="with --onsets: fine-tuning epochs (default 6)")
     _fit_options(p)
     p.set_defaults(func=cmd_calibrate)
 

@@ -203,13 +203,23 @@ def onset_envelope(y: np.ndarray, sr: int, p: OnsetConfig, plain: bool = False) 
         env[p.lag:] = _flux(L, p.lag, p.top, plain)
     # the level the stationary background sits at (a running minimum sits below the
     # mean of a fluctuating noise): each band's median over the whole signal
-    if plain:
-        level = np.median(S, axis=1, keepdims=True)
-    else:
-        from .kernels import row_median
-
-        level = row_median(S)
+    level = np.median(S, axis=1, keepdims=True) if plain else _band_medians(S)
     return Envelope(env, P, np.maximum(floor, level), n_fft, hop)
+
+
+def _band_medians(x: np.ndarray) -> np.ndarray:
+    """``np.median(x, axis=1, keepdims=True)`` for a 2-D array without NaN, by one
+    ``np.partition`` (numpy 2's vectorised selection: a quarter of the time of a compiled
+    quickselect, and of ``np.median``'s checks around the same partition).  The middle
+    order statistic is exact; it is then averaged as ``np.median`` does (``np.mean`` of the
+    middle one or two, a sum from zero: ``(0 + a + b) / 2`` in the array's precision, so
+    even a -0.0 comes out as numpy's +0.0)."""
+    h = x.shape[1] // 2
+    zero = x.dtype.type(0)
+    if x.shape[1] % 2:
+        return zero + np.partition(x, h, axis=1)[:, h:h + 1]
+    part = np.partition(x, (h - 1, h), axis=1)
+    return (zero + part[:, h - 1:h] + part[:, h:h + 1]) / x.dtype.type(2)
 
 
 def _window_max(x: np.ndarray, idx: np.ndarray, width: int, plain: bool = False) -> np.ndarray:
@@ -443,7 +453,7 @@ def _refine(w: Waveform, centre: int, n_fft: int, hop: int, p: OnsetConfig) -> i
     return max(0, fine - int(round(p.soft_lead * w.sr)))
 
 
-def detect_onsets(y: np.ndarray, sr: int, cfg=None, *, plain: bool = False) -> Onsets:
+def detect_onsets(y: np.ndarray, sr: int, cfg=None, *, plain: bool = False, model=None) -> Onsets:
     """Detect drum onsets in ``y`` (mono or multichannel) sampled at ``sr`` Hz.
 
     ``cfg`` may be a full :class:`~zrob_imrl.config.Config`, an
@@ -451,6 +461,8 @@ def detect_onsets(y: np.ndarray, sr: int, cfg=None, *, plain: bool = False) -> O
     :class:`Onsets` with times in seconds from the first sample.  ``plain=True`` runs
     the numpy/scipy reference forms of the pieces that otherwise run as compiled
     kernels (``kernels.py``): the same onsets, bit for bit, about twice the time.
+    ``model``: an :class:`~zrob_imrl.audio.onset_model.OnsetModel` for ``method: learned``
+    in place of the config's (``onsets.model``: the shipped one unless a drum was calibrated).
     """
     if cfg is None:
         p = OnsetConfig()  # the defaults, without building a whole config per call
@@ -465,7 +477,7 @@ def detect_onsets(y: np.ndarray, sr: int, cfg=None, *, plain: bool = False) -> O
         return EMPTY
     env, P, background, n_fft, hop = onset_envelope(y, int(sr), p, plain)
     if p.method == "learned":
-        samples, strengths = _learned(y, int(sr), env, P, background, n_fft, hop, p, plain)
+        samples, strengths = _learned(y, int(sr), env, P, background, n_fft, hop, p, plain, model)
     else:
         samples, strengths = _rules(y, int(sr), env, P, background, n_fft, hop, p, plain)
     return Onsets(samples.astype(float) / sr, strengths.astype(float))
@@ -518,13 +530,14 @@ def candidates(n: int, env: np.ndarray, P: np.ndarray, background: np.ndarray, n
 
 
 def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background: np.ndarray,
-             n_fft: int, hop: int, p: OnsetConfig, plain: bool = False) -> tuple[np.ndarray, np.ndarray]:
+             n_fft: int, hop: int, p: OnsetConfig, plain: bool = False, model=None) -> tuple[np.ndarray, np.ndarray]:
     """Every envelope peak over ``candidate_threshold`` is a candidate; the onset model keeps
     the strokes' and says when each began (``audio/onset_model.py``), the waveform's attack
     gives the exact sample where it is visible."""
-    from .onset_model import default_model, vote
+    from .onset_model import default_model, model_for, vote
 
-    model = default_model()
+    if model is None:
+        model = model_for(p.model) if p.model else default_model()
     idx, strengths, snr, f = candidates(len(y), env, P, background, n_fft, hop, p, model.version, plain)
     if len(idx) == 0:
         return np.zeros(0, dtype=int), np.zeros(0)
