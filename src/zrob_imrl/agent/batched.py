@@ -12,11 +12,13 @@ per-take computations once for all seeds:
 - :meth:`BatchedSeeds.update`: DDPG's gradient steps; each seed's batch drawn from its own
   buffer with its own generator.
 
-Why the bits are each seed's own: every layer is one ``torch.baddbmm`` over the seeds,
-and for the shapes where that adds in another order than the single seed's
-``F.linear`` (a one-unit output, which torch computes as a matrix-vector product, and the
-products small enough for torch's unblocked ``bmm`` kernel, ``in * rows * out < 400``)
-the layer runs seed by seed on the stacked weights' slices instead (:func:`_linear`).  A
+Why the bits are each seed's own: a layer is one ``torch.baddbmm`` over the seeds where
+that adds in the same order as the single seed's ``F.linear``, and runs seed by seed on
+the stacked weights' slices where it does not (:func:`_linear`).  Which shapes agree
+depends on the CPU and its BLAS kernels (on one Intel machine all but one-unit outputs
+and products below torch's unblocked ``bmm`` threshold; on an AMD EPYC with AVX-512 far
+fewer), so it is not assumed: the first use of each layout is tried once on random
+values, forward and backward, and remembered (:func:`_same_as_alone`).  A
 sum of the seeds' losses gives each seed exactly its own gradient.  Adam runs the
 kernels ``agent.adam`` runs for one seed, on a list of every seed's slices with each
 seed's own optimizer state (one list call: fused Adam on a stacked tensor would not
@@ -45,20 +47,63 @@ from .curiosity import Curiosity
 from .ddpg import DDPG
 from .errors import AgentError
 
-#: torch's ``bmm`` uses an unblocked kernel below this many multiply-adds per product
-_SMALL_BMM = 400
+#: layout of a layer's input and weights -> whether one ``baddbmm`` rounds as each seed's ``F.linear``
+_AGREES: dict[tuple, bool] = {}
+_ALIGN = 64  # bytes: torch's CPU allocator aligns every tensor it makes to this
+
+
+def _layout(t: torch.Tensor) -> tuple:
+    return tuple(t.shape), t.stride(), t.storage_offset(), t.data_ptr() % _ALIGN, t.dtype
+
+
+def _like(t: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
+    """Random values in a tensor of ``t``'s shape, strides and alignment."""
+    pad = _ALIGN // t.element_size()
+    span = t.storage_offset() + 1 + sum((n - 1) * s for n, s in zip(t.shape, t.stride()))
+    base = torch.randn(span + pad, generator=gen, dtype=t.dtype)
+    shift = ((t.data_ptr() - base.data_ptr()) % _ALIGN) // t.element_size()
+    return base.as_strided(t.shape, t.stride(), shift + t.storage_offset()).detach().requires_grad_()
+
+
+def _alone(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Seed by seed ``F.linear``, each on its own fresh (aligned) copies, as a single seed
+    computes on its own tensors: MKL's sums may depend on where a matrix starts in memory."""
+    return torch.stack([F.linear(x[i].clone(), w[i].clone(), b[i].clone()) for i in range(x.shape[0])])
+
+
+def _same_as_alone(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> bool:
+    """Whether ``baddbmm`` over the seeds gives, on this machine's kernels, each seed's
+    ``F.linear`` bit for bit, forward and backward, for tensors of this layout.
+
+    Which kernel torch and its BLAS pick (and so the order of the additions) depends on
+    the CPU, the shapes, the strides and the alignment, never on the values: one trial on
+    random values of the same layout settles it, and is remembered."""
+    key = (_layout(x), _layout(w), _layout(b))
+    if key not in _AGREES:
+        gen = torch.Generator().manual_seed(0)
+        tx, tw, tb = (_like(t, gen) for t in (x, w, b))
+        g = torch.randn((x.shape[0], x.shape[1], w.shape[1]), generator=gen, dtype=x.dtype)
+        with torch.enable_grad():
+            y = torch.baddbmm(tb.unsqueeze(1), tx, tw.transpose(1, 2))
+            batched = [y.detach(), *torch.autograd.grad(y, (tx, tw, tb), g)]
+            agree = True
+            for i in range(x.shape[0]):
+                xi, wi, bi = (t.detach()[i].clone().requires_grad_() for t in (tx, tw, tb))
+                yi = F.linear(xi, wi, bi)
+                alone = [yi.detach(), *torch.autograd.grad(yi, (xi, wi, bi), g[i])]
+                agree &= all(torch.equal(a, c[i]) for a, c in zip(alone, batched))
+        _AGREES[key] = agree
+    return _AGREES[key]
 
 
 def _linear(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """``F.linear`` of each seed: ``x`` (K, rows, in), ``w`` (K, out, in), ``b`` (K, out).
 
-    One ``baddbmm`` where it adds as each seed's ``F.linear`` does; seed by seed on the
-    weights' slices where it would not (see the module docstring)."""
-    k, rows, n_in = x.shape
-    out = w.shape[1]
-    if out == 1 or n_in * rows * out < _SMALL_BMM:
-        return torch.stack([F.linear(x[i], w[i], b[i]) for i in range(k)])
-    return torch.baddbmm(b.unsqueeze(1), x, w.transpose(1, 2))
+    One ``baddbmm`` where, on this machine, it adds as each seed's ``F.linear`` does
+    (:func:`_same_as_alone`); seed by seed (:func:`_alone`) where it does not."""
+    if _same_as_alone(x, w, b):
+        return torch.baddbmm(b.unsqueeze(1), x, w.transpose(1, 2))
+    return _alone(x, w, b)
 
 
 def _relu_stack(x: torch.Tensor, pairs: Sequence[tuple[torch.Tensor, torch.Tensor]]) -> torch.Tensor:
