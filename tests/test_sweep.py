@@ -380,3 +380,37 @@ def test_the_seeds_of_a_pattern_and_setting_are_grouped_into_tasks(tmp_path):
                        ["triplets/ext/seed-5", "triplets/ext/seed-3"], ["triplets/int/seed-5", "triplets/int/seed-3"]]
     assert [len(t) for t in tasks(todo, capacity=2, group_seeds=1)] == [1] * 16
     assert sorted(s.key for t in tasks(todo, 2, 3) for s in t) == sorted(s.key for s in todo)
+
+
+def test_a_sweep_kept_without_its_large_files_is_finished_and_reports_the_same(reference, tmp_path):
+    """What git keeps of a sweep under results/ (results/.gitignore): a restart finds every
+    run finished, and the report's tables are the full sweep's."""
+    from zrob_imrl.train import KEPT_FILES
+
+    out, _ = reference
+    assert subprocess.run([*ZROB, "sweep", "--report", str(out)], capture_output=True).returncode == 0
+    probe = ROOT / "results" / "probe-sweep" / "runs" / KEYS[0]
+    names = sorted(str(p.relative_to(out / "runs" / KEYS[0])) for p in (out / "runs" / KEYS[0]).rglob("*") if p.is_file())
+    ignored = subprocess.run(["git", "-C", str(ROOT), "check-ignore", *[str(probe / n) for n in names]],
+                             capture_output=True, text=True).stdout.split()
+    assert sorted(n for n in names if str(probe / n) not in ignored) == sorted(KEPT_FILES)
+
+    kept = tmp_path / "kept"
+    shutil.copytree(out, kept)
+    for key in KEYS:
+        for p in (kept / "runs" / key).iterdir():
+            if p.name not in KEPT_FILES:
+                shutil.rmtree(p) if p.is_dir() else p.unlink()
+    before = {k: files(kept / "runs" / k) for k in KEYS}
+    again = sweep(write_grid(tmp_path / "grid.yaml"), "--out", kept, "--quiet")
+    assert again.returncode == 0, again.stderr
+    assert "8 already finished, 0 run now" in again.stdout
+    assert {k: files(kept / "runs" / k) for k in KEYS} == before
+    for name in ("runs.csv", "summary.csv", "comparisons.csv"):
+        want = (out / name).read_text().replace(str(out), "")
+        assert (kept / name).read_text().replace(str(kept), "") == want
+    assert any(p.suffix == ".png" for p in kept.iterdir())  # the learning curves, from curves.json
+
+    rep = subprocess.run([*ZROB, "sweep", "--report", str(kept), "--replay"], capture_output=True, text=True)
+    assert rep.returncode == 2 and len(rep.stderr.strip().splitlines()) == 1
+    assert "kept without its policy.pt" in rep.stderr

@@ -52,7 +52,7 @@ import yaml
 from .config import load_config, to_dict
 from .errors import ZRobError
 from .score import load_midi
-from .train import Run, train
+from .train import CURVES_FILE, Run, train
 
 GRID_KEYS = ("name", "patterns", "seeds", "episodes", "steps", "set", "settings", "evaluate")
 SETTING_KEYS = ("intrinsic", "set", "baseline")
@@ -307,9 +307,15 @@ def run_state(path: Path) -> str:
         return "fresh"  # not there, or cut off by a kill while it was made
     if not all((path / f).exists() for f in ("config.yaml", "pattern.mid")):
         return "fresh"
-    if info.get("status") == "done" and (path / "policy.pt").exists():
+    if info.get("status") == "done" and ((path / "policy.pt").exists() or kept(path)):
         return "done"
     return "resume" if (path / "checkpoint.pt").exists() else "fresh"
+
+
+def kept(path: Path) -> bool:
+    """A finished run kept without its large files (``train.KEPT_FILES`` only, e.g. a
+    sweep's results in git): its outcome and curves are there, its policy is not."""
+    return not (path / "policy.pt").exists() and all((path / f).exists() for f in (CURVES_FILE, "eval.json"))
 
 
 def _write_json(path: Path, doc: Any) -> None:
@@ -338,8 +344,14 @@ def run_outcome(path: Path, takes: int, replay: bool = False) -> dict:
     result = None if replay else _cached(path, takes)
     if result is not None:
         return {**result, "path": str(path)}  # the directory may have moved since
+    if kept(path):
+        raise SweepError(f"{str(path)!r} was kept without its policy.pt, so its outcome cannot be made again "
+                         f"({'--replay' if replay else f'its eval.json is not of {takes} takes by this evaluate'}); "
+                         "run it again, or report it with the version that made it")
     result = evaluate(Run(path), takes)
     _write_json(path / "eval.json", result)
+    if not (path / CURVES_FILE).exists():
+        Run(path).write_curves()
     return result
 
 

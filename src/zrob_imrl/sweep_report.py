@@ -122,7 +122,7 @@ def report(out: str | Path, replay: bool = False) -> list[Path]:
     final policy only for a run without a current ``eval.json`` (or all with ``replay``).
     Returns the paths written."""
     from .plots import plot_training
-    from .train import Run, episodic_groups
+    from .train import CURVES_FILE, Run, episodic_groups
 
     out = Path(out)
     runs = find_runs(out)
@@ -139,6 +139,8 @@ def report(out: str | Path, replay: bool = False) -> list[Path]:
                                "intrinsic": info.get("intrinsic"), "path": str(path.relative_to(out))}
         if run_state(path) == "done":
             o = run_outcome(path, takes, replay)
+            if not (path / CURVES_FILE).exists():
+                Run(path).write_curves()  # a run of an older sweep: what keeping it needs
             row.update({k: o[k] for k in METRICS})
             windows.add(o["window"])
             for arm, p in o["params"].items():

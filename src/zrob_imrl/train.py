@@ -10,6 +10,11 @@ A run directory ``runs/<date-time>-<midi>-<ext|int>/`` holds:
 ``run.json``       what was asked for and how far it got; ``audio/`` optional takes
 ``replay.bin``     the replay buffer's rows, appended at each checkpoint (it counts them)
 ``lock``           the PID of the process training in it (see :class:`RunLock`)
+``curves.json``    the episodic sums of r, r_ext and r_int (written by ``zrob sweep``)
+
+A finished run *kept* without its large files (a sweep's results in git: only run.json,
+config.yaml, pattern.mid, best.json, eval.json and curves.json) still gives its learning
+curves (:meth:`Run.episode_sums`) and its outcome, but cannot be played or resumed.
 
 Episodes and steps are counted from 1 wherever a person reads them: the progress bar's
 "episode 8/200 step 7/25", the ``episode`` and ``step`` of every ``metrics.jsonl`` row and
@@ -65,6 +70,10 @@ except ImportError:  # pragma: no cover - Windows: no advisory lock, the run is 
 
 RUN_FILES = ("config.yaml", "pattern.mid", "metrics.jsonl", "checkpoint.pt", "run.json")
 REPLAY_FILE = "replay.bin"
+CURVES_FILE = "curves.json"
+CURVE_KEYS = ("r", "r_ext", "r_int")
+#: what a finished run is kept with when its large files are dropped (a sweep's results in git)
+KEPT_FILES = ("run.json", "config.yaml", "pattern.mid", "best.json", "eval.json", CURVES_FILE)
 LOCK_FILE = "lock"
 
 
@@ -177,6 +186,25 @@ class Run:
                         break  # a line cut off by a crash: the checkpoint ends before it
         return out
 
+    def episode_sums(self) -> dict[str, np.ndarray]:
+        """Per complete episode, the sums of ``r``, ``r_ext`` and ``r_int`` (arrays of one
+        length): from ``metrics.jsonl``, or from ``curves.json`` where a kept run holds only that."""
+        m = self.metrics()
+        if not m and (self.path / CURVES_FILE).exists():
+            doc = _read_json(self.path / CURVES_FILE)
+            return {k: np.asarray(doc[k], dtype=float) for k in CURVE_KEYS}
+        steps = int(self.info["steps"])
+        episodes = len(m) // steps
+        return {k: np.array([x[k] or 0.0 for x in m[: episodes * steps]], dtype=float).reshape(episodes, steps).sum(axis=1)
+                for k in CURVE_KEYS}
+
+    def write_curves(self) -> Path:
+        """``curves.json``: :meth:`episode_sums`, all a kept run needs for its learning curves."""
+        sums = self.episode_sums()
+        path = self.path / CURVES_FILE
+        atomic_write_text(path, json.dumps({"episodes": len(sums["r"]), **{k: v.tolist() for k, v in sums.items()}}) + "\n")
+        return path
+
     @property
     def best(self) -> dict | None:
         p = self.path / "best.json"
@@ -208,19 +236,16 @@ def episodic_groups(runs: Iterable[Run]) -> dict[str, dict]:
     """
     groups: dict[str, dict] = {}
     for run in runs:
-        info, m = run.info, run.metrics()
-        steps = int(info["steps"])
-        episodes = len(m) // steps
-        if episodes == 0:
+        info, sums = run.info, run.episode_sums()
+        if len(sums["r"]) == 0:
             continue
         label = f"{Path(info['midi']).stem} {'int' if info['intrinsic'] else 'ext'}"
         g = groups.setdefault(label, {"intrinsic": bool(info["intrinsic"]), "rows": []})
-        g["rows"].append({k: np.array([x[k] or 0.0 for x in m[: episodes * steps]]).reshape(episodes, steps).sum(axis=1)
-                          for k in ("r", "r_ext", "r_int")})
+        g["rows"].append(sums)
     for g in groups.values():
         rows = g.pop("rows")
         n = min(len(r["r"]) for r in rows)
-        for k in ("r", "r_ext", "r_int"):
+        for k in CURVE_KEYS:
             g[k] = np.stack([r[k][:n] for r in rows])
     return groups
 
