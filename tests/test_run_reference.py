@@ -1,19 +1,28 @@
 """A seeded run does not change with speed-ups: its metrics.jsonl and final state, byte for byte.
 
-``tests/data/run_reference.json`` was written by this file (``python
-tests/test_run_reference.py --write``) from main *before* issue 19's learning and
-checkpoint speed-ups (the plain path).  For a few short seeded runs on the simulated rig
+The reference is what the *plain path* gives: main at ``PLAIN_COMMIT``, before issue 19's
+learning and checkpoint speed-ups.  For a few short seeded runs on the simulated rig
 (intrinsic; one with a replay ring smaller than the run, so it wraps and batches repeat
 rows; one with warm-up, a start offset, Gaussian noise and a normalised IAC reward) it
 holds every line of ``metrics.jsonl`` as written (rewards, losses, Q) and the SHA-256 of
 every tensor of the final checkpoint's agent and internal model (networks, targets, Adam
 moments and step counts).  The current code must give the same bytes.
+
+The bytes of a float computation depend on the machine (which BLAS kernels torch picks
+on its CPU, and so the order of the additions), so the reference holds only on the kind
+of machine it was made on.  ``tests/data/run_reference.json`` records that machine; on
+another one the test makes the reference itself, by running the same cases on the plain
+path's source taken from git (``git archive PLAIN_COMMIT``), on this machine, in a
+subprocess.  ``python tests/test_run_reference.py --write`` rewrites the file so.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import os
+import platform
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -23,6 +32,8 @@ import torch
 
 ROOT = Path(__file__).resolve().parent.parent
 REFERENCE = ROOT / "tests" / "data" / "run_reference.json"
+#: main before issue 19's learning and checkpoint speed-ups
+PLAIN_COMMIT = "5faf268c080c2d38e13a3e32e86a0e885ad5490e"
 #: (name, MIDI file, seed, episodes, steps, config overrides)
 CASES = [
     ("paper", "straight_eighths.mid", 5, 3, 6, []),
@@ -76,9 +87,39 @@ def run_case(name: str, midi: str, seed: int, episodes: int, steps: int, overrid
             "steps": state["agent"]["steps"], "n_updates": state["agent"]["n_updates"]}
 
 
+def machine() -> dict[str, str]:
+    """What decides the rounding of this machine's float kernels."""
+    import numpy
+
+    cpu = platform.processor()
+    try:
+        cpu = next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                   if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return {"cpu": cpu, "arch": platform.machine(), "capability": torch.backends.cpu.get_cpu_capability(),
+            "torch": torch.__version__, "numpy": numpy.__version__}
+
+
+def plain_reference() -> list[dict]:
+    """The cases run on this machine by the plain path's source (``PLAIN_COMMIT`` from git)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", PLAIN_COMMIT, "src"], capture_output=True)
+        if archive.returncode != 0:
+            pytest.fail(f"the reference was made on another machine, and the plain path ({PLAIN_COMMIT[:7]}) "
+                        f"is not in this clone's history to make it here: {archive.stderr.decode().strip()}")
+        subprocess.run(["tar", "-x", "-C", tmp], input=archive.stdout, check=True)
+        env = {**os.environ, "PYTHONPATH": os.path.join(tmp, "src")}
+        out = subprocess.run([sys.executable, __file__, "--emit"], capture_output=True, text=True, env=env, cwd=tmp)
+        assert out.returncode == 0, out.stderr
+        return json.loads(out.stdout)
+
+
 @pytest.fixture(scope="module")
 def reference() -> dict[str, dict]:
-    return {r["name"]: r for r in json.loads(REFERENCE.read_text())}
+    doc = json.loads(REFERENCE.read_text())
+    cases = doc["cases"] if doc.get("machine") == machine() else plain_reference()
+    return {r["name"]: r for r in cases}
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
@@ -93,7 +134,14 @@ def test_a_seeded_run_gives_the_plain_paths_bytes(case, reference):
 
 
 if __name__ == "__main__":
-    if sys.argv[1:] != ["--write"]:
-        sys.exit("usage: python tests/test_run_reference.py --write   (only with the plain path checked out)")
-    REFERENCE.write_text(json.dumps([run_case(*c) for c in CASES], indent=1) + "\n")
-    print(f"wrote {REFERENCE}")
+    if sys.argv[1:] == ["--emit"]:  # in plain_reference's subprocess: the cases on the code it imports
+        import zrob_imrl
+
+        assert not Path(zrob_imrl.__file__).is_relative_to(ROOT), "--emit must import the plain path's source"
+        print(json.dumps([run_case(*c) for c in CASES]))
+    elif sys.argv[1:] == ["--write"]:
+        REFERENCE.write_text(json.dumps({"machine": machine(), "commit": PLAIN_COMMIT, "cases": plain_reference()},
+                                        indent=1) + "\n")
+        print(f"wrote {REFERENCE}")
+    else:
+        sys.exit("usage: python tests/test_run_reference.py --write   (the plain path's cases, made on this machine)")
