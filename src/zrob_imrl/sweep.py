@@ -349,9 +349,8 @@ def run_outcome(path: Path, takes: int, replay: bool = False) -> dict:
                          f"({'--replay' if replay else f'its eval.json is not of {takes} takes by this evaluate'}); "
                          "run it again, or report it with the version that made it")
     result = evaluate(Run(path), takes)
+    Run(path).write_curves()  # before eval.json, which marks the run evaluated
     _write_json(path / "eval.json", result)
-    if not (path / CURVES_FILE).exists():
-        Run(path).write_curves()
     return result
 
 
