@@ -101,6 +101,12 @@ def curve(run) -> list[float]:
     return [float(np.mean([x["r_ext"] for x in m[e * T:(e + 1) * T]])) for e in range(n)]
 
 
+def fitted_of(out: Path, seed: int) -> Path:
+    """Where stand-in ``seed``'s identification writes its overlay (the results' ``fitted``
+    names the same file by the path the bench had when it ran)."""
+    return Path(out) / "identify" / f"standin-{seed}" / "fitted.yaml"
+
+
 def job_identify(args: dict, seed: int) -> dict:
     """``zrob calibrate --identify`` on stand-in ``seed``: its designed takes, the fit, the overlay."""
     from zrob_imrl.calibrate import record_identification
@@ -108,7 +114,7 @@ def job_identify(args: dict, seed: int) -> dict:
     from zrob_imrl.rig import make_rig
 
     t0, c0 = time.time(), _cpu()
-    out = Path(args["out"]) / "identify" / f"standin-{seed}"
+    out = fitted_of(Path(args["out"]), seed).parent
     rec = out / "takes"
     shutil.rmtree(out, ignore_errors=True)  # a killed identification is done again whole
     out.mkdir(parents=True)
@@ -268,7 +274,9 @@ def main() -> int:
     args = {k: getattr(ns, k) for k in ("out", "episodes", "steps", "pretrain_episodes", "id_takes", "id_restarts",
                                          "id_evals", "sets")}
     settings = out / "settings.json"
-    if settings.exists() and json.loads(settings.read_text()) != {**args, "out": str(out)}:
+    # where the directory is does not count: a bench kept in git goes on in another clone
+    same = {k: v for k, v in args.items() if k != "out"}
+    if settings.exists() and {k: v for k, v in json.loads(settings.read_text()).items() if k != "out"} != same:
         ap.error(f"{out} holds a bench with other settings ({settings}); give another --out")
     _write_json(settings, {**args, "out": str(out)})
 
@@ -313,7 +321,7 @@ def main() -> int:
                     fut = pool.submit(job_buffer, args, key[1], key[2], results[("identify", key[2])]["takes"])
                 else:
                     ident = results[("identify", key[2])]
-                    fut = pool.submit(job_pretrained, args, key[1], key[2], ident["fitted"], ident["takes"])
+                    fut = pool.submit(job_pretrained, args, key[1], key[2], str(fitted_of(out, key[2])), ident["takes"])
                 running[fut] = key
 
         submit()

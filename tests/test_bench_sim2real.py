@@ -1,5 +1,5 @@
 """benchmarks/bench_sim2real.py's counting: takes to reach and hold the threshold, the
-identification's takes added, the ratio's bootstrap interval."""
+identification's takes added, the ratio's bootstrap interval; a tiny bench resumed elsewhere."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import bench_sim2real as bench  # noqa: E402
 
@@ -35,3 +36,25 @@ def test_the_bootstrap_interval_holds_the_ratio_of_the_medians():
     a, b = np.array([400.0, 500, 600, 800]), np.array([100.0, 90, 110, 120])
     lo, hi = bench.bootstrap_ratio(a, b)
     assert lo <= np.median(a) / np.median(b) <= hi and lo > 3 and hi < 9
+
+
+def test_a_bench_moved_elsewhere_goes_on_where_it_stopped(tmp_path):
+    """Every job's result is kept, and the directory may move (a bench kept in git under
+    results/ goes on in another clone): the same arguments there run nothing again."""
+    import shutil
+    import subprocess
+
+    small = ["--seeds", "1", "--patterns", "straight_eighths", "--episodes", "2", "--steps", "2",
+             "--pretrain-episodes", "2", "--id-takes", "6", "--id-restarts", "1", "--id-evals", "20",
+             "--processes", "1"]
+    bench = [sys.executable, str(ROOT / "benchmarks" / "bench_sim2real.py")]
+    first = subprocess.run([*bench, "--out", str(tmp_path / "a"), *small], capture_output=True, text=True)
+    assert first.returncode == 0, first.stderr
+    assert "0 done before, 3 to run" in first.stdout
+    shutil.move(tmp_path / "a", tmp_path / "b")
+    again = subprocess.run([*bench, "--out", str(tmp_path / "b"), *small], capture_output=True, text=True)
+    assert again.returncode == 0, again.stderr
+    assert "3 done before, 0 to run" in again.stdout
+    other = subprocess.run([*bench, "--out", str(tmp_path / "b"), *small[:-2], "--processes", "1", "--steps", "3"],
+                           capture_output=True, text=True)
+    assert other.returncode == 2 and "holds a bench with other settings" in other.stderr
