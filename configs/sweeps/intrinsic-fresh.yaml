@@ -2,8 +2,9 @@
 # intrinsic reward discover double and triple strokes?  Settings, names and overrides as
 # the protocol's table; every setting is compared with `ext` (the default baseline)
 # except paper-progress (with paper-ext) and merged-progress (with merged-ext).
-#   zrob sweep configs/sweeps/intrinsic-fresh.yaml    (from the repository root)
-#   zrob sweep --report sweeps/intrinsic-fresh        (the tables again, no training)
+#   zrob sweep configs/sweeps/intrinsic-fresh.yaml --out results/intrinsic-fresh
+#   zrob sweep --report results/intrinsic-fresh       (the tables again, no training)
+# (from the repository root; the finished runs are kept in git, docs/sweep.md)
 # 5 patterns x 12 settings x 10 seeds = 600 runs of N = 200, T = 25.
 # configs/sweeps/intrinsic.yaml is the same grid on the tuning seeds 0-9; run this one
 # once, untouched, only after the tuning is frozen (docs/experiments.md, "Seeds").
