@@ -7,7 +7,9 @@ thread sends one command per motor every ``1 / robot.can.rate`` seconds on absol
 own period jitter and deadline misses.  Replies arrive on a python-can ``Notifier``
 thread; every exception there is caught and handed to the streaming thread, which
 stops.  A motor error code, a temperature above ``robot.max_temperature``, a motor
-silent for longer than ``robot.can.reply_timeout``, Ctrl-C or any other exception lead
+that leaves a command unanswered for longer than ``robot.can.reply_timeout`` (counted
+from the first command sent after its last reply, so a host that was itself late to send
+does not blame the motor), Ctrl-C or any other exception lead
 to a safe stop -- a zero-torque command (kp = kd = torque = 0), then exit motor mode,
 for every motor -- and a :class:`DriverError` that names the motor and the cause.
 
@@ -43,6 +45,9 @@ class _Motor:
     kd: float
     last: mit.Reply | None = None
     last_time: float = 0.0
+    # perf_counter time of the first command sent since the last reply (None: all answered);
+    # silence is measured from it, so a host that was late to send is not a silent motor
+    unanswered_since: float | None = None
     replies: int = 0
     short_replies: int = 0
     got_reply: threading.Event = field(default_factory=threading.Event)
@@ -184,6 +189,7 @@ class CanDriver(Driver):
             return
         r = mit.unpack_reply(data, m.limits)
         m.last, m.last_time = r, time.perf_counter()
+        m.unanswered_since = None
         m.replies += 1
         if len(data) == 6:
             m.short_replies += 1
@@ -390,7 +396,7 @@ class CanDriver(Driver):
         stream_start = time.perf_counter() + 0.005
         start = stream_start + n_lead * period   # perf_counter time of pattern time t_begin
         for a in arms:
-            self.motors[a].last_time = stream_start
+            self.motors[a].unanswered_since = None
 
         def stream() -> None:
             k = 0
@@ -410,13 +416,17 @@ class CanDriver(Driver):
                             k = k2
                     ticks[k] = now
                     for a in arms:
-                        self._send(self.motors[a], frames[a][k])
+                        m = self.motors[a]
+                        if m.unanswered_since is None:
+                            m.unanswered_since = now
+                        self._send(m, frames[a][k])
                     self._check_fault()
                     for a in arms:
                         m = self.motors[a]
-                        if now - m.last_time > self.cc.reply_timeout:
+                        asked = m.unanswered_since
+                        if asked is not None and now - asked > self.cc.reply_timeout:
                             raise DriverError(f"{m.name} did not reply for "
-                                              f"{1e3 * (now - m.last_time):.0f} ms (robot.can.reply_timeout "
+                                              f"{1e3 * (now - asked):.0f} ms (robot.can.reply_timeout "
                                               f"= {1e3 * self.cc.reply_timeout:.0f} ms)")
                         r = m.last
                         if r is not None:
