@@ -55,6 +55,10 @@ class SerialDriver(Driver):
         self._pongs: list[tuple[float, float, int]] = []   # (host send, host recv, board us)
         self._ping_sent: dict[int, float] = {}
         self._last_rx = 0.0
+        # perf_counter time of the first frame written since the board last sent anything
+        # (None: it has answered): its silence counts from there, not from a heartbeat that
+        # a busy host itself sent late
+        self._unanswered_since: float | None = None
         self.ready_info: tuple | None = None
         self.unknown = 0
         self.board_errors: list[tuple[int, int, str]] = []
@@ -127,6 +131,8 @@ class SerialDriver(Driver):
             if seq is None:
                 seq = self._seq = (self._seq + 1) & 0xFF
             data = P.encode_frame(type_, seq, body)
+            if self._unanswered_since is None:
+                self._unanswered_since = time.perf_counter()
             if type_ == P.PING:   # stamped before it leaves: the PONG's board time is later
                 self._ping_sent[seq] = time.perf_counter()
                 if len(self._ping_sent) > 64:
@@ -174,6 +180,7 @@ class SerialDriver(Driver):
     def _dispatch(self, fr: P.Frame) -> None:
         now = time.perf_counter()
         self._last_rx = now
+        self._unanswered_since = None
         try:
             if fr.type in (P.ACK, P.NACK):
                 with self._ack_cond:
@@ -202,10 +209,11 @@ class SerialDriver(Driver):
                 if self._fault is not None:
                     return
                 t = time.perf_counter()
+                asked = self._unanswered_since   # before this PING: the board cannot have answered it yet
                 self._write(P.PING)
-                if self._last_rx and t - self._last_rx > 3 * self.sc.heartbeat + self.sc.reply_timeout:
+                if asked is not None and t - asked > 3 * self.sc.heartbeat + self.sc.reply_timeout:
                     raise DriverError(f"the board stopped answering: nothing received for "
-                                      f"{t - self._last_rx:.2f} s")
+                                      f"{t - asked:.2f} s after a frame was sent")
         except BaseException as exc:  # noqa: BLE001
             self._set_fault(exc if isinstance(exc, DriverError) else DriverError(f"heartbeat failed: {exc}"))
 
@@ -322,11 +330,11 @@ class SerialDriver(Driver):
         while True:
             self._check_fault()
             left = deadline - time.perf_counter()
-            if left <= 0:
-                raise DriverError(f"the board sent no {what} in time")
-            try:
-                ev = self._events.get(timeout=min(left, 0.05))
+            try:   # past the deadline, what already arrived still counts (a late host is no late board)
+                ev = self._events.get(timeout=min(left, 0.05)) if left > 0 else self._events.get_nowait()
             except queue.Empty:
+                if left <= 0:
+                    raise DriverError(f"the board sent no {what} in time") from None
                 continue
             if ev[0] == P.ERROR:
                 code, arm, text = ev[1]
