@@ -201,7 +201,7 @@ def test_serial_take_is_aligned_through_the_board_clock():
 
     with FakeBoard() as board:
         cfg = load_config(overrides=["rig=serial", f"robot.serial.port={board.port}", "audio.latency=0.0",
-                                     "robot.serial.heartbeat=0.2", "pattern.window=1.0"])
+                                     "robot.serial.heartbeat=1.0", "pattern.window=1.0"])
         plan = calibration_plan(cfg, "left")
         # the board's own start time (its clock is perf_counter based) + the stroke time
         clicks = lambda: [board._t_start + plan.strokes[0].time - board._window[0]]  # noqa: E731
@@ -229,7 +229,8 @@ def _zrob(*args):
     import subprocess
     import sys
 
-    return subprocess.run([sys.executable, "-m", "zrob_imrl", *args], capture_output=True, text=True, timeout=120)
+    # a hang guard, not a time budget: on a loaded 2-core machine rescore alone took over 120 s
+    return subprocess.run([sys.executable, "-m", "zrob_imrl", *args], capture_output=True, text=True, timeout=900)
 
 
 def test_cli_devices_lists_serial_and_can():
@@ -296,7 +297,9 @@ def test_board_vanishing_during_training_keeps_the_last_checkpoint(tmp_path, mon
             return made[-1]
 
         monkeypatch.setattr(env_mod, "make_rig", fake_make_rig)
-        sets = ["rig=serial", f"robot.serial.port={board.port}", "robot.serial.heartbeat=0.2",
+        # the board's own watchdog (3 heartbeats) is real time: 3 s, which a loaded machine's
+        # heartbeat thread meets; the vanishing is noticed by the reader, not the watchdog
+        sets = ["rig=serial", f"robot.serial.port={board.port}", "robot.serial.heartbeat=1.0",
                 f"train.runs_dir={tmp_path}", "pattern.window=1.0"]
         with pytest.raises(DriverError, match="watchdog stops the motors"):
             train(midi=root / "midi" / "straight_eighths.mid", episodes=2, steps=2, quiet=True, overrides=sets)
