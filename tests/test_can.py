@@ -144,17 +144,25 @@ def test_six_byte_replies(channel, sim):
 
 
 def _fault_during(channel, sim, fault, match, *extra):
+    """``fault()`` once the motors are receiving the setpoints of a 10 s plan (an event,
+    not a timer a loaded machine may fire late); the driver must raise ``match`` and stop."""
     cfg = make_cfg(channel, *extra)
     drv = CanDriver(cfg).open()
-    timer = threading.Timer(0.15, fault)
-    timer.start()
     before = len(sim[1].commands)
-    plan = short_plan(3.0)
+    fired = threading.Event()
+
+    def fault_once_streaming():
+        if settle(lambda: len(sim[1].commands) > before + 10):
+            fault()
+            fired.set()
+
+    plan = short_plan(10.0)
     try:
         with pytest.raises(DriverError, match=match) as err:
-            drv.perform(plan, -0.1, 3.0)
+            drv.perform(plan, -0.1, 10.0,
+                        on_start=lambda start: threading.Thread(target=fault_once_streaming, daemon=True).start())
+        assert fired.is_set()
     finally:
-        timer.cancel()
         drv.close()
     # safe stop: a zero-torque command, then exit motor mode, for every motor
     assert settle(lambda: all(sim[m].specials[-1] == "exit" for m in (1, 2)))
@@ -162,8 +170,8 @@ def _fault_during(channel, sim, fault, match, *extra):
         last = sim[mid].commands[-1]
         assert last[3] == 0.0 and last[4] == 0.0 and abs(last[5]) < 0.01
         assert sim[mid].specials[-1] == "exit" and not sim[mid].enabled
-    # it stopped at the fault, not at the end of the plan (1550 setpoints and the lead)
-    assert len(sim[1].commands) - before - 1 < 3.1 * 500 / 2
+    # it stopped at the fault, not at the end of the plan (5050 setpoints and the lead)
+    assert len(sim[1].commands) - before - 1 < 10.1 * 500 / 2
     return err.value
 
 

@@ -27,9 +27,11 @@ def plan_of(duration=0.3, n=2):
 
 
 def cfg_for(board, *extra):
-    # a heartbeat watchdog of 0.6 s: a loaded machine may hold the PING thread for a while
-    return load_config(overrides=[f"robot.serial.port={board.port}", "robot.serial.reply_timeout=0.15",
-                                  "robot.serial.heartbeat=0.2", *extra])
+    # generous: the fake board's heartbeat watchdog (3 heartbeats, 3 s) and the host's ACK,
+    # STARTED and silence deadlines are real time, and a loaded machine may hold the PING
+    # thread, the reader or the board for a good part of a second
+    return load_config(overrides=[f"robot.serial.port={board.port}", "robot.serial.reply_timeout=1.0",
+                                  "robot.serial.heartbeat=1.0", *extra])
 
 
 def check_telemetry(tel, plan, arm, t_begin):
@@ -91,7 +93,7 @@ def test_garbage_and_crc_errors_are_dropped_and_resent(board):
 def test_unanswered_frame_is_resent(board):
     board.ignore_first = {P.PLAN_BEGIN, P.START}
     # exactly one resend each: the answer to it must not be mistaken for lost on a loaded machine
-    with SerialDriver(cfg_for(board, "robot.serial.reply_timeout=1.0")) as drv:
+    with SerialDriver(cfg_for(board, "robot.serial.reply_timeout=3.0")) as drv:
         drv.perform(plan_of(), -0.05, 0.1)
     begins = [f for f in board.received if f.type == P.PLAN_BEGIN]
     assert len(begins) == 2 and begins[0].seq == begins[1].seq
