@@ -128,6 +128,8 @@ class SimAkMotors:
                        for mid, model in (motors or {1: "AK80-6", 2: "AK80-6"}).items()}
         self._targets: dict[int, tuple | None] = {mid: None for mid in self.motors}
         self._stop = threading.Event()
+        self._idle = threading.Condition()
+        self._empty_polls = 0   # receive polls that found the bus empty
         self._thread = threading.Thread(target=self._serve, name="sim-ak-motors", daemon=True)
         self.error: BaseException | None = None
         self.realtime = realtime   # SCHED_FIFO for the serving thread, like hardware that is never late
@@ -135,6 +137,14 @@ class SimAkMotors:
 
     def __getitem__(self, motor_id: int) -> SimAkMotor:
         return self.motors[motor_id]
+
+    def wait_idle(self, timeout: float = 60.0) -> bool:
+        """Wait until every frame sent before this call has been handled (the serving
+        thread, however late a loaded machine runs it, then finds the bus empty); False
+        on timeout.  Tests call it before reading ``commands`` of a finished take."""
+        with self._idle:
+            n = self._empty_polls
+            return self._idle.wait_for(lambda: self._empty_polls > n or not self._thread.is_alive(), timeout)
 
     def _serve(self) -> None:
         import can
@@ -152,7 +162,12 @@ class SimAkMotors:
                 now = time.perf_counter()
                 for mid, m in self.motors.items():
                     m.advance(now, self._targets[mid])
-                if msg is None or msg.is_extended_id or msg.arbitration_id not in self.motors:
+                if msg is None:   # a poll that began after a frame was sent would have got it
+                    with self._idle:
+                        self._empty_polls += 1
+                        self._idle.notify_all()
+                    continue
+                if msg.is_extended_id or msg.arbitration_id not in self.motors:
                     continue  # extended frames are not MIT frames: a real motor ignores them
                 m = self.motors[msg.arbitration_id]
                 d = bytes(msg.data)
@@ -178,6 +193,9 @@ class SimAkMotors:
                                               data=m.encode_reply()))
         except BaseException as exc:  # noqa: BLE001 - reported to whoever inspects the sim
             self.error = exc
+        finally:
+            with self._idle:
+                self._idle.notify_all()
 
     def close(self) -> None:
         self._stop.set()
