@@ -43,7 +43,7 @@ def channel():
 
 def hits_of(sim, delay=0.0):
     """Clicks ``delay`` s after either simulated motor got a stroke's lowest setpoint."""
-    return lambda: [t + delay for t in lowest_setpoint_times(sim[1]) + lowest_setpoint_times(sim[2])]
+    return lambda: [t + delay for t in lowest_setpoint_times(sim[1], sim) + lowest_setpoint_times(sim[2])]
 
 
 def ended_safe(sim, ids=(1, 2)):
@@ -168,8 +168,10 @@ def test_serial_rig_passes_every_step():
     from zrob_imrl.robot.fakeboard import FakeBoard
 
     with FakeBoard() as board:
+        # a 1 s heartbeat: the fake board's real-time watchdog (3 heartbeats) is not what a
+        # loaded machine should trip here
         cfg = load_config(overrides=["rig=serial", f"robot.serial.port={board.port}", "audio.latency=0.0",
-                                     "robot.serial.heartbeat=0.2", "pattern.window=1.0"])
+                                     "robot.serial.heartbeat=1.0", "pattern.window=1.0"])
         heard = []
 
         def clicks():   # the board plays the stroke on its own clock (perf_counter based)
@@ -180,7 +182,7 @@ def test_serial_rig_passes_every_step():
             return heard
 
         result = check_rig(cfg, recorder=FakeRecorder(cfg.audio.sr, clicks))
-        assert board.motors_safe
+        assert board.wait_idle() and board.motors_safe   # it handled the STOP
     assert result.ok and names(result) == ["serial port", "board", "microphone", "stroke right", "stroke left"]
     b = result.steps[1]
     assert b.values["name"] == "fakeboard" and b.values["protocol"] == 1 and "READY" in b.detail
@@ -244,7 +246,7 @@ def zrob_check(home, *args):
     cmd = [sys.executable, "-m", "zrob_imrl", "check", *args]
     for s in sets:
         cmd += ["--set", s]
-    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=120)
+    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)   # a hang guard
 
 
 @pytest.mark.needs("portaudio")

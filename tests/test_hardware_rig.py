@@ -59,9 +59,13 @@ class FakeRecorder:
         self.closed = True
 
 
-def lowest_setpoint_times(motor):
+def lowest_setpoint_times(motor, sim=None):
     """perf_counter times at which a simulated AK motor received the lowest setpoint of
-    each stroke (a local minimum below 0.3 rad, strokes at least 0.2 s apart)."""
+    each stroke (a local minimum below 0.3 rad, strokes at least 0.2 s apart).  With
+    ``sim``: once it has handled every frame sent so far (a loaded machine may run the
+    simulated motors' thread well behind the driver's)."""
+    if sim is not None:
+        assert sim.wait_idle()
     cmds = motor.commands
     out = []
     for k in range(1, len(cmds) - 1):
@@ -86,7 +90,7 @@ def can_rig():
                                  "robot.lead=0.05", "audio.latency=0.0", "pattern.window=1.0",
                                  "robot.can.reply_timeout=1.0"])   # a loaded machine starves the sim
     with SimAkMotors(channel) as sim:
-        clicks = lambda: lowest_setpoint_times(sim[1])  # noqa: E731
+        clicks = lambda: lowest_setpoint_times(sim[1], sim)  # noqa: E731
         rig = HardwareRig(cfg, recorder=FakeRecorder(cfg.audio.sr, clicks))
         rig.clicks = clicks
         yield rig, cfg, sim
@@ -173,7 +177,7 @@ def test_calibrate_runs_on_the_shipped_hardware_configs(root, name):
         cfg = load_config(overrides=["robot.can.interface=virtual", f"robot.can.channel={channel}",
                                      "robot.can.reply_timeout=1.0", "audio.latency=0.0"], base=base)
         with SimAkMotors(channel) as sim:
-            clicks = lambda: lowest_setpoint_times(sim[1])  # noqa: E731
+            clicks = lambda: lowest_setpoint_times(sim[1], sim)  # noqa: E731
             with HardwareRig(cfg, recorder=FakeRecorder(cfg.audio.sr, clicks)) as rig:
                 rig.clicks = clicks
                 takes, perform = [], rig.perform
@@ -192,7 +196,7 @@ def test_calibrate_runs_on_the_shipped_hardware_configs(root, name):
             clicks = lambda: [board._t_start + plan.strokes[0].time - board._window[0]]  # noqa: E731
             with HardwareRig(cfg, recorder=FakeRecorder(cfg.audio.sr, clicks)) as rig:
                 cal = calibrate(rig, cfg, strokes=2, arm="left")
-            assert board.motors_safe
+            assert board.wait_idle() and board.motors_safe   # it handled the STOP
     assert len(cal.offsets) == 2 and not cal.missed and not cal.bad_takes
 
 
@@ -213,7 +217,7 @@ def test_serial_take_is_aligned_through_the_board_clock():
             # heard where the board played it, by the driver's start (within its clock map)
             heard = plan.strokes[0].time + board._t_start - tel["start"]
             assert first_onset(take, cfg) == pytest.approx(heard, abs=0.001)
-        assert board.motors_safe
+        assert board.wait_idle() and board.motors_safe   # it handled the STOP
 
 
 def test_make_rig_needs_a_configured_driver():
@@ -303,7 +307,7 @@ def test_board_vanishing_during_training_keeps_the_last_checkpoint(tmp_path, mon
                 f"train.runs_dir={tmp_path}", "pattern.window=1.0"]
         with pytest.raises(DriverError, match="watchdog stops the motors"):
             train(midi=root / "midi" / "straight_eighths.mid", episodes=2, steps=2, quiet=True, overrides=sets)
-        assert board.motors_safe and made and made[0].recorder.closed
+        assert board.wait_idle() and board.motors_safe and made and made[0].recorder.closed
     (run,) = [p for p in tmp_path.iterdir() if p.is_dir()]
     assert json.loads((run / "run.json").read_text())["status"] == "failed"
     state = load_state(run / "checkpoint.pt", "zrob-run")

@@ -72,7 +72,7 @@ def test_plan_round_trip(board):
         check_clock_map(drv, tel, board, -0.1, 0.3)
         check_telemetry(tel, plan, "right", -0.1)
         assert drv.status()["state"] == "done"
-    assert board.motors_safe and board.received[-1].type == P.STOP
+    assert board.wait_idle() and board.motors_safe and board.received[-1].type == P.STOP
     assert drv.dropped == 1   # the bootloader noise before the banner
 
 
@@ -107,7 +107,7 @@ def test_device_vanishing_mid_performance(board):
         drv.perform(plan_of(20.0, n=4), -0.1, 20.0)
     assert time.perf_counter() - t < 10.0   # it noticed, rather than waiting for the 20 s plan's DONE
     assert "watchdog stops the motors" in str(err.value)
-    assert board.motors_safe
+    assert board.wait_idle() and board.motors_safe
     drv.close()   # closing a dead link is fine
 
 
@@ -116,7 +116,7 @@ def test_board_error_names_the_arm_and_stops(board):
     with SerialDriver(cfg_for(board)) as drv:
         with pytest.raises(DriverError, match="arm 'left' reports motor fault: injected; STOP sent"):
             drv.perform(plan_of(3.0), -0.1, 3.0)
-    assert board.motors_safe
+    assert board.wait_idle() and board.motors_safe
     assert any(f.type == P.STOP for f in board.received)
 
 
