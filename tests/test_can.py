@@ -120,6 +120,30 @@ def test_late_ticks_are_counted_and_overdue_setpoints_skipped(channel, sim):
     np.testing.assert_allclose(got, tel["arms"]["right"]["command"][tel["sent"]], atol=mit.step(-12.5, 12.5, 16))
 
 
+def test_a_host_tick_woken_late_is_no_silent_motor(channel, sim):
+    """The host, not the motor, was late: tick 30 reports waking 3 reply timeouts after its
+    deadline, once both motors have answered every earlier command.  The motors answered
+    all they were sent, so the take completes (the overdue setpoints are skipped, the last
+    one is sent) instead of a "did not reply" stop."""
+    period, timeout = 1 / 500, 1.0
+    first, drv = [], None
+
+    def wait(deadline):
+        sleep_until(deadline)
+        first.append(deadline)
+        if round((deadline - first[0]) / period) == 30:
+            assert sim.wait_idle() and settle(lambda: all(   # every frame handled and its reply received
+                m.replies == len(sim[m.motor_id].commands) + len(sim[m.motor_id].specials)
+                for m in drv.motors.values()))
+            return deadline + 3 * timeout
+        return deadline
+
+    with CanDriver(make_cfg(channel, f"robot.can.reply_timeout={timeout}"), wait=wait) as drv:
+        tel = drv.perform(short_plan(), -0.1, 0.3)
+    assert tel["misses"] >= 1 and tel["sent"][-1] and not tel["sent"][31:-1].any()
+    check_timeline(tel)
+
+
 def test_frames_use_standard_ids(channel, sim):
     spy = can.Bus(interface="virtual", channel=channel)
     try:
