@@ -169,3 +169,39 @@ def test_roll_plan_round_trip(board):
         check_clock_map(drv, tel, board, 0.0, 0.7)
         with pytest.raises(DriverError, match="in this order"):
             drv.upload(RollPlan(1.0, ("left", "right"), 8.0, 6.0, 0.5, 0.5, 0.3, 0.3, 0.0, 0.5))
+
+
+def test_a_heartbeat_woken_late_is_no_silent_board(board):
+    """The host's heartbeat thread, not the board, was late: once every PING was answered,
+    one wait between heartbeats lasts more than twice the silence limit (3 heartbeats +
+    the reply timeout).  The board answered all it was sent: no fault, and a take runs."""
+    import threading
+
+    cfg = cfg_for(board, "robot.serial.heartbeat=0.5", "robot.serial.reply_timeout=0.5")
+    limit = 3 * 0.5 + 0.5
+    with SerialDriver(cfg) as drv:
+        overslept, seq_at = threading.Event(), []
+
+        class LateWait(threading.Event):
+            def wait(self, timeout=None):
+                if threading.current_thread().name == "zrob-serial-heartbeat" and not overslept.is_set():
+                    end = time.monotonic() + 10
+                    while (drv._ping_sent or not drv._pongs) and time.monotonic() < end:
+                        time.sleep(0.005)   # every PING answered
+                    time.sleep(2.5 * limit)
+                    seq_at.append(drv._seq)
+                    overslept.set()
+                    return self.is_set()   # woken late, not stopped: the heartbeat goes on
+                return super().wait(timeout)
+
+        drv._stop = LateWait()
+        end = time.monotonic() + 60
+        while not overslept.is_set() and time.monotonic() < end:
+            time.sleep(0.05)
+        assert overslept.is_set()
+        # two more PINGs written: the check after the late wait has run
+        while (drv._seq - seq_at[0]) % 256 < 2 and drv._fault is None and time.monotonic() < end:
+            time.sleep(0.01)
+        assert drv._fault is None, drv._fault
+        drv.perform(plan_of(), -0.05, 0.1)
+    assert board.wait_idle() and board.motors_safe
