@@ -60,7 +60,15 @@ def assert_same_plan(got, want):
     assert got.hold == pytest.approx(dict(want.hold))
 
 
-def test_plan_round_trip(board):
+def test_plan_round_trip():
+    # pyserial empties the input buffer when it opens the port: the board boots (bootloader
+    # noise, then READY) well after that, as an Uno does after the reset the opening causes,
+    # however late a loaded machine opens it
+    with FakeBoard(boot_delay=1.5) as board:
+        _plan_round_trip(board)
+
+
+def _plan_round_trip(board):
     plan = plan_of(1.0, n=15)   # three PLAN_STROKES frames
     with SerialDriver(cfg_for(board)) as drv:
         assert drv.ready_info[3] == "fakeboard"
