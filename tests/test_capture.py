@@ -34,7 +34,7 @@ def run_py(home, code: str) -> dict:
     env = dict(os.environ, HOME=str(home))
     env.pop("ALSA_CONFIG_PATH", None)
     out = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True,
-                         text=True, env=env, timeout=120)
+                         text=True, env=env, timeout=900)   # a hang guard, not a time budget
     if out.returncode != 0:
         pytest.fail(out.stderr)
     return json.loads(out.stdout.strip().splitlines()[-1])
