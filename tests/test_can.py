@@ -120,6 +120,30 @@ def test_late_ticks_are_counted_and_overdue_setpoints_skipped(channel, sim):
     np.testing.assert_allclose(got, tel["arms"]["right"]["command"][tel["sent"]], atol=mit.step(-12.5, 12.5, 16))
 
 
+def test_a_host_tick_woken_late_is_no_silent_motor(channel, sim):
+    """The host, not the motor, was late: tick 30 reports waking 3 reply timeouts after its
+    deadline, once both motors have answered every earlier command.  The motors answered
+    all they were sent, so the take completes (the overdue setpoints are skipped, the last
+    one is sent) instead of a "did not reply" stop."""
+    period, timeout = 1 / 500, 1.0
+    first, drv = [], None
+
+    def wait(deadline):
+        sleep_until(deadline)
+        first.append(deadline)
+        if round((deadline - first[0]) / period) == 30:
+            assert sim.wait_idle() and settle(lambda: all(   # every frame handled and its reply received
+                m.replies == len(sim[m.motor_id].commands) + len(sim[m.motor_id].specials)
+                for m in drv.motors.values()))
+            return deadline + 3 * timeout
+        return deadline
+
+    with CanDriver(make_cfg(channel, f"robot.can.reply_timeout={timeout}"), wait=wait) as drv:
+        tel = drv.perform(short_plan(), -0.1, 0.3)
+    assert tel["misses"] >= 1 and tel["sent"][-1] and not tel["sent"][31:-1].any()
+    check_timeline(tel)
+
+
 def test_frames_use_standard_ids(channel, sim):
     spy = can.Bus(interface="virtual", channel=channel)
     try:
@@ -144,17 +168,25 @@ def test_six_byte_replies(channel, sim):
 
 
 def _fault_during(channel, sim, fault, match, *extra):
+    """``fault()`` once the motors are receiving the setpoints of a 10 s plan (an event,
+    not a timer a loaded machine may fire late); the driver must raise ``match`` and stop."""
     cfg = make_cfg(channel, *extra)
     drv = CanDriver(cfg).open()
-    timer = threading.Timer(0.15, fault)
-    timer.start()
     before = len(sim[1].commands)
-    plan = short_plan(3.0)
+    fired = threading.Event()
+
+    def fault_once_streaming():
+        if settle(lambda: len(sim[1].commands) > before + 10):
+            fault()
+            fired.set()
+
+    plan = short_plan(10.0)
     try:
         with pytest.raises(DriverError, match=match) as err:
-            drv.perform(plan, -0.1, 3.0)
+            drv.perform(plan, -0.1, 10.0,
+                        on_start=lambda start: threading.Thread(target=fault_once_streaming, daemon=True).start())
+        assert fired.is_set()
     finally:
-        timer.cancel()
         drv.close()
     # safe stop: a zero-torque command, then exit motor mode, for every motor
     assert settle(lambda: all(sim[m].specials[-1] == "exit" for m in (1, 2)))
@@ -162,8 +194,8 @@ def _fault_during(channel, sim, fault, match, *extra):
         last = sim[mid].commands[-1]
         assert last[3] == 0.0 and last[4] == 0.0 and abs(last[5]) < 0.01
         assert sim[mid].specials[-1] == "exit" and not sim[mid].enabled
-    # it stopped at the fault, not at the end of the plan (1550 setpoints and the lead)
-    assert len(sim[1].commands) - before - 1 < 3.1 * 500 / 2
+    # it stopped at the fault, not at the end of the plan (5050 setpoints and the lead)
+    assert len(sim[1].commands) - before - 1 < 10.1 * 500 / 2
     return err.value
 
 

@@ -27,9 +27,11 @@ def plan_of(duration=0.3, n=2):
 
 
 def cfg_for(board, *extra):
-    # a heartbeat watchdog of 0.6 s: a loaded machine may hold the PING thread for a while
-    return load_config(overrides=[f"robot.serial.port={board.port}", "robot.serial.reply_timeout=0.15",
-                                  "robot.serial.heartbeat=0.2", *extra])
+    # generous: the fake board's heartbeat watchdog (3 heartbeats, 3 s) and the host's ACK,
+    # STARTED and silence deadlines are real time, and a loaded machine may hold the PING
+    # thread, the reader or the board for a good part of a second
+    return load_config(overrides=[f"robot.serial.port={board.port}", "robot.serial.reply_timeout=1.0",
+                                  "robot.serial.heartbeat=1.0", *extra])
 
 
 def check_telemetry(tel, plan, arm, t_begin):
@@ -58,7 +60,15 @@ def assert_same_plan(got, want):
     assert got.hold == pytest.approx(dict(want.hold))
 
 
-def test_plan_round_trip(board):
+def test_plan_round_trip():
+    # pyserial empties the input buffer when it opens the port: the board boots (bootloader
+    # noise, then READY) well after that, as an Uno does after the reset the opening causes,
+    # however late a loaded machine opens it
+    with FakeBoard(boot_delay=1.5) as board:
+        _plan_round_trip(board)
+
+
+def _plan_round_trip(board):
     plan = plan_of(1.0, n=15)   # three PLAN_STROKES frames
     with SerialDriver(cfg_for(board)) as drv:
         assert drv.ready_info[3] == "fakeboard"
@@ -70,7 +80,7 @@ def test_plan_round_trip(board):
         check_clock_map(drv, tel, board, -0.1, 0.3)
         check_telemetry(tel, plan, "right", -0.1)
         assert drv.status()["state"] == "done"
-    assert board.motors_safe and board.received[-1].type == P.STOP
+    assert board.wait_idle() and board.motors_safe and board.received[-1].type == P.STOP
     assert drv.dropped == 1   # the bootloader noise before the banner
 
 
@@ -91,7 +101,7 @@ def test_garbage_and_crc_errors_are_dropped_and_resent(board):
 def test_unanswered_frame_is_resent(board):
     board.ignore_first = {P.PLAN_BEGIN, P.START}
     # exactly one resend each: the answer to it must not be mistaken for lost on a loaded machine
-    with SerialDriver(cfg_for(board, "robot.serial.reply_timeout=1.0")) as drv:
+    with SerialDriver(cfg_for(board, "robot.serial.reply_timeout=3.0")) as drv:
         drv.perform(plan_of(), -0.05, 0.1)
     begins = [f for f in board.received if f.type == P.PLAN_BEGIN]
     assert len(begins) == 2 and begins[0].seq == begins[1].seq
@@ -105,7 +115,7 @@ def test_device_vanishing_mid_performance(board):
         drv.perform(plan_of(20.0, n=4), -0.1, 20.0)
     assert time.perf_counter() - t < 10.0   # it noticed, rather than waiting for the 20 s plan's DONE
     assert "watchdog stops the motors" in str(err.value)
-    assert board.motors_safe
+    assert board.wait_idle() and board.motors_safe
     drv.close()   # closing a dead link is fine
 
 
@@ -114,7 +124,7 @@ def test_board_error_names_the_arm_and_stops(board):
     with SerialDriver(cfg_for(board)) as drv:
         with pytest.raises(DriverError, match="arm 'left' reports motor fault: injected; STOP sent"):
             drv.perform(plan_of(3.0), -0.1, 3.0)
-    assert board.motors_safe
+    assert board.wait_idle() and board.motors_safe
     assert any(f.type == P.STOP for f in board.received)
 
 
@@ -167,3 +177,39 @@ def test_roll_plan_round_trip(board):
         check_clock_map(drv, tel, board, 0.0, 0.7)
         with pytest.raises(DriverError, match="in this order"):
             drv.upload(RollPlan(1.0, ("left", "right"), 8.0, 6.0, 0.5, 0.5, 0.3, 0.3, 0.0, 0.5))
+
+
+def test_a_heartbeat_woken_late_is_no_silent_board(board):
+    """The host's heartbeat thread, not the board, was late: once every PING was answered,
+    one wait between heartbeats lasts more than twice the silence limit (3 heartbeats +
+    the reply timeout).  The board answered all it was sent: no fault, and a take runs."""
+    import threading
+
+    cfg = cfg_for(board, "robot.serial.heartbeat=0.5", "robot.serial.reply_timeout=0.5")
+    limit = 3 * 0.5 + 0.5
+    with SerialDriver(cfg) as drv:
+        overslept, seq_at = threading.Event(), []
+
+        class LateWait(threading.Event):
+            def wait(self, timeout=None):
+                if threading.current_thread().name == "zrob-serial-heartbeat" and not overslept.is_set():
+                    end = time.monotonic() + 10
+                    while (drv._ping_sent or not drv._pongs) and time.monotonic() < end:
+                        time.sleep(0.005)   # every PING answered
+                    time.sleep(2.5 * limit)
+                    seq_at.append(drv._seq)
+                    overslept.set()
+                    return self.is_set()   # woken late, not stopped: the heartbeat goes on
+                return super().wait(timeout)
+
+        drv._stop = LateWait()
+        end = time.monotonic() + 60
+        while not overslept.is_set() and time.monotonic() < end:
+            time.sleep(0.05)
+        assert overslept.is_set()
+        # two more PINGs written: the check after the late wait has run
+        while (drv._seq - seq_at[0]) % 256 < 2 and drv._fault is None and time.monotonic() < end:
+            time.sleep(0.01)
+        assert drv._fault is None, drv._fault
+        drv.perform(plan_of(), -0.05, 0.1)
+    assert board.wait_idle() and board.motors_safe
