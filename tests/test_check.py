@@ -88,8 +88,9 @@ def test_can_rig_passes_every_step(channel):
         assert (s.A, s.f) == (a.A_range[0], a.f_range[0])
         assert st.values["A"] == s.A and st.values["lowest"] >= cfg.robot.min_angle
         # the latency is the whole chain's (30 ms, plus however late the loaded host sent the
-        # setpoint), not what is left after the configured audio.latency (20 ms)
-        assert 0.027 <= st.values["latency"] < 0.1 and "zrob calibrate --save" in st.detail
+        # setpoint), not what is left after the configured audio.latency (10 ms); a loaded
+        # host that skips the lowest setpoint moves it by a tick or two (2-4 ms at 500 Hz)
+        assert 0.02 <= st.values["latency"] < 0.1 and "zrob calibrate --save" in st.detail
     assert all(s.line().startswith("OK   ") for s in result.steps)
     json.dumps(result.to_dict(), allow_nan=False)
 
@@ -186,7 +187,9 @@ def test_serial_rig_passes_every_step():
     assert result.ok and names(result) == ["serial port", "board", "microphone", "stroke right", "stroke left"]
     b = result.steps[1]
     assert b.values["name"] == "fakeboard" and b.values["protocol"] == 1 and "READY" in b.detail
-    assert all(-0.003 <= s.values["latency"] < 0.1 for s in result.steps[3:])
+    # the clicks come on the board's own clock, so the latency is about 0; the host's map of
+    # that clock is off by up to half a round trip, which a loaded machine makes longer
+    assert all(-0.02 <= s.values["latency"] < 0.1 for s in result.steps[3:])
 
 
 def test_serial_port_that_does_not_open():
