@@ -206,6 +206,7 @@ def seeds_mode(args, train_mod) -> int:
                                    for seed in range(K)])
             doc = {"cpu": time.process_time() - c + _children_cpu() - kids, "wall": time.perf_counter() - t,
                    "learn": sum(CPU[x] for x in LEARNING_GROUP),
+                   "stages": {x: [CPU[x], CALLS[x]] for x in (*STAGES, *LEARNING_GROUP)},
                    "failed": [repr(x) for x in results if isinstance(x, BaseException)]}
             os.write(w, json.dumps(doc).encode())
             os._exit(0)
@@ -240,6 +241,18 @@ def seeds_mode(args, train_mod) -> int:
           + ("   (scaled from this run's takes)" if scale != 1 else ""))
     print(f"  {'paper-scale runs per hour, 2 cores':34s} {2 * 3600 / (one * scale):9.0f} "
           f"{2 * 3600 / (per * scale):9.0f}")
+    print(f"  {'stage (CPU ms per call)':34s} {'single':>9} {'group':>9}   (group: the seeds' loops, "
+          "their learning batched)")
+    stages = doc["stages"]
+    for label in STAGES:
+        if label in LEARNING_SINGLE:
+            continue
+        g_cpu, g_calls = stages[label]
+        print(f"  {label:34s} {1e3 * CPU[label] / max(CALLS[label], 1):9.2f} {1e3 * g_cpu / max(g_calls, 1):9.2f}")
+    for one_label, group_label in zip(LEARNING_SINGLE, LEARNING_GROUP):
+        g_cpu, _ = stages[group_label]
+        print(f"  {one_label + ' (per seed)':34s} {1e3 * CPU[one_label] / max(CALLS[one_label], 1):9.2f} "
+              f"{1e3 * g_cpu / (K * takes):9.2f}")
     print(f"  wall: {wall_single:.1f} s for the {K} single runs, {wall_group:.1f} s for the group")
     print(f"  group runs whose metrics.jsonl is byte for byte the single run's: {same}/{K}"
           + (f"; {len(failed)} failed: {failed[0]}" if failed else ""))
