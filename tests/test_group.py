@@ -135,35 +135,3 @@ def test_ctrl_c_stops_every_seed_with_its_checkpoint_and_the_group_resumes(tmp_p
     assert all(isinstance(r, Run) for r in results), results
     for s in SEEDS:
         assert _files(tmp_path / f"group-{s}") == _files(alone[s]), s
-
-
-def test_the_seeds_take_turns_between_their_learner_calls(tmp_path, monkeypatch):
-    """Between two learner calls a seed plays its take alone: no two seeds are ever inside a
-    take at once (each take sleeps a moment, which lets another thread run if one could), and
-    the runs stay their single runs."""
-    import threading
-
-    from zrob_imrl.env import DrumEnv
-
-    lock, inside, most = threading.Lock(), [0], [0]
-    step = DrumEnv.step
-
-    def one_at_a_time(self, action):
-        with lock:
-            inside[0] += 1
-            most[0] = max(most[0], inside[0])
-        try:
-            time.sleep(0.002)  # releases the GIL: a seed that may run, runs now
-            return step(self, action)
-        finally:
-            with lock:
-                inside[0] -= 1
-
-    midi, episodes, steps = "straight_eighths.mid", 1, 4
-    alone = {s: _alone(tmp_path / f"alone-{s}", midi, _sets(s, episodes, steps)) for s in SEEDS}
-    monkeypatch.setattr(DrumEnv, "step", one_at_a_time)
-    seats = [Seat(tmp_path / f"group-{s}", ROOT / "midi" / midi, None, _sets(s, episodes, steps)) for s in SEEDS]
-    assert all(isinstance(r, Run) for r in train_group(seats))
-    assert most[0] == 1
-    for s in SEEDS:
-        assert _files(tmp_path / f"group-{s}") == _files(alone[s]), s

@@ -12,8 +12,6 @@ agent and internal model are stood in for by a seat (:class:`_SeatAgent`,
 :class:`_SeatCuriosity`) whose ``act``, ``reward`` and ``update`` wait until every seed
 at the same take has asked, and then one :class:`~zrob_imrl.agent.batched.BatchedSeeds`
 computation answers them all, bit for bit as each seed alone would have been answered.
-Between two such calls the seeds take turns (:class:`_Rendezvous`): one plays its take
-while the others wait, instead of all contending for the GIL.
 So a seed's run is the same run it would be on its own (``tests/test_group.py``
 compares the files), and any of its directories resumes on its own with
 ``zrob train --resume``.
@@ -60,34 +58,20 @@ class Seat:
 
 class _Rendezvous:
     """The seeds' learner calls, answered in batches: a batch is every seed whose next call
-    is the earliest (take, phase) of the group, once all of them have made it.
-
-    The seeds' loops take turns instead of running side by side: a seed whose call was
-    answered waits until a seed that has to wait hands it the turn, so of the seeds inside
-    the group's calls one runs at a time.  Running side by side they would only contend
-    for the GIL (a switch every 5 ms, each thrashing the others' caches, and every batch
-    waking every waiting seed at once), which cost about 2 ms of CPU a take with 10 seeds;
-    what each seed computes, and in which order its own steps come, is the same.
-    """
+    is the earliest (take, phase) of the group, once all of them have made it."""
 
     def __init__(self, batched, starts: dict[int, int]) -> None:
         self.batched = batched
-        lock = threading.RLock()  # of everything below; also held for ``store``
-        self.cond = threading.Condition(lock)
+        self.cond = threading.Condition()
         self.next = {k: (take, 0) for k, take in starts.items()}  # the key of each member's next call
         self.pending: dict[int, Any] = {}
         self.results: dict[int, Any] = {}
-        self.turn = {k: threading.Condition(lock) for k in starts}  # each seed's own wake-up
-        self.woken: set[int] = set()  # answered seeds handed the turn, not yet running
 
     def leave(self, k: int) -> None:
         with self.cond:
             self.next.pop(k, None)
             self.pending.pop(k, None)
-            batch = self._ready()  # the seeds that waited for this one may be complete now
-            if batch:
-                self._run(batch)
-            self._hand_over()
+            self.cond.notify_all()
 
     def call(self, k: int, phase: str, args: Any) -> Any:
         with self.cond:
@@ -95,31 +79,19 @@ class _Rendezvous:
             if PHASES[i] != phase:
                 raise RuntimeError(f"seed {k} asked for {phase} where {PHASES[i]} was due")
             self.pending[k] = args
-            batch = self._ready()
-            if batch:
-                self._run(batch)
-            if k not in self.results:  # not answered: the turn goes to a seed that was
-                self._hand_over()
-                while k not in self.woken:
-                    self.turn[k].wait()
-                self.woken.discard(k)
+            while k not in self.results:
+                batch = self._ready()
+                if batch:
+                    self._run(batch)
+                    self.cond.notify_all()
+                else:
+                    self.cond.wait()
             out = self.results.pop(k)
         if isinstance(out, BaseException):
             raise out
         return out
 
-    def _hand_over(self) -> None:
-        """Wake the first answered seed that waits for its turn (none: every other seed is
-        running or waiting for an answer that a running one will bring)."""
-        for j in sorted(self.results):
-            if j not in self.woken:
-                self.woken.add(j)
-                self.turn[j].notify()
-                return
-
     def _ready(self) -> list[int]:
-        if not self.next:
-            return []
         first = min(self.next.values())
         members = [k for k, key in self.next.items() if key == first]
         return members if all(k in self.pending for k in members) else []
