@@ -92,3 +92,22 @@ def test_batched_seeds_step_as_each_seed_alone_bit_for_bit(agent, cur, episode):
         _same_state(single[k][1].state_dict(), group[k][1].state_dict())
         assert single[k][0].rng.bit_generator.state == group[k][0].rng.bit_generator.state
         assert single[k][1].stats.state_dict() == group[k][1].stats.state_dict()
+
+
+@pytest.mark.parametrize("rows, n_in, n_out", [(64, 4, 20), (64, 100, 4), (64, 40, 1), (25, 4, 20), (3, 75, 20),
+                                               (64, 150, 100), (1, 75, 150)])
+def test_each_layer_rounds_as_each_seed_on_fresh_copies_forward_and_backward(rows, n_in, n_out):
+    """Whichever form ``_linear`` picks for a layout (one ``baddbmm``, F.linear on the stacked
+    tensors' slices, or on fresh copies), every seed gets the fresh copies' bits, the
+    gradients included, on values other than the trial's."""
+    from zrob_imrl.agent.batched import _alone, _linear
+
+    gen = torch.Generator().manual_seed(rows * 1000 + n_in + n_out)
+    K = 5
+    x, w, b = (torch.randn(shape, generator=gen).requires_grad_()
+               for shape in ((K, rows, n_in), (K, n_out, n_in), (K, n_out)))
+    g = torch.randn((K, rows, n_out), generator=gen)
+    got, want = _linear(x, w, b), _alone(x, w, b)
+    assert torch.equal(got, want)
+    assert all(torch.equal(p, q) for p, q in zip(torch.autograd.grad(got, (x, w, b), g),
+                                                 torch.autograd.grad(want, (x, w, b), g)))

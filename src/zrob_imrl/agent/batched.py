@@ -96,13 +96,47 @@ def _same_as_alone(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> bool:
     return _AGREES[key]
 
 
+#: layout -> whether ``F.linear`` on each seed's slices (views) rounds as on fresh copies
+_VIEWS_AGREE: dict[tuple, bool] = {}
+
+
+def _on_views(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Seed by seed ``F.linear`` on the slices of the stacked tensors, without copies."""
+    return torch.stack([F.linear(x[i], w[i], b[i]) for i in range(x.shape[0])])
+
+
+def _views_as_alone(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> bool:
+    """Whether :func:`_on_views` gives :func:`_alone`'s bits, forward and backward, for
+    tensors of this layout: a slice starts where the stacked tensor puts it, not where a
+    fresh copy would, and MKL's kernels may depend on that.  Tried once per layout on
+    random values of the same shapes, strides and alignment, and remembered (as
+    :func:`_same_as_alone` does for ``baddbmm``)."""
+    key = (_layout(x), _layout(w), _layout(b))
+    if key not in _VIEWS_AGREE:
+        gen = torch.Generator().manual_seed(1)
+        g = torch.randn((x.shape[0], x.shape[1], w.shape[1]), generator=gen, dtype=x.dtype)
+        results = []
+        with torch.enable_grad():
+            for form in (_on_views, _alone):
+                gen.manual_seed(0)
+                tx, tw, tb = (_like(t, gen) for t in (x, w, b))
+                y = form(tx, tw, tb)
+                results.append([y.detach(), *torch.autograd.grad(y, (tx, tw, tb), g)])
+        _VIEWS_AGREE[key] = all(torch.equal(a, c) for a, c in zip(*results))
+    return _VIEWS_AGREE[key]
+
+
 def _linear(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """``F.linear`` of each seed: ``x`` (K, rows, in), ``w`` (K, out, in), ``b`` (K, out).
 
     One ``baddbmm`` where, on this machine, it adds as each seed's ``F.linear`` does
-    (:func:`_same_as_alone`); seed by seed (:func:`_alone`) where it does not."""
+    (:func:`_same_as_alone`); else seed by seed, on the stacked tensors' slices where that
+    rounds as on fresh copies (:func:`_views_as_alone`), on fresh copies (:func:`_alone`)
+    where it does not."""
     if _same_as_alone(x, w, b):
         return torch.baddbmm(b.unsqueeze(1), x, w.transpose(1, 2))
+    if _views_as_alone(x, w, b):
+        return _on_views(x, w, b)
     return _alone(x, w, b)
 
 
