@@ -27,8 +27,10 @@ would save.
 forked process on the same cores, the same K seeds as one group (``zrob_imrl.group``,
 their learning batched), so that both meet the same load.
 Printed side by side: CPU s per run (process CPU, writer processes included) and per
-take, the learning's CPU ms per seed and take (act, DDPG update, internal model), and
-whether each group run's ``metrics.jsonl`` is byte for byte its single run's.
+take, the learning's CPU ms per seed and take (act, DDPG update, internal model), each
+stage's CPU ms per call (the group's measured on each seed's thread; its learning per
+seed and take), and whether each group run's ``metrics.jsonl`` is byte for byte its
+single run's.
 """
 
 from __future__ import annotations
