@@ -27,8 +27,10 @@ would save.
 forked process on the same cores, the same K seeds as one group (``zrob_imrl.group``,
 their learning batched), so that both meet the same load.
 Printed side by side: CPU s per run (process CPU, writer processes included) and per
-take, the learning's CPU ms per seed and take (act, DDPG update, internal model), and
-whether each group run's ``metrics.jsonl`` is byte for byte its single run's.
+take, the learning's CPU ms per seed and take (act, DDPG update, internal model), each
+stage's CPU ms per call (the group's measured on each seed's thread; its learning per
+seed and take), and whether each group run's ``metrics.jsonl`` is byte for byte its
+single run's.
 """
 
 from __future__ import annotations
@@ -206,6 +208,7 @@ def seeds_mode(args, train_mod) -> int:
                                    for seed in range(K)])
             doc = {"cpu": time.process_time() - c + _children_cpu() - kids, "wall": time.perf_counter() - t,
                    "learn": sum(CPU[x] for x in LEARNING_GROUP),
+                   "stages": {x: [CPU[x], CALLS[x]] for x in (*STAGES, *LEARNING_GROUP)},
                    "failed": [repr(x) for x in results if isinstance(x, BaseException)]}
             os.write(w, json.dumps(doc).encode())
             os._exit(0)
@@ -240,6 +243,18 @@ def seeds_mode(args, train_mod) -> int:
           + ("   (scaled from this run's takes)" if scale != 1 else ""))
     print(f"  {'paper-scale runs per hour, 2 cores':34s} {2 * 3600 / (one * scale):9.0f} "
           f"{2 * 3600 / (per * scale):9.0f}")
+    print(f"  {'stage (CPU ms per call)':34s} {'single':>9} {'group':>9}   (group: the seeds' loops, "
+          "their learning batched)")
+    stages = doc["stages"]
+    for label in STAGES:
+        if label in LEARNING_SINGLE:
+            continue
+        g_cpu, g_calls = stages[label]
+        print(f"  {label:34s} {1e3 * CPU[label] / max(CALLS[label], 1):9.2f} {1e3 * g_cpu / max(g_calls, 1):9.2f}")
+    for one_label, group_label in zip(LEARNING_SINGLE, LEARNING_GROUP):
+        g_cpu, _ = stages[group_label]
+        print(f"  {one_label + ' (per seed)':34s} {1e3 * CPU[one_label] / max(CALLS[one_label], 1):9.2f} "
+              f"{1e3 * g_cpu / (K * takes):9.2f}")
     print(f"  wall: {wall_single:.1f} s for the {K} single runs, {wall_group:.1f} s for the group")
     print(f"  group runs whose metrics.jsonl is byte for byte the single run's: {same}/{K}"
           + (f"; {len(failed)} failed: {failed[0]}" if failed else ""))
