@@ -18,7 +18,7 @@ the stacked weights' slices where it does not (:func:`_linear`).  Which shapes a
 depends on the CPU and its BLAS kernels (on one Intel machine all but one-unit outputs
 and products below torch's unblocked ``bmm`` threshold; on an AMD EPYC with AVX-512 far
 fewer), so it is not assumed: the first use of each layout is tried once on random
-values, forward and backward, and remembered (:func:`_same_as_alone`).  A
+values, forward and backward, and remembered (:func:`_rounds_as_alone`).  A
 sum of the seeds' losses gives each seed exactly its own gradient.  Adam runs the
 kernels ``agent.adam`` runs for one seed, on a list of every seed's slices with each
 seed's own optimizer state (one list call: fused Adam on a stacked tensor would not
@@ -47,8 +47,6 @@ from .curiosity import Curiosity
 from .ddpg import DDPG
 from .errors import AgentError
 
-#: layout of a layer's input and weights -> whether one ``baddbmm`` rounds as each seed's ``F.linear``
-_AGREES: dict[tuple, bool] = {}
 _ALIGN = 64  # bytes: torch's CPU allocator aligns every tensor it makes to this
 
 
@@ -65,39 +63,9 @@ def _like(t: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
     return base.as_strided(t.shape, t.stride(), shift + t.storage_offset()).detach().requires_grad_()
 
 
-def _alone(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Seed by seed ``F.linear``, each on its own fresh (aligned) copies, as a single seed
-    computes on its own tensors: MKL's sums may depend on where a matrix starts in memory."""
-    return torch.stack([F.linear(x[i].clone(), w[i].clone(), b[i].clone()) for i in range(x.shape[0])])
-
-
-def _same_as_alone(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> bool:
-    """Whether ``baddbmm`` over the seeds gives, on this machine's kernels, each seed's
-    ``F.linear`` bit for bit, forward and backward, for tensors of this layout.
-
-    Which kernel torch and its BLAS pick (and so the order of the additions) depends on
-    the CPU, the shapes, the strides and the alignment, never on the values: one trial on
-    random values of the same layout settles it, and is remembered."""
-    key = (_layout(x), _layout(w), _layout(b))
-    if key not in _AGREES:
-        gen = torch.Generator().manual_seed(0)
-        tx, tw, tb = (_like(t, gen) for t in (x, w, b))
-        g = torch.randn((x.shape[0], x.shape[1], w.shape[1]), generator=gen, dtype=x.dtype)
-        with torch.enable_grad():
-            y = torch.baddbmm(tb.unsqueeze(1), tx, tw.transpose(1, 2))
-            batched = [y.detach(), *torch.autograd.grad(y, (tx, tw, tb), g)]
-            agree = True
-            for i in range(x.shape[0]):
-                xi, wi, bi = (t.detach()[i].clone().requires_grad_() for t in (tx, tw, tb))
-                yi = F.linear(xi, wi, bi)
-                alone = [yi.detach(), *torch.autograd.grad(yi, (xi, wi, bi), g[i])]
-                agree &= all(torch.equal(a, c[i]) for a, c in zip(alone, batched))
-        _AGREES[key] = agree
-    return _AGREES[key]
-
-
-#: layout -> whether ``F.linear`` on each seed's slices (views) rounds as on fresh copies
-_VIEWS_AGREE: dict[tuple, bool] = {}
+def _batched(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Every seed's layer as one ``baddbmm``."""
+    return torch.baddbmm(b.unsqueeze(1), x, w.transpose(1, 2))
 
 
 def _on_views(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -105,39 +73,44 @@ def _on_views(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tensor
     return torch.stack([F.linear(x[i], w[i], b[i]) for i in range(x.shape[0])])
 
 
-def _views_as_alone(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> bool:
-    """Whether :func:`_on_views` gives :func:`_alone`'s bits, forward and backward, for
-    tensors of this layout: a slice starts where the stacked tensor puts it, not where a
-    fresh copy would, and MKL's kernels may depend on that.  Tried once per layout on
-    random values of the same shapes, strides and alignment, and remembered (as
-    :func:`_same_as_alone` does for ``baddbmm``)."""
-    key = (_layout(x), _layout(w), _layout(b))
-    if key not in _VIEWS_AGREE:
-        gen = torch.Generator().manual_seed(1)
-        g = torch.randn((x.shape[0], x.shape[1], w.shape[1]), generator=gen, dtype=x.dtype)
-        results = []
-        with torch.enable_grad():
-            for form in (_on_views, _alone):
-                gen.manual_seed(0)
-                tx, tw, tb = (_like(t, gen) for t in (x, w, b))
-                y = form(tx, tw, tb)
-                results.append([y.detach(), *torch.autograd.grad(y, (tx, tw, tb), g)])
-        _VIEWS_AGREE[key] = all(torch.equal(a, c) for a, c in zip(*results))
-    return _VIEWS_AGREE[key]
+def _alone(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Seed by seed ``F.linear``, each on its own fresh (aligned) copies, as a single seed
+    computes on its own tensors: MKL's sums may depend on where a matrix starts in memory."""
+    return torch.stack([F.linear(x[i].clone(), w[i].clone(), b[i].clone()) for i in range(x.shape[0])])
+
+
+def _rounds_as_alone(form, x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> bool:
+    """Whether ``form`` gives :func:`_alone`'s bits, forward and backward, for tensors of
+    the layout of ``x``, ``w``, ``b``.  Which kernel torch and its BLAS pick (and so the
+    order of the additions) depends on the CPU, the shapes, the strides and the alignment,
+    never on the values: one trial on random values of the same layout settles it."""
+    g = torch.randn((x.shape[0], x.shape[1], w.shape[1]), generator=torch.Generator().manual_seed(1), dtype=x.dtype)
+    results = []
+    with torch.enable_grad():
+        for f in (form, _alone):
+            gen = torch.Generator().manual_seed(0)  # the same values for both
+            tx, tw, tb = (_like(t, gen) for t in (x, w, b))
+            y = f(tx, tw, tb)
+            results.append([y.detach(), *torch.autograd.grad(y, (tx, tw, tb), g)])
+    return all(torch.equal(a, c) for a, c in zip(*results))
+
+
+#: layout of a layer's input, weights and bias -> the fastest form that rounds as :func:`_alone`
+_FORM: dict[tuple, Any] = {}
 
 
 def _linear(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """``F.linear`` of each seed: ``x`` (K, rows, in), ``w`` (K, out, in), ``b`` (K, out).
 
-    One ``baddbmm`` where, on this machine, it adds as each seed's ``F.linear`` does
-    (:func:`_same_as_alone`); else seed by seed, on the stacked tensors' slices where that
-    rounds as on fresh copies (:func:`_views_as_alone`), on fresh copies (:func:`_alone`)
-    where it does not."""
-    if _same_as_alone(x, w, b):
-        return torch.baddbmm(b.unsqueeze(1), x, w.transpose(1, 2))
-    if _views_as_alone(x, w, b):
-        return _on_views(x, w, b)
-    return _alone(x, w, b)
+    One ``baddbmm`` where, on this machine, it adds as each seed's ``F.linear`` does; else
+    seed by seed, on the stacked tensors' slices where that rounds as on fresh copies, on
+    fresh copies (:func:`_alone`) where it does not.  Tried once per layout
+    (:func:`_rounds_as_alone`) and remembered."""
+    key = (_layout(x), _layout(w), _layout(b))
+    form = _FORM.get(key)
+    if form is None:
+        form = _FORM[key] = next((f for f in (_batched, _on_views) if _rounds_as_alone(f, x, w, b)), _alone)
+    return form(x, w, b)
 
 
 def _relu_stack(x: torch.Tensor, pairs: Sequence[tuple[torch.Tensor, torch.Tensor]]) -> torch.Tensor:
