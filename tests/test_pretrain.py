@@ -128,6 +128,29 @@ def test_a_config_source_is_first_trained_on_the_simulator(tmp_path, capsys):
     assert info["pretrained_from"]["takes"] == 2 and info["steps_done"] == 2
 
 
+def test_pretraining_on_the_fitted_simulator_reads_no_hidden_value(tmp_path):
+    """The simulator run a stand-in's fitted overlay pretrains on is built without
+    ``zrob_imrl.standin``, which alone draws the hidden values: importing it fails there."""
+    fitted = tmp_path / "fitted.yaml"
+    fitted.write_text("arms:\n  - name: right\n    physics:\n      k: 11.5\n")
+    code = f"""
+import sys
+sys.modules["zrob_imrl.standin"] = None      # any import of it now fails
+from pathlib import Path
+from zrob_imrl.config import load_config
+from zrob_imrl.pretrain import from_config
+cfg = load_config({str(ROOT / "configs" / "standin.yaml")!r}, ["standin.sound=", "train.steps=2",
+                  "train.runs_dir={tmp_path / 'runs'}"])
+assert cfg.rig == "standin"
+source = from_config({str(fitted)!r}, Path({str(MIDI)!r}), cfg, 1, True)
+print(source.record["takes"])
+"""
+    out = subprocess.run([sys.executable, "-c", code], check=True, timeout=600, capture_output=True, text=True)
+    assert out.stdout.split()[-1] == "2"
+    (pre,) = (tmp_path / "runs").glob("*-pretrain")
+    assert Run(pre).cfg.rig == "sim" and Run(pre).cfg.arm("right").physics.k == 11.5
+
+
 def _dirs(path: Path) -> list[Path]:
     return sorted(path.iterdir()) if path.exists() else []
 
