@@ -64,6 +64,31 @@ def test_records_exact_samples_with_adc_times(alsa_home):
 
 
 @pytest.mark.needs("portaudio")
+def test_an_open_ended_take_records_past_its_planned_length_without_a_gap(alsa_home):
+    # planned 0.1 s, told at the end to reach 0.6 s after its first sample: the buffer
+    # grows in the callback, every sample of the ramp in order; a later `until` that the
+    # planned length already covers keeps the planned length
+    res = run_py(alsa_home, """
+        import json, time
+        from zrob_imrl.audio.capture import Recorder
+        with Recorder("zrobtest", sr=44100) as rec:
+            rec.start_take(0.1, open_end=True)
+            time.sleep(0.4)
+            long = rec.finish_take(until=rec.now() + 0.2)
+            rec.start_take(0.3, open_end=True)
+            short = rec.finish_take(until=rec.now() - 1.0)
+            rec.start_take(0.1, open_end=True)
+            rec.cancel_take()
+            after = rec.record(0.1)
+        print(json.dumps({"a": long.audio[:, 0].tolist(), "short": len(short.audio), "after": len(after.audio)}))
+    """)
+    ints = np.round(np.array(res["a"]) * 2048).astype(int)
+    assert len(ints) >= 0.55 * SR
+    assert np.all((np.diff(ints) == 1) | (np.diff(ints) == -1999))
+    assert res["short"] == int(round(0.3 * SR)) and res["after"] == int(round(0.1 * SR))
+
+
+@pytest.mark.needs("portaudio")
 def test_missing_device_lists_inputs(alsa_home):
     res = run_py(alsa_home, """
         import json

@@ -38,11 +38,16 @@ class FakeRecorder:
     def now(self):
         return time.perf_counter() + self.offset
 
-    def start_take(self, duration):
+    def start_take(self, duration, open_end=False):
         self._t0 = self.now() + 0.0123      # the first block's ADC time, a little later
         self._n = int(round(duration * self.sr))
 
-    def finish_take(self, timeout=None):
+    def cancel_take(self):
+        self._n = 0
+
+    def finish_take(self, timeout=None, until=None):
+        if until is not None:               # as the Recorder: at least the planned length
+            self._n = max(self._n, int(np.ceil((until - self._t0) * self.sr)))
         end = self._t0 + self._n / self.sr - self.offset
         while time.perf_counter() < end:
             time.sleep(0.005)
@@ -127,6 +132,24 @@ def test_can_take_is_aligned_to_pattern_time(can_rig):
     rig.cfg = load_config(overrides=["audio.latency=0.01"], base=cfg)
     take2 = rig.perform(plan)
     assert take2.t0 == pytest.approx(take.t0 - 0.01, abs=2 / take.sr)
+
+
+def test_a_driver_that_starts_late_is_recorded_to_its_end(can_rig):
+    """The take is sized from the driver's expected start; a host that makes the driver
+    start 0.6 s late (more than the take's tail) still gets the whole window, aligned."""
+    rig, cfg, sim = can_rig
+    perform = rig.driver.perform
+
+    def late(*args, **kw):
+        time.sleep(0.6)
+        return perform(*args, **kw)
+
+    rig.driver.perform = late
+    plan = calibration_plan(cfg, "right")
+    take = rig.perform(plan)
+    assert take.telemetry["audio_covered"] and not take.bad
+    assert take.duration == pytest.approx(cfg.audio.pre_roll + cfg.pattern.window, abs=1e-3)
+    assert first_onset(take, cfg) == pytest.approx(hit_time(rig, take), abs=0.001)
 
 
 def test_calibrate_on_the_can_rig_and_save(can_rig, tmp_path):

@@ -144,6 +144,10 @@ def _clock_offset(recorder, pairs: int = 7) -> float:
     return best[1]
 
 
+#: seconds recorded past the driver's end of a take (the pattern's last sound rings into it)
+TAKE_TAIL = 0.3
+
+
 class HardwareRig:
     """A hardware driver (``rig: can`` or ``rig: serial``) plus a microphone recorder.
 
@@ -204,11 +208,18 @@ class HardwareRig:
             prepare(plan, t_begin, t_end)
         lead = float(getattr(self.driver, "lead_time", lambda p, t: 0.5)(plan, t_begin))
         offset = _clock_offset(self.recorder)
-        self.recorder.start_take(lead + (t_end - t_begin) + 0.3)
+        # sized from the driver's expected start, but open-ended: a driver that starts late
+        # (a loaded host, a slow link) is recorded to its actual end, known once it returns
+        self.recorder.start_take(lead + (t_end - t_begin) + TAKE_TAIL, open_end=True)
         called = time.perf_counter()
-        tel = self.driver.perform(plan, t_begin, t_end)
-        rec = self.recorder.finish_take()
-        offset = 0.5 * (offset + _clock_offset(self.recorder))  # the two clocks drift apart slowly
+        try:
+            tel = self.driver.perform(plan, t_begin, t_end)
+        except BaseException:
+            self.recorder.cancel_take()
+            raise
+        after = _clock_offset(self.recorder)
+        rec = self.recorder.finish_take(until=tel["start"] + after + (t_end - t_begin) + TAKE_TAIL)
+        offset = 0.5 * (offset + after)  # the two clocks drift apart slowly
         start_stream = tel["start"] + offset          # stream time of pattern time t_begin
         pt0 = t_begin + (rec.t0 - start_stream)       # pattern time of the recording's sample 0
         n = int(round((pre + window) * sr))

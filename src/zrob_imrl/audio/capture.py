@@ -158,12 +158,33 @@ def audio_t0(path: str | Path) -> float | None:
 class _Take:
     """One take being filled by the stream callback."""
 
-    def __init__(self, frames: int, channels: int) -> None:
+    def __init__(self, frames: int, channels: int, open_end: bool = False) -> None:
         self.buf = np.zeros((frames, channels), dtype=np.float32)
+        self.frames = frames      # the take ends here unless ``open_end`` (then: when told)
+        self.open_end = open_end
         self.filled = 0
         self.t0: float | None = None
         self.overflows = 0
         self.done = threading.Event()
+
+    def add(self, block: np.ndarray) -> None:
+        """Append a block; an open-ended take grows its buffer instead of dropping the rest."""
+        if self.open_end and self.filled + len(block) > len(self.buf):
+            grown = np.zeros((max(2 * len(self.buf), self.filled + len(block)), self.buf.shape[1]), np.float32)
+            grown[:self.filled] = self.buf[:self.filled]
+            self.buf = grown
+        n = min(len(block), len(self.buf) - self.filled)
+        self.buf[self.filled:self.filled + n] = block[:n]
+        self.filled += n
+        if not self.open_end and self.filled >= self.frames:
+            self.done.set()
+
+    def end_at(self, frames: int) -> None:
+        """Close an open-ended take at ``frames`` samples (at least its planned length)."""
+        self.frames = max(self.frames, frames)
+        self.open_end = False
+        if self.filled >= self.frames:
+            self.done.set()
 
 
 class Recorder:
@@ -226,38 +247,54 @@ class Recorder:
                     take.overflows += 1
                 if take.t0 is None:
                     take.t0 = float(time_info.inputBufferAdcTime)
-                n = min(frames, len(take.buf) - take.filled)
-                take.buf[take.filled:take.filled + n] = indata[:n]
-                take.filled += n
-                if take.filled >= len(take.buf):
-                    take.done.set()
+                take.add(indata[:frames])
         except BaseException as exc:  # an exception in a PortAudio callback would be lost
             self.callback_error = exc
             if self._take is not None:
                 self._take.done.set()
 
-    def start_take(self, duration: float) -> None:
-        """Begin collecting ``duration`` seconds from the next block on."""
+    def start_take(self, duration: float, open_end: bool = False) -> None:
+        """Begin collecting ``duration`` seconds from the next block on.
+
+        ``open_end=True``: keep collecting past ``duration`` until :meth:`finish_take`
+        says where the take ends (``until``), so that a take whose end is known only
+        later (a driver that started late) loses no samples."""
         if self._stream is None:
             raise AudioError("the recorder is not open")
         with self._lock:
-            self._take = _Take(max(1, int(round(duration * self.sr))), self.channels)
+            self._take = _Take(max(1, int(round(duration * self.sr))), self.channels, open_end)
 
-    def finish_take(self, timeout: float | None = None) -> Recording:
-        """Wait until the take is full and return it (raises if the stream stalls)."""
+    def finish_take(self, timeout: float | None = None, until: float | None = None) -> Recording:
+        """Wait until the take is full and return it (raises if the stream stalls).
+
+        ``until``: a stream time (:meth:`now`'s clock) the take must reach; it ends
+        there or at its planned length, whichever is later.  Without it an open-ended
+        take ends at its planned length."""
         take = self._take
         if take is None:
             raise AudioError("no take was started")
-        wait = timeout if timeout is not None else len(take.buf) / self.sr + 2.0
+        with self._lock:
+            if take.open_end:
+                frames = take.frames
+                if until is not None:
+                    t0 = take.t0 if take.t0 is not None else self.now()
+                    frames = int(np.ceil((float(until) - t0) * self.sr))
+                take.end_at(frames)
+        wait = timeout if timeout is not None else max(take.frames - take.filled, 0) / self.sr + 2.0
         if not take.done.wait(wait):
-            raise AudioError(f"audio input stalled: {take.filled} of {len(take.buf)} samples "
+            raise AudioError(f"audio input stalled: {take.filled} of {take.frames} samples "
                              f"after {wait:.1f} s")
         if self.callback_error is not None:
             err, self.callback_error = self.callback_error, None
             raise AudioError(f"audio callback failed: {err}") from err
         with self._lock:
             self._take = None
-        return Recording(take.buf, self.sr, float(take.t0 or 0.0), take.overflows)
+        return Recording(take.buf[:take.frames], self.sr, float(take.t0 or 0.0), take.overflows)
+
+    def cancel_take(self) -> None:
+        """Drop the take being collected (its caller failed and will not finish it)."""
+        with self._lock:
+            self._take = None
 
     def record(self, duration: float, timeout: float | None = None) -> Recording:
         """Record ``duration`` seconds now (blocking)."""
