@@ -7,7 +7,7 @@ rendered by fluidsynth) are a source.  For each source the onset model is traine
 way ``scripts/train_onset_model.py`` does but on fewer scenes, on every *other* source,
 then tested on scenes of the one left out: clean, white noise, motor whine, room reverb,
 servo clicks just before the hits (``onset_scenes.make_source_scene``), and on clips of
-silence, noise, whine and clicks alone.  It prints F1 at +-20 ms per source and
+silence, noise, whine and clicks alone (in digital silence and over a quiet noise floor).  It prints F1 at +-20 ms per source and
 condition, primary and rebound recall, rebound recall by the rebound's level against the
 other strokes' tail in its first 20 ms, the median timing error, detections on the clips
 without strokes and the CPU time per second of audio, with the targets and PASS/FAIL.

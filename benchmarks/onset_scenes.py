@@ -334,7 +334,7 @@ SOURCES: dict[str, tuple[str, ...]] = {
     "FluidR3": (),  # the FluidR3 GM soundfont's snares, rendered by fluidsynth (if installed)
 }
 LOSO_CONDITIONS = ("clean", "noise20dB", "whine", "reverb", "clicks")
-NUISANCES = ("silence", "noise", "whine", "clicks")
+NUISANCES = ("silence", "noise", "whine", "clicks", "clicks_noise")
 
 
 def source_samples(name: str, sr: int = 44100) -> tuple[Sample, ...]:
@@ -459,8 +459,11 @@ def make_source_scene(seed: int, samples: tuple[Sample, ...], condition: str = "
 
 
 def make_nuisance(seed: int, kind: str, sr: int = 44100, duration: float = 3.0) -> np.ndarray:
-    """A clip with no stroke in it: digital silence, white noise, a motor whine, or servo
-    clicks alone (every 0.15-0.5 s, peaks 0.01-0.2 of full scale, as in ``clicks`` scenes)."""
+    """A clip with no stroke in it: digital silence, white noise, a motor whine, servo
+    clicks alone (every 0.15-0.5 s, peaks 0.01-0.2 of full scale, as in ``clicks`` scenes),
+    or those clicks over a quiet white noise floor (``clicks_noise``: -70 to -50 dB of full
+    scale, as a room and a preamp give at a real rig; in digital silence a click stands
+    180-200 dB over the background, which no microphone records)."""
     rng = np.random.default_rng(seed)
     n = int(duration * sr)
     tn = np.arange(n) / sr
@@ -471,11 +474,13 @@ def make_nuisance(seed: int, kind: str, sr: int = 44100, duration: float = 3.0) 
     if kind == "whine":
         w = _whine(rng, tn, rng.uniform(100, 600), int(rng.integers(3, 12)), rng.uniform(0.5, 1.5))
         return (rng.uniform(0.01, 0.2) * w / np.abs(w).max()).astype(np.float32)
-    if kind == "clicks":
+    if kind in ("clicks", "clicks_noise"):
         y = np.zeros(n, np.float32)
         t = rng.uniform(0.05, 0.2)
         while t < duration - 0.01:
             _add(y, int(t * sr), rng.uniform(0.01, 0.2) * servo_click(rng, sr))
             t += rng.uniform(0.15, 0.5)
+        if kind == "clicks_noise":
+            y += (10 ** (rng.uniform(-70, -50) / 20) * rng.standard_normal(n)).astype(np.float32)
         return y
     raise ValueError(f"kind must be one of {NUISANCES}")

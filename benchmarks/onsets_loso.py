@@ -209,7 +209,7 @@ def report(per: dict, nuis: dict, cpu: list[float], names: list[str]) -> int:
     rows = [("F1 at +-20 ms", total.f1, f">= {TARGETS['f1']}", total.f1 >= TARGETS["f1"]),
             ("rebound recall", _r(total.reb), f">= {TARGETS['rebound']}", _r(total.reb) >= TARGETS["rebound"]),
             ("F1 under reverb", by_cond["reverb"].f1, f">= {TARGETS['reverb']}", by_cond["reverb"].f1 >= TARGETS["reverb"]),
-            ("detections on silence/noise/whine/clicks", sum(nuis.values()), "0", sum(nuis.values()) == 0),
+            ("detections on clips without strokes", sum(nuis.values()), "0", sum(nuis.values()) == 0),
             ("CPU ms per s of audio (median)", ms, f"<= {TARGETS['ms_per_s']}", ms <= TARGETS["ms_per_s"]),
             ("median timing error, ms", med_err, f"<= {TARGETS['median_ms']}", med_err <= TARGETS["median_ms"])]
     print(f"\n  {'target (sources left out)':42s} {'value':>8s} {'target':>8s}")

@@ -48,6 +48,10 @@ def test_clips_without_strokes_and_the_sources():
         assert len(y) == SR and (kind == "silence") == (not np.any(y))
     with pytest.raises(ValueError):
         onset_scenes.make_nuisance(0, "applause")
+    # the clicks over a floor are the same clicks, with white noise 50-70 dB under full scale
+    clicks, floor = (onset_scenes.make_nuisance(3, k, SR, 1.0) for k in ("clicks", "clicks_noise"))
+    rest = floor - clicks
+    assert -70 <= 20 * np.log10(np.std(rest)) <= -50 and np.max(np.abs(rest)) < 0.02 < np.max(np.abs(clicks))
     if onset_scenes.available():  # every recorded hit of the benchmark and of training is in one source
         hydrogen = set(onset_scenes.sample_paths(tuple(onset_scenes.SNARE_GLOBS + onset_scenes.TRAIN_GLOBS)))
         in_sources = [set(onset_scenes.sample_paths(g)) for g in onset_scenes.SOURCES.values()]
