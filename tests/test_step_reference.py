@@ -14,6 +14,7 @@ takes and on recorded snares, and each kernel against the form it replaces.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import sys
@@ -300,3 +301,59 @@ def test_compiled_features_equal_the_plain_features_on_recorded_snares():
             y[start:start + len(s.audio)] += 0.5 * s.audio
         compared += _features_agree(y, sr, OnsetConfig(), rng)
     assert compared > 300
+
+
+def _screen_agrees(y: np.ndarray, sr: int, p: OnsetConfig) -> int:
+    """Asserts the screened detector (the network judges only the candidates that pass
+    ``min_snr``) finds the onsets that judging every candidate finds, bit for bit, and
+    that the screened candidates' features are the unscreened ones' rows; their number."""
+    from zrob_imrl.audio import onsets as O
+    from zrob_imrl.audio.onset_model import default_model
+
+    every = dataclasses.replace(p, screen=False)
+    screened = detect_onsets(y, sr, dataclasses.replace(p, screen=True))
+    assert _bits(screened) == _bits(detect_onsets(y, sr, every))
+    e = O.onset_envelope(y, sr, p)
+    version = default_model().version
+    idx, strengths, snr, f = O.candidates(len(y), e.env, e.power, e.background, e.n_fft, e.hop, p, version)
+    s_idx, _, _, s_f = O.candidates(len(y), e.env, e.power, e.background, e.n_fft, e.hop, p, version,
+                                    screen=True)
+    keep = snr >= p.min_snr
+    assert np.array_equal(s_idx, idx[keep])
+    if keep.any():
+        assert np.array_equal(s_f.patch, f.patch[keep]) and np.array_equal(s_f.scalars, f.scalars[keep])
+    if len(idx) > 1:  # a screen that drops the strongest candidate: strengths stay relative to it
+        strongest = int(np.argmax(strengths))
+        q = dataclasses.replace(p, min_snr=float(np.nextafter(snr[strongest], np.inf)))
+        keep = snr >= q.min_snr
+        s_f = O.candidates(len(y), e.env, e.power, e.background, e.n_fft, e.hop, q, version, screen=True)[3]
+        if keep.any():
+            assert np.array_equal(s_f.scalars, f.scalars[keep])
+    return len(screened)
+
+
+def test_the_screen_finds_the_onsets_of_judging_every_candidate_on_simulated_takes():
+    """docs/performance.md, "The screen": a quarter of the candidates through the network."""
+    rng = np.random.default_rng(8)
+    found = 0
+    for midi, overrides, seed in CASES:
+        cfg = load_config(overrides=[*overrides, f"seed={seed + 300}"])
+        env = DrumEnv(cfg, midi=ROOT / "midi" / midi)
+        env.reset()
+        for _ in range(6):
+            take = env.step(rng.uniform(-1, 1, 4).astype(np.float32))[4]["take"]
+            found += _screen_agrees(take.audio, take.sr, cfg.onsets)
+        env.close()
+    assert found > 100
+
+
+def test_the_screen_finds_the_onsets_of_judging_every_candidate_on_recorded_snares():
+    """The benchmark's scenes of Debian's hydrogen-drumkits snares, every condition."""
+    onset_scenes = pytest.importorskip("onset_scenes")
+    require_system("hydrogen")
+    found = 0
+    for k, cond in enumerate(onset_scenes.CONDITIONS):
+        for seed in (7400, 7401):
+            sc = onset_scenes.make_scene(seed + 10 * k, cond, duration=2.0)
+            found += _screen_agrees(sc.audio, sc.sr, OnsetConfig())
+    assert found > 60

@@ -57,7 +57,7 @@ class Features(NamedTuple):
 
 def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: int,
              idx: np.ndarray, strengths: np.ndarray, snr: np.ndarray, lag: int, version: int = 1,
-             plain: bool = False) -> Features:
+             plain: bool = False, strongest: float | None = None) -> Features:
     """The network's input (feature ``version``, ``LAYOUTS``) for the candidate frames ``idx``.
 
     ``patch``: each band group's level (percussive power over the stationary background,
@@ -65,7 +65,8 @@ def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: 
     before to ``AFTER`` after, plus the onset envelope on the same frames.
     ``scalars``: the background level of each group against that reference, the
     candidate's envelope height, the envelope's median and spread over the take, its
-    strength relative to the take's strongest candidate (dB), its SNR and its height in
+    strength relative to the take's strongest candidate (dB; ``strongest``, or the largest of
+    ``strengths``), its SNR and its height in
     robust deviations.  Version 2 adds, per group, ``tail_residual``'s level above the
     tail's fitted decay on the same frames, and the decay's slope (dB per frame).
 
@@ -77,7 +78,7 @@ def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: 
         channels, scalars = LAYOUTS[version]
         return Features(np.zeros((0, channels, BEFORE + AFTER + 1), np.float32), np.zeros((0, scalars), np.float32))
     if not plain:
-        return _features_compiled(env, power, background, n_fft, idx, strengths, snr, lag, version)
+        return _features_compiled(env, power, background, n_fft, idx, strengths, snr, lag, version, strongest)
     edges = np.linspace(0, power.shape[0], BANDS + 1).astype(int)[:-1]
     Pg = np.add.reduceat(power, edges, axis=0)
     Bg = np.add.reduceat(np.broadcast_to(background, power.shape), edges, axis=0)
@@ -96,7 +97,8 @@ def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: 
     med = float(np.median(env))
     mad = 1.4826 * float(np.median(np.abs(env - med)))
     height = env[idx]
-    rel = 20.0 * np.log10(strengths / max(float(strengths.max()), 1e-30) + 1e-9)
+    top = float(strengths.max()) if strongest is None else strongest
+    rel = 20.0 * np.log10(strengths / max(top, 1e-30) + 1e-9)
     S = np.column_stack([(floor_p[:, c] - ref).T, height, np.full(len(idx), med), np.full(len(idx), mad),
                          rel, snr, (height - med) / (mad + 0.05)])
     if version >= 2:
@@ -108,7 +110,7 @@ def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: 
 
 def _features_compiled(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: int,
                        idx: np.ndarray, strengths: np.ndarray, snr: np.ndarray, lag: int,
-                       version: int) -> Features:
+                       version: int, strongest: float | None = None) -> Features:
     """:func:`features` by the compiled loops of ``kernels.py``: the band groups' sums (as
     ``reduceat`` adds them: first row plus numpy's pairwise sum of the rest), the patch's
     gathers and the scalars' arithmetic, one pass each, with the same float32 operations.
@@ -127,7 +129,8 @@ def _features_compiled(env: np.ndarray, power: np.ndarray, background: np.ndarra
     X, F, W = feature_patches(level, floor, env, idx, lag, BEFORE, AFTER, version >= 2)
     med = row_median(env[None, :])[0, 0]
     mad = 1.4826 * float(row_median(np.abs(env - med)[None, :])[0, 0])
-    rel = 20.0 * np.log10(strengths / max(float(strengths.max()), 1e-30) + 1e-9)
+    top = float(strengths.max()) if strongest is None else strongest
+    rel = 20.0 * np.log10(strengths / max(top, 1e-30) + 1e-9)
     S = feature_scalars(F, env[idx], med, np.float32(mad), np.float32(mad + 0.05), rel, snr)
     if version >= 2:
         R, slope = tail_residual(W, BEFORE - lag)

@@ -514,10 +514,15 @@ def _rules(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background: n
 
 
 def candidates(n: int, env: np.ndarray, P: np.ndarray, background: np.ndarray, n_fft: int, hop: int,
-               p: OnsetConfig, version: int = 1, plain: bool = False):
+               p: OnsetConfig, version: int = 1, plain: bool = False, screen: bool = False):
     """The onset model's candidates in a signal of ``n`` samples: every envelope peak over
     ``candidate_threshold`` whose window lies inside the signal, with its strength, SNR
-    and the model's features (``onset_model.features`` of ``version``); the training script uses the same."""
+    and the model's features (``onset_model.features`` of ``version``); the training script uses the same.
+
+    ``screen=True``: only the candidates whose SNR reaches ``min_snr`` (detection drops the
+    others whatever the model says), with the same features as among all of them (their
+    strength is still relative to the strongest of all): the network then judges about a
+    quarter as many (``docs/performance.md``, "The screen")."""
     from .onset_model import features
 
     idx = _peaks(env, 1, p.candidate_threshold)
@@ -525,7 +530,12 @@ def candidates(n: int, env: np.ndarray, P: np.ndarray, background: np.ndarray, n
     idx = idx[_inside(idx, hop, n_fft, n) & ((idx * hop >= n_fft // 2) | (n <= n_fft))]
     strengths = _strengths(env, P, idx, n_fft, p.lag, plain)
     snr = _snr(P, background, idx, p, plain) if len(idx) else np.zeros(0)
-    f = features(env, P, background, n_fft, idx, strengths, snr, p.lag, version, plain) if len(idx) else None
+    strongest = float(strengths.max()) if len(idx) else 0.0
+    if screen:
+        keep = snr >= p.min_snr
+        idx, strengths, snr = idx[keep], strengths[keep], snr[keep]
+    f = (features(env, P, background, n_fft, idx, strengths, snr, p.lag, version, plain, strongest)
+         if len(idx) else None)
     return idx, strengths, snr, f
 
 
@@ -538,11 +548,13 @@ def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background:
 
     if model is None:
         model = model_for(p.model) if p.model else default_model()
-    idx, strengths, snr, f = candidates(len(y), env, P, background, n_fft, hop, p, model.version, plain)
+    # as in the rules: a stroke stands out of the stationary background (noise, hum); with
+    # p.screen the network judges only the candidates that do
+    idx, strengths, snr, f = candidates(len(y), env, P, background, n_fft, hop, p, model.version, plain,
+                                        screen=p.screen)
     if len(idx) == 0:
         return np.zeros(0, dtype=int), np.zeros(0)
     prob, offset = model.predict(f, plain)
-    # as in the rules: a stroke stands out of the stationary background (noise, hum)
     keep = (prob >= p.min_prob) & (snr >= p.min_snr)
     if not keep.any():
         return np.zeros(0, dtype=int), np.zeros(0)
