@@ -85,6 +85,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--min-prob", type=float, nargs="*", default=None,
                     help="also score these onsets.min_prob with the same fold models")
     ap.add_argument("--only", nargs="*", default=None, help="leave out only these sources")
+    ap.add_argument("--hidden", type=int, default=None, help="the network's convolution channels (default: the training script's)")
+    ap.add_argument("--units", type=int, default=None, help="the network's dense units (default: the training script's)")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
     if not args.shipped:

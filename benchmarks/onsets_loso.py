@@ -50,7 +50,8 @@ def source_block(job: tuple[str, range, int]):
     return name, tuple(np.concatenate(v) for v in (X, Sc, Y, D))
 
 
-def fold_model(blocks: dict, left_out: str, epochs: int, version: int, seed: int = 0) -> M.OnsetModel:
+def fold_model(blocks: dict, left_out: str, epochs: int, version: int, seed: int = 0,
+               hidden: int | None = None, units: int | None = None) -> M.OnsetModel:
     """The onset model (reading feature ``version``) trained on every source's candidates but ``left_out``'s."""
     parts = [b for name, b in blocks.items() if name != left_out]
     X, Sc, Y, D = (np.concatenate([p[k] for p in parts]) for k in range(4))
@@ -61,7 +62,8 @@ def fold_model(blocks: dict, left_out: str, epochs: int, version: int, seed: int
     # for each other more than they gain
     torch.set_num_threads(1)
     with contextlib.redirect_stdout(io.StringIO()):
-        weights, patch_scale, s_mean, s_std = T.train(X, Sc, Y, D, epochs, seed)
+        weights, patch_scale, s_mean, s_std = T.train(X, Sc, Y, D, epochs, seed, hidden or T.tuning.HIDDEN,
+                                                       units or T.tuning.UNITS)
     return M.OnsetModel(dict(weights, patch_scale=np.float32(patch_scale), scalar_mean=s_mean, scalar_std=s_std,
                              offset_scale=np.float32(T.OFFSET_SCALE), feature_version=version,
                              bands=M.BANDS, before=M.BEFORE, after=M.AFTER, n_scalars=M.LAYOUTS[version][1]))
@@ -145,7 +147,8 @@ def main(args) -> int:
     n_cand = sum(len(b[2]) for b in blocks.values())
     print(f"bench_onsets: leave one source out, {len(names)} sources ({', '.join(f'{n} {len(S.source_samples(n))}' for n in names)} hits); "
           f"training: {args.train_scenes} scenes per source (recipe {recipe}, {n_cand} candidates, {time.time() - t0:.0f} s), "
-          f"{args.epochs} epochs, features v{version}; test: {args.test_scenes} scenes x {args.duration:.0f} s per source and condition, "
+          f"{args.epochs} epochs, features v{version}, network {args.hidden or T.tuning.HIDDEN} channels / "
+          f"{args.units or T.tuning.UNITS} units; test: {args.test_scenes} scenes x {args.duration:.0f} s per source and condition, "
           f"{len(S.NUISANCES)} clips without strokes per source; F1 at +-20 ms", flush=True)
     per: dict[tuple[str, str], Tally] = {}
     nuis: dict[str, int] = {k: 0 for k in S.NUISANCES}
@@ -153,7 +156,7 @@ def main(args) -> int:
     # other decision thresholds, scored with the same fold models (one line each at the end)
     others = {q: ({}, {k: 0 for k in S.NUISANCES}) for q in (args.min_prob or [])}
     for k, name in enumerate(left_out):
-        model = fold_model(blocks, name, args.epochs, version)
+        model = fold_model(blocks, name, args.epochs, version, hidden=args.hidden, units=args.units)
         samples = S.source_samples(name, SR)
         for cond in S.LOSO_CONDITIONS:
             tally = per.setdefault((name, cond), Tally())

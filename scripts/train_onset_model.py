@@ -82,7 +82,7 @@ def select(X: np.ndarray, S: np.ndarray, version: int) -> tuple[np.ndarray, np.n
     return np.ascontiguousarray(X[:, :channels]), np.ascontiguousarray(S[:, :n_scalars])
 
 
-def train(X, S, Y, D, epochs: int, seed: int):
+def train(X, S, Y, D, epochs: int, seed: int, hidden: int = tuning.HIDDEN, units: int = tuning.UNITS):
     import torch
 
     torch.manual_seed(seed)
@@ -91,7 +91,7 @@ def train(X, S, Y, D, epochs: int, seed: int):
     Xt = torch.tensor(X / patch_scale)
     St = torch.tensor((S - s_mean) / s_std)
     Yt, Dt = torch.tensor(Y), torch.tensor(D / OFFSET_SCALE)
-    net = tuning.make_net(X.shape[1], X.shape[2], S.shape[1])
+    net = tuning.make_net(X.shape[1], X.shape[2], S.shape[1], hidden, units)
     tuning.fit(net, Xt, St, Yt, Dt, epochs, log=lambda line: print(line, flush=True))
     return tuning.net_weights(net), patch_scale, s_mean, s_std
 
@@ -103,6 +103,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--recipe", type=int, default=RECIPE, help="onset_scenes.make_training_scene's recipe")
     ap.add_argument("--features", type=int, default=FEATURES, choices=sorted(M.LAYOUTS), help="feature version")
+    ap.add_argument("--hidden", type=int, default=tuning.HIDDEN, help="channels of the three convolutions")
+    ap.add_argument("--units", type=int, default=tuning.UNITS, help="units of the dense layer")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--out", type=Path, default=ROOT / "src" / "zrob_imrl" / "audio" / M.MODEL_FILE)
     args = ap.parse_args(argv)
@@ -125,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     X, S, Y, D = build(args.scenes, args.workers, args.recipe)
     X, S = select(X, S, args.features)
     print(f"  {len(Y)} candidates, {int(Y.sum())} of them strokes' ({time.time() - t0:.0f} s)", flush=True)
-    weights, patch_scale, s_mean, s_std = train(X, S, Y, D, args.epochs, args.seed)
+    weights, patch_scale, s_mean, s_std = train(X, S, Y, D, args.epochs, args.seed, args.hidden, args.units)
     np.savez(args.out, **weights, patch_scale=np.float32(patch_scale), scalar_mean=s_mean.astype(np.float32),
              scalar_std=s_std.astype(np.float32), offset_scale=np.float32(OFFSET_SCALE),
              feature_version=args.features, bands=M.BANDS, before=M.BEFORE, after=M.AFTER,

@@ -72,6 +72,11 @@ def test_a_fold_model_trains_on_the_other_sources_and_detects(tmp_path):
         assert model.version == version
         times, cpu = L.detect_with(model, sc.audio)
         assert cpu >= 0.0 and np.all(np.diff(times) > 0)
+    # another network size (--hidden, --units): the numpy model runs it from its weights' shapes
+    model = L.fold_model(blocks, "Millo1", 1, 2, hidden=8, units=12)
+    assert model.w["c1_weight"].shape[0] == 8 and model.w["f1_weight"].shape[0] == 12
+    times, _ = L.detect_with(model, sc.audio)
+    assert np.all(np.diff(times) > 0)
     # the shipped model is back afterwards
     from zrob_imrl.audio.onset_model import default_model
 

@@ -40,22 +40,23 @@ def labels(times: np.ndarray, truth: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return lab, off
 
 
-def make_net(channels: int, frames: int, n_scalars: int):
+def make_net(channels: int, frames: int, n_scalars: int, hidden: int = HIDDEN, units: int = UNITS):
     """The onset network in torch (as ``OnsetModel`` runs it in numpy): three temporal
-    convolutions (kernel 5, the last two of stride 2), then ``UNITS`` units with the scalars,
-    two outputs (stroke logit, onset offset in ``OFFSET_SCALE``)."""
+    convolutions of ``hidden`` channels (kernel 5, the last two of stride 2), then ``units``
+    units with the scalars, two outputs (stroke logit, onset offset in ``OFFSET_SCALE``).
+    ``OnsetModel`` reads the sizes from the weights, so a larger network needs no other change."""
     import torch
 
     class Net(torch.nn.Module):
         def __init__(self):
             super().__init__()
-            self.c1 = torch.nn.Conv1d(channels, HIDDEN, 5)
-            self.c2 = torch.nn.Conv1d(HIDDEN, HIDDEN, 5, stride=2)
-            self.c3 = torch.nn.Conv1d(HIDDEN, HIDDEN, 5, stride=2)
+            self.c1 = torch.nn.Conv1d(channels, hidden, 5)
+            self.c2 = torch.nn.Conv1d(hidden, hidden, 5, stride=2)
+            self.c3 = torch.nn.Conv1d(hidden, hidden, 5, stride=2)
             with torch.no_grad():
                 n = self.conv(torch.zeros(1, channels, frames)).shape[1]
-            self.f1 = torch.nn.Linear(n + n_scalars, UNITS)
-            self.f2 = torch.nn.Linear(UNITS, 2)
+            self.f1 = torch.nn.Linear(n + n_scalars, units)
+            self.f2 = torch.nn.Linear(units, 2)
 
         def conv(self, x):
             x = torch.relu(self.c1(x))
@@ -132,7 +133,7 @@ def fine_tune(model: M.OnsetModel, X: np.ndarray, S: np.ndarray, Y: np.ndarray, 
     torch.manual_seed(seed)
     w = model.w
     X, S = X[:, :model.channels], S[:, :model.n_scalars]
-    net = make_net(model.channels, X.shape[2], model.n_scalars)
+    net = make_net(model.channels, X.shape[2], model.n_scalars, hidden=len(w["c1_bias"]), units=len(w["f1_bias"]))
     net.load_state_dict({k: torch.tensor(w[k.replace(".", "_")]) for k in net.state_dict()})
     Xt = torch.tensor(X / w["patch_scale"])
     St = torch.tensor((S - w["scalar_mean"]) / w["scalar_std"])
