@@ -19,6 +19,7 @@ import time
 import tty
 
 from . import protocol as P
+from .idle import IdlePolls
 
 
 class FakeBoard:
@@ -54,8 +55,7 @@ class FakeBoard:
         self.sent_frames = 0
         self.vanished = False
         self._lock = threading.Lock()
-        self._idle = threading.Condition()
-        self._empty_polls = 0   # reads that found nothing from the host
+        self._idle = IdlePolls()  # reads that found nothing from the host
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="fake-board", daemon=True)
         self._thread.start()
@@ -111,19 +111,14 @@ class FakeBoard:
                 self._handle(fr)
             self._tick()
             if not data:   # a wait that began after the host wrote would have seen it
-                with self._idle:
-                    self._empty_polls += 1
-                    self._idle.notify_all()
-        with self._idle:
-            self._idle.notify_all()
+                self._idle.empty_poll()
+        self._idle.stopped()
 
     def wait_idle(self, timeout: float = 60.0) -> bool:
         """Wait until the board has handled every byte the host wrote before this call
         (its thread, however late a loaded machine runs it, then finds nothing to read), or
         has stopped; False on timeout.  Tests call it before looking at the board's state."""
-        with self._idle:
-            n = self._empty_polls
-            return self._idle.wait_for(lambda: self._empty_polls > n or not self._thread.is_alive(), timeout)
+        return self._idle.wait(self._thread, timeout)
 
     def _reply(self, fr: P.Frame, type_: int, body: bytes) -> None:
         self._last_seq = (fr.seq, fr.type, fr.body)

@@ -21,6 +21,8 @@ import threading
 import time
 from dataclasses import dataclass, field
 
+from .idle import IdlePolls
+
 # The manual's ranges, written out again on purpose (independent of robot.mit.MODELS).
 _RANGES = {  # model: (p_max, v_max, t_max, kp_max, kd_max)
     "AK80-6": (12.5, 76.0, 12.0, 500.0, 5.0),
@@ -128,8 +130,7 @@ class SimAkMotors:
                        for mid, model in (motors or {1: "AK80-6", 2: "AK80-6"}).items()}
         self._targets: dict[int, tuple | None] = {mid: None for mid in self.motors}
         self._stop = threading.Event()
-        self._idle = threading.Condition()
-        self._empty_polls = 0   # receive polls that found the bus empty
+        self._idle = IdlePolls()  # receive polls that found the bus empty
         self._thread = threading.Thread(target=self._serve, name="sim-ak-motors", daemon=True)
         self.error: BaseException | None = None
         self.realtime = realtime   # SCHED_FIFO for the serving thread, like hardware that is never late
@@ -142,9 +143,7 @@ class SimAkMotors:
         """Wait until every frame sent before this call has been handled (the serving
         thread, however late a loaded machine runs it, then finds the bus empty); False
         on timeout.  Tests call it before reading ``commands`` of a finished take."""
-        with self._idle:
-            n = self._empty_polls
-            return self._idle.wait_for(lambda: self._empty_polls > n or not self._thread.is_alive(), timeout)
+        return self._idle.wait(self._thread, timeout)
 
     def _serve(self) -> None:
         import can
@@ -163,9 +162,7 @@ class SimAkMotors:
                 for mid, m in self.motors.items():
                     m.advance(now, self._targets[mid])
                 if msg is None:   # a poll that began after a frame was sent would have got it
-                    with self._idle:
-                        self._empty_polls += 1
-                        self._idle.notify_all()
+                    self._idle.empty_poll()
                     continue
                 if msg.is_extended_id or msg.arbitration_id not in self.motors:
                     continue  # extended frames are not MIT frames: a real motor ignores them
@@ -194,8 +191,7 @@ class SimAkMotors:
         except BaseException as exc:  # noqa: BLE001 - reported to whoever inspects the sim
             self.error = exc
         finally:
-            with self._idle:
-                self._idle.notify_all()
+            self._idle.stopped()
 
     def close(self) -> None:
         self._stop.set()
