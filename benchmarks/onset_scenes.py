@@ -248,6 +248,22 @@ def _vary(a: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return b / np.abs(b).max()
 
 
+def _tail_swells(a: np.ndarray, rng: np.random.Generator, sr: int = 44100) -> np.ndarray:
+    """The hit with its tail swelling and ebbing: from 8-15 ms after the onset on, a gain
+    that moves linearly in dB between random levels within +-2..6 dB, one every 12-60 ms
+    (a ringing head's beats, the wires' buzz building up). The attack is untouched, so
+    the rises are 1 dB a millisecond at most where a stroke's attack is tens: not strokes."""
+    n = len(a)
+    start = int(rng.uniform(0.008, 0.015) * sr)
+    step = max(1, int(rng.uniform(0.012, 0.060) * sr))
+    depth = rng.uniform(2.0, 6.0)
+    knots = start + np.arange(0, n - start + step, step)
+    level = rng.uniform(-depth, depth, len(knots))
+    level[0] = 0.0
+    gain = 10.0 ** (np.interp(np.arange(n), knots, level) / 20.0)  # 0 dB up to the first knot
+    return (a * gain).astype(np.float32)
+
+
 def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, samples: tuple[Sample, ...] | None = None,
                         recipe: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """A scene for training the onset model: ``(audio, true onset times)``.
@@ -261,7 +277,9 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, sampl
     ``recipe`` 2 adds what a drum never heard brings (docs/onsets.md, "Rebounds under a
     ringing tail"): rebounds down to 15 % of the primary and 25-90 ms after it (more of
     them under the tail), servo clicks before hits and in the gaps (not strokes), and
-    reverb in more scenes.  Recipe 3: and 15 % of the scenes servo clicks alone.
+    reverb in more scenes.  Recipe 3: and 15 % of the scenes servo clicks alone.  Recipe 4:
+    and half the strokes with swelling tails (:func:`_tail_swells`), so that a tail's own
+    rises, on a drum whose tail rings or buzzes unlike the training kits', are no strokes.
     """
     rng = np.random.default_rng(seed)
     samples = training_samples(sr) if samples is None else samples
@@ -291,6 +309,8 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, sampl
                     a, pre = other.audio, other.pre
                 elif u < 0.8:
                     a = _vary(a, rng)
+            if recipe >= 4 and rng.random() < 0.5:
+                a = _tail_swells(a, rng, sr)
             start = int(round(tt * sr)) - pre
             y[start: start + len(a)] += lv * a[: len(y) - start]
             times.append(tt)

@@ -82,3 +82,18 @@ def test_a_fold_model_trains_on_the_other_sources_and_detects(tmp_path):
 
     assert default_model().version == 1
     assert len(detect_onsets(sc.audio, SR)) >= 1
+
+
+def test_swelling_tails_leave_the_attack_and_stay_within_their_depth():
+    """Training recipe 4's tails (onset_scenes._tail_swells): the first 8 ms as they were,
+    the rest scaled by at most 6 dB either way, and not all by the same gain."""
+    onset_scenes = pytest.importorskip("onset_scenes")
+    rng = np.random.default_rng(3)
+    a = rng.standard_normal(int(0.4 * SR)).astype(np.float32)
+    for seed in range(20):
+        b = onset_scenes._tail_swells(a, np.random.default_rng(seed), SR)
+        head = int(0.008 * SR)
+        assert np.array_equal(b[:head], a[:head])
+        gain_db = 20 * np.log10(np.abs(b[head:]) / np.abs(a[head:]))
+        assert gain_db.max() <= 6.0 + 1e-4 and gain_db.min() >= -6.0 - 1e-4
+        assert gain_db.max() - gain_db.min() > 1.0
