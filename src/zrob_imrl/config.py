@@ -263,7 +263,7 @@ class OnsetConfig:
     method: str = fld("learned", doc="learned: the onset model picks the envelope peaks that are strokes; rules: the thresholds below do (docs/onsets.md)")
     candidate_threshold: float = fld(0.4, 0.0, 60.0, "dB", "learned: envelope peaks the model looks at")
     min_prob: float = fld(0.5, 0.0, 1.0, "", "learned: probability a peak belongs to a stroke that keeps it")
-    screen: bool = fld(True, doc="learned: the model judges only the peaks that pass min_snr (the rest are dropped either way); false: every peak, as before 0.x (same onsets but for rounding, docs/performance.md)")
+    screen: bool = fld(True, doc="learned: the model judges only the peaks that pass min_snr (the rest are dropped either way); false: the model judges every peak, as before the screen (the same onsets but for a rounding at min_prob, docs/performance.md)")
     model: str = fld("", doc="learned: onset model file calibrated on this drum by zrob calibrate --onsets (relative to the config file); empty = the shipped model")
 
     frame: float = fld(0.0232, 0.002, 0.1, "s", "analysis window (rounded to a power of two in samples)")
