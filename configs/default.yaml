@@ -107,6 +107,7 @@ onsets:  # Onset detection tuned for robot drumming (see ``docs/onsets.md``).
   method: learned  # learned: the onset model picks the envelope peaks that are strokes; rules: the thresholds below do (docs/onsets.md)
   candidate_threshold: 0.4  # learned: envelope peaks the model looks at [dB]
   min_prob: 0.5  # learned: probability a peak belongs to a stroke that keeps it
+  screen: true  # learned: the model judges only the peaks that pass min_snr (the rest are dropped either way); false: the model judges every peak, as before the screen (the same onsets but for a rounding at min_prob, docs/performance.md)
   model: ''  # learned: onset model file calibrated on this drum by zrob calibrate --onsets (relative to the config file); empty = the shipped model
   frame: 0.0232  # analysis window (rounded to a power of two in samples) [s]
   hop: 0.0029  # hop between frames [s]
@@ -211,6 +212,7 @@ robot:  # Hardware rigs (``rig: can`` or ``rig: serial``): drivers and safety li
     reply_timeout: 0.5  # wait for an ack or a status reply [s]
     heartbeat: 0.2  # host heartbeat period; the board stops the motors after 3 missed [s]
     retries: 3  # resends of a frame that got no ack or a nack
+
 standin:  # ``rig: standin``: the simulated rig with hidden parameters, a stand-in for real arms (``docs/sim2real.md``).
   seed: 0  # draws the hidden parameters (springs, damping, rest angles, drum, latency, gains)
   spread: 1.0  # scale of the draws' ranges (1 = the documented plausible ranges, 0 = the defaults)

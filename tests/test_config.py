@@ -24,8 +24,15 @@ def test_defaults_follow_the_paper(cfg):
 def test_shipped_default_yaml_equals_the_dataclass_defaults(root):
     shipped = yaml.safe_load((root / "configs" / "default.yaml").read_text())
     assert config_from_dict(shipped) == Config()
-    # and it spells out every key (no silent defaults hidden in code only)
-    assert set(shipped) == set(to_dict(Config()))
+    # and it spells out every key, at every level (no silent defaults hidden in code only)
+    def keys(d, prefix=""):
+        if isinstance(d, dict):
+            return {k for name, v in d.items() for k in {f"{prefix}{name}"} | keys(v, f"{prefix}{name}.")}
+        if isinstance(d, list):
+            return {k for i, v in enumerate(d) for k in keys(v, f"{prefix}{i}.")}
+        return set()
+
+    assert keys(shipped) == keys(to_dict(Config()))
 
 
 def test_yaml_file_and_overrides(tmp_path):

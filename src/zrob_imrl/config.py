@@ -424,9 +424,10 @@ class RobotConfig:
 
 @dataclass
 class StandinConfig:
-    """``rig: standin``: the simulated rig with hidden parameters, a stand-in for real arms
-    (``zrob_imrl.standin``, ``docs/sim2real.md``).  Only the seed is in the config: the
-    values it draws stay inside the rig, so identification cannot read them."""
+    """``rig: standin``: the simulated rig with hidden parameters, a stand-in for real arms (``docs/sim2real.md``).
+
+    ``zrob_imrl.standin``.  Only the seed is in the config: the values it draws stay
+    inside the rig, so identification cannot read them."""
 
     seed: int = fld(0, 0, 2**32 - 1, "", "draws the hidden parameters (springs, damping, rest angles, drum, latency, gains)")
     spread: float = fld(1.0, 0.0, 2.0, "", "scale of the draws' ranges (1 = the documented plausible ranges, 0 = the defaults)")
