@@ -77,6 +77,7 @@ def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: 
     if len(idx) == 0:
         channels, scalars = LAYOUTS[version]
         return Features(np.zeros((0, channels, BEFORE + AFTER + 1), np.float32), np.zeros((0, scalars), np.float32))
+    strongest = float(strengths.max()) if strongest is None else strongest
     if not plain:
         return _features_compiled(env, power, background, n_fft, idx, strengths, snr, lag, version, strongest)
     edges = np.linspace(0, power.shape[0], BANDS + 1).astype(int)[:-1]
@@ -97,8 +98,7 @@ def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: 
     med = float(np.median(env))
     mad = 1.4826 * float(np.median(np.abs(env - med)))
     height = env[idx]
-    top = float(strengths.max()) if strongest is None else strongest
-    rel = 20.0 * np.log10(strengths / max(top, 1e-30) + 1e-9)
+    rel = 20.0 * np.log10(strengths / max(strongest, 1e-30) + 1e-9)
     S = np.column_stack([(floor_p[:, c] - ref).T, height, np.full(len(idx), med), np.full(len(idx), mad),
                          rel, snr, (height - med) / (mad + 0.05)])
     if version >= 2:
@@ -110,7 +110,7 @@ def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: 
 
 def _features_compiled(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: int,
                        idx: np.ndarray, strengths: np.ndarray, snr: np.ndarray, lag: int,
-                       version: int, strongest: float | None = None) -> Features:
+                       version: int, strongest: float) -> Features:
     """:func:`features` by the compiled loops of ``kernels.py``: the band groups' sums (as
     ``reduceat`` adds them: first row plus numpy's pairwise sum of the rest), the patch's
     gathers and the scalars' arithmetic, one pass each, with the same float32 operations.
@@ -129,8 +129,7 @@ def _features_compiled(env: np.ndarray, power: np.ndarray, background: np.ndarra
     X, F, W = feature_patches(level, floor, env, idx, lag, BEFORE, AFTER, version >= 2)
     med = row_median(env[None, :])[0, 0]
     mad = 1.4826 * float(row_median(np.abs(env - med)[None, :])[0, 0])
-    top = float(strengths.max()) if strongest is None else strongest
-    rel = 20.0 * np.log10(strengths / max(top, 1e-30) + 1e-9)
+    rel = 20.0 * np.log10(strengths / max(strongest, 1e-30) + 1e-9)
     S = feature_scalars(F, env[idx], med, np.float32(mad), np.float32(mad + 0.05), rel, snr)
     if version >= 2:
         R, slope = tail_residual(W, BEFORE - lag)
