@@ -264,6 +264,31 @@ def _tail_swells(a: np.ndarray, rng: np.random.Generator, sr: int = 44100) -> np
     return (a * gain).astype(np.float32)
 
 
+def _swell_band(a: np.ndarray, rng: np.random.Generator, sr: int, fc: float, high: bool) -> np.ndarray:
+    """The hit with only the part of its spectrum above (``high``) or below ``fc`` Hz swelling
+    as in :func:`_tail_swells`; the rest of the spectrum, and the first 8 ms, as they were.
+
+    The split is a zero-phase FFT mask with a half-octave raised-cosine crossover, and the
+    other part is the hit minus this one, so the two add up to the hit exactly."""
+    f = np.fft.rfftfreq(len(a), 1.0 / sr)
+    x = np.clip(np.log2(np.maximum(f, 1e-9) / fc) / 0.5 + 0.5, 0.0, 1.0)
+    up = 0.5 - 0.5 * np.cos(np.pi * x)  # 0 below fc / 2^0.25, 1 above fc * 2^0.25
+    part = np.fft.irfft(np.fft.rfft(a.astype(np.float64)) * (up if high else 1.0 - up), len(a)).astype(np.float32)
+    swollen = _tail_swells(part, rng, sr)
+    return (a + (swollen - part)).astype(np.float32)
+
+
+def _band_swells(a: np.ndarray, rng: np.random.Generator, sr: int = 44100) -> np.ndarray:
+    """:func:`_tail_swells` in one part of the spectrum only: above a crossover of 1.5-6 kHz
+    (the wires' buzz building up) or below one of 400-1500 Hz (a head's modes beating),
+    half the time each. A stroke, rebound or not, excites the whole spectrum at once; a
+    tail's own swings move a part of it (docs/onsets.md, "Band-limited swells")."""
+    high = bool(rng.random() < 0.5)
+    fc = float(np.exp(rng.uniform(np.log(1500.0), np.log(6000.0)) if high
+                      else rng.uniform(np.log(400.0), np.log(1500.0))))
+    return _swell_band(a, rng, sr, fc, high)
+
+
 def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, samples: tuple[Sample, ...] | None = None,
                         recipe: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """A scene for training the onset model: ``(audio, true onset times)``.
@@ -280,6 +305,7 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, sampl
     reverb in more scenes.  Recipe 3: and 15 % of the scenes servo clicks alone.  Recipe 4:
     and half the strokes with swelling tails (:func:`_tail_swells`), so that a tail's own
     rises, on a drum whose tail rings or buzzes unlike the training kits', are no strokes.
+    Recipe 5: the same swells in one part of the spectrum only (:func:`_band_swells`).
     """
     rng = np.random.default_rng(seed)
     samples = training_samples(sr) if samples is None else samples
@@ -310,7 +336,7 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, sampl
                 elif u < 0.8:
                     a = _vary(a, rng)
             if recipe >= 4 and rng.random() < 0.5:
-                a = _tail_swells(a, rng, sr)
+                a = _band_swells(a, rng, sr) if recipe >= 5 else _tail_swells(a, rng, sr)
             start = int(round(tt * sr)) - pre
             y[start: start + len(a)] += lv * a[: len(y) - start]
             times.append(tt)

@@ -78,15 +78,29 @@ def detect_with(model: M.OnsetModel, y: np.ndarray, p: OnsetConfig | None = None
         return times, time.thread_time() - t
 
 
-def match(ref: np.ndarray, est: np.ndarray, window: float = 0.02) -> tuple[np.ndarray, list[float]]:
-    """Per true onset: found at +-``window``; and the matched pairs' absolute errors (s)."""
+# an unmatched detection's delay after the last true onset before it (s): the bins' upper
+# edges, for where the extra onsets come from (a stroke's attack, its tail, the gaps)
+EXTRA_BINS = (0.025, 0.050, 0.100, 0.200, np.inf)
+EXTRA_NAMES = ("0-25 ms", "25-50", "50-100", "100-200", "later or none")
+
+
+def match(ref: np.ndarray, est: np.ndarray, window: float = 0.02) -> tuple[np.ndarray, list[float], np.ndarray]:
+    """Per true onset: found at +-``window``; the matched pairs' absolute errors (s); and the
+    unmatched detections' times."""
     from zrob_imrl.reward import match_times
 
     m = match_times(ref, est, window)
     found = np.zeros(len(ref), dtype=bool)
     for i, _ in m.pairs:
         found[i] = True
-    return found, list(np.abs(m.errors[found]))
+    return found, list(np.abs(m.errors[found])), np.asarray(est, dtype=float)[list(m.extra)]
+
+
+def extra_delays(ref: np.ndarray, extra: np.ndarray) -> np.ndarray:
+    """Each unmatched detection's delay after the last true onset at or before it (inf if none)."""
+    ref = np.sort(np.asarray(ref, dtype=float))
+    k = np.searchsorted(ref, extra, side="right") - 1
+    return np.where(k >= 0, extra - ref[np.maximum(k, 0)], np.inf) if len(ref) else np.full(len(extra), np.inf)
 
 
 class Tally:
@@ -98,9 +112,11 @@ class Tally:
         self.reb = [0, 0]
         self.bins = np.zeros((len(BINS), 2), dtype=int)
         self.errs: list[float] = []
+        self.extra = np.zeros(len(EXTRA_BINS), dtype=int)
 
     def add(self, sc: S.SourceScene, est: np.ndarray) -> None:
-        found, errs = match(sc.onsets, est)
+        found, errs, extra = match(sc.onsets, est)
+        np.add.at(self.extra, np.searchsorted(EXTRA_BINS, extra_delays(sc.onsets, extra)), 1)
         self.n_ref += len(sc.onsets)
         self.n_est += len(est)
         self.tp += int(found.sum())
@@ -122,6 +138,7 @@ class Tally:
             a[0] += b[0]
             a[1] += b[1]
         self.bins += other.bins
+        self.extra += other.extra
 
     @property
     def f1(self) -> float:
@@ -206,6 +223,13 @@ def report(per: dict, nuis: dict, cpu: list[float], names: list[str]) -> int:
     print("  rebounds found, by their level against the tail in their first 20 ms:")
     print("    " + "  ".join(f"{n}: {b[0] / b[1] if b[1] else float('nan'):.2f} ({b[0]}/{b[1]})"
                              for n, b in zip(BIN_NAMES, total.bins)))
+    print("  unmatched detections, by their delay after the last true onset before them:")
+    print("    " + "  ".join(f"{n}: {v}" for n, v in zip(EXTRA_NAMES, total.extra)))
+    for name in names:
+        row = Tally()
+        for c in conds:
+            row.merge(per[(name, c)])
+        print(f"    {name:15s} " + "  ".join(f"{v:4d}" for v in row.extra))
     print("  detections on clips without strokes: " + ", ".join(f"{k} {v}" for k, v in nuis.items()))
     med_err = float(np.median(total.errs)) * 1e3 if total.errs else float("nan")
     ms = float(np.median(cpu))

@@ -97,3 +97,39 @@ def test_swelling_tails_leave_the_attack_and_stay_within_their_depth():
         gain_db = 20 * np.log10(np.abs(b[head:]) / np.abs(a[head:]))
         assert gain_db.max() <= 6.0 + 1e-4 and gain_db.min() >= -6.0 - 1e-4
         assert gain_db.max() - gain_db.min() > 1.0
+
+
+def test_band_swells_move_only_their_part_of_the_spectrum():
+    """Training recipe 5's tails (onset_scenes._swell_band): the first 8 ms as they were,
+    and what changed lies in the swollen part of the spectrum, above or below the
+    crossover, not in the other."""
+    onset_scenes = pytest.importorskip("onset_scenes")
+    rng = np.random.default_rng(4)
+    a = rng.standard_normal(int(0.4 * SR)).astype(np.float32)
+    f = np.fft.rfftfreq(len(a), 1.0 / SR)
+    for seed, (fc, high) in enumerate([(3000.0, True), (800.0, False), (5000.0, True), (500.0, False)]):
+        b = onset_scenes._swell_band(a, np.random.default_rng(seed), SR, fc, high)
+        head = int(0.008 * SR)
+        assert np.array_equal(b[:head], a[:head])
+        d = np.abs(np.fft.rfft((b - a).astype(np.float64))) ** 2
+        inside = (f > fc * 2 ** 0.5) if high else (f < fc / 2 ** 0.5)
+        outside = (f < fc / 2 ** 0.5) if high else (f > fc * 2 ** 0.5)
+        assert d[inside].sum() > 1.0  # it did swell
+        assert d[outside].sum() < 0.01 * d[inside].sum()
+        # the swollen part moved by at most its depth: 6 dB
+        assert np.abs(b - a).max() <= (10 ** (6 / 20) - 1) * np.abs(a).max() * 1.5
+
+
+def test_unmatched_detections_are_binned_by_their_delay_after_the_last_true_onset():
+    """Where the extra onsets come from: a detection 40 ms after a stroke lands in 25-50 ms,
+    one before every stroke in 'later or none', and the matched ones are not counted."""
+    pytest.importorskip("onset_scenes")
+    import onsets_loso as L
+
+    ref = np.array([0.5, 1.0])
+    est = np.array([0.2, 0.501, 0.54, 1.0, 1.07, 1.6])
+    found, _, extra = L.match(ref, est)
+    assert found.all() and list(extra) == [0.2, 0.54, 1.07, 1.6]
+    d = L.extra_delays(ref, extra)
+    assert d[0] == np.inf and d[1:] == pytest.approx([0.04, 0.07, 0.6])
+    assert list(np.searchsorted(L.EXTRA_BINS, d)) == [4, 1, 2, 4]
