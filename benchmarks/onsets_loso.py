@@ -172,7 +172,9 @@ def main(args) -> int:
     cpu = []
     # other decision thresholds, scored with the same fold models (one line each at the end)
     others = {q: ({}, {k: 0 for k in S.NUISANCES}) for q in (args.min_prob or [])}
-    for k, name in enumerate(left_out):
+    for n_done, name in enumerate(left_out):
+        # the source's own test scenes, whichever others are left out too (--only)
+        k = names.index(name)
         model = fold_model(blocks, name, args.epochs, version, hidden=args.hidden, units=args.units)
         samples = S.source_samples(name, SR)
         for cond in S.LOSO_CONDITIONS:
@@ -189,7 +191,7 @@ def main(args) -> int:
             nuis[kind] += len(detect_with(model, clip)[0])
             for q, (_, on) in others.items():
                 on[kind] += len(detect_with(model, clip, OnsetConfig(min_prob=q))[0])
-        print(f"  fold {k + 1}/{len(left_out)} ({name} left out) done, {time.time() - t0:.0f} s", flush=True)
+        print(f"  fold {n_done + 1}/{len(left_out)} ({name} left out) done, {time.time() - t0:.0f} s", flush=True)
     code = report(per, nuis, cpu, left_out)
     for q, (op, on) in others.items():
         total, rev = Tally(), Tally()
