@@ -31,7 +31,8 @@ SNARE_GLOBS = ["ColomboAcousticDrumkit/snare-opaque*normal?shot*", "ForzeeStereo
                "Millo-Drums_v.1/snare*.flac", "Millo_MultiLayered2/?snare_0[2-5].flac",
                "The Black Pearl 1.0/PearlSnare-[HMS]*.wav"]
 # the onset model's training hits: none of them is in SNARE_GLOBS
-TRAIN_GLOBS = ["BJA_Pacific/SN*.aiff", "ColomboAcousticDrumkit/snare-opaque-normal-mic-rimshot*",
+# (BJA Pacific's SN3_* are its "Snare Roll" instrument: several strokes a file, not hits)
+TRAIN_GLOBS = ["BJA_Pacific/SN_*.aiff", "BJA_Pacific/SN4_*.aiff", "ColomboAcousticDrumkit/snare-opaque-normal-mic-rimshot*",
                "ForzeeStereo/SnareOff-*.wav", "ForzeeStereo/SnareRim-*.wav", "ForzeeStereo/SnareOffRim-*.wav",
                "Millo_MultiLayered2/?snare_01.flac",
                "The Black Pearl 1.0/PearlSnareRimshot-*.wav", "VariBreaks/VP Snare *.flac",
@@ -166,6 +167,23 @@ def _same_recording(a: np.ndarray, b: np.ndarray, sr: int = 44100) -> bool:
     x, y = a[:n], b[:n]
     c = np.correlate(x, y, "full")[n - 100: n + 100]
     return float(np.abs(c).max() / np.sqrt(float(x @ x) * float(y @ y) + 1e-12)) > 0.98
+
+
+def restrikes(a: np.ndarray, sr: int = 44100, frame: float = 0.005, fall: float = 15.0,
+              back: float = 10.0) -> np.ndarray:
+    """Times (s from the start) where a sample struck again: its level (RMS over ``frame``)
+    came back within ``back`` dB of its first peak (in the first 30 ms) after falling
+    ``fall`` dB under it.  A single hit's tail fluctuates, but not back to its attack's
+    level: a roll or a flam does.  Every hit that a scene labels as one stroke must give none."""
+    n = int(frame * sr)
+    if len(a) < n:
+        return np.zeros(0)
+    x = np.asarray(a, dtype=np.float64)[: len(a) // n * n].reshape(-1, n)
+    db = 20 * np.log10(np.sqrt((x ** 2).mean(axis=1)) + 1e-12)
+    k0 = int(np.argmax(db[: int(round(0.03 / frame)) + 1]))
+    peak, after = db[k0], db[k0:]
+    hit = np.nonzero((after >= peak - back) & (np.minimum.accumulate(after) <= peak - fall))[0]
+    return (k0 + hit) * frame
 
 
 def training_samples(sr: int = 44100) -> tuple[Sample, ...]:
@@ -368,7 +386,7 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, sampl
 #: every snare-like sample set there is, by source (a drum kit or a soundfont): the
 #: leave-one-source-out benchmark trains on all but one and tests on the one left out
 SOURCES: dict[str, tuple[str, ...]] = {
-    "BJA_Pacific": ("BJA_Pacific/SN*.aiff",),
+    "BJA_Pacific": ("BJA_Pacific/SN_*.aiff", "BJA_Pacific/SN4_*.aiff"),  # not SN3_*, the "Snare Roll"
     "Colombo": ("ColomboAcousticDrumkit/snare-opaque*",),
     "Forzee": ("ForzeeStereo/Snare-*.wav", "ForzeeStereo/SnareOff-*.wav", "ForzeeStereo/SnareRim-*.wav",
                "ForzeeStereo/SnareOffRim-*.wav"),

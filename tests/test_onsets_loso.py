@@ -133,3 +133,20 @@ def test_unmatched_detections_are_binned_by_their_delay_after_the_last_true_onse
     d = L.extra_delays(ref, extra)
     assert d[0] == np.inf and d[1:] == pytest.approx([0.04, 0.07, 0.6])
     assert list(np.searchsorted(L.EXTRA_BINS, d)) == [4, 1, 2, 4]
+
+
+def test_every_hit_that_a_scene_calls_one_stroke_is_one_stroke():
+    """No training, benchmark or source hit strikes again (onset_scenes.restrikes): a scene
+    labels each placed hit as one onset, so a roll's later strokes would be counted as
+    extra detections in a test scene and taught as no strokes in training.  BJA Pacific's
+    "Snare Roll" files (SN3_*) do strike again, and are left out."""
+    require_system("hydrogen")
+    onset_scenes = pytest.importorskip("onset_scenes")
+    globs = sorted(set(onset_scenes.TRAIN_GLOBS) | set(onset_scenes.SNARE_GLOBS)
+                   | {g for v in onset_scenes.SOURCES.values() for g in v})
+    hits = onset_scenes.load_samples(SR, globs=tuple(globs)) + onset_scenes.soundfont_samples(SR)
+    assert len(hits) > 50
+    struck_again = [h.name for h in hits if len(onset_scenes.restrikes(h.audio[h.pre:], SR))]
+    assert struck_again == []
+    rolls = onset_scenes.load_samples(SR, globs=("BJA_Pacific/SN3_*.aiff",))
+    assert len(rolls) == 4 and all(len(onset_scenes.restrikes(h.audio[h.pre:], SR)) for h in rolls)
