@@ -5,7 +5,10 @@ tests/test_step_reference.py --write``) with the code *before* issue 19's speed-
 (the plain path).  It holds, for seeded simulated takes of several patterns and
 actions with timing jitter and parameter noise on, the SHA-256 of every take's audio,
 the onsets of both detection methods (times and strengths, exact float values), the
-observation and the extrinsic reward.  The current code must give the same, bit for bit.
+observation and the extrinsic reward.  The current code must give the same: the audio
+and the onset times bit for bit, the strengths, observations and rewards to float32's
+last bit (NumPy's float32 powers and logarithms can differ there between CPUs with
+and without AVX-512).
 
 The compiled path of onset detection (``audio/kernels.py``, the default) is also run
 against the plain numpy/scipy path (``detect_onsets(..., plain=True)``) on simulated
@@ -82,8 +85,15 @@ def test_takes_onsets_observations_and_rewards_equal_the_plain_path(now, i):
     ref = json.loads(REFERENCE.read_text())[i]
     got = now[i]
     assert got["audio_sha256"] == ref["audio_sha256"]  # the same take
-    for key in ("times", "strengths", "rules_times", "rules_strengths", "obs", "r_ext"):
+    for key in ("times", "rules_times"):
         assert got[key] == ref[key], key  # exactly: float lists compare bit for bit
+    # The strengths (and what is made of them) go through float32 powers and logarithms,
+    # which NumPy computes with SVML's code on a CPU with AVX-512 and with its own without:
+    # seen on 2026-12-22, a machine without AVX-512 differed from the file in the last bit
+    # of some strengths, with the same code.  On one machine the compiled path equals the
+    # plain one bit for bit (the tests below).
+    for key in ("strengths", "rules_strengths", "obs", "r_ext"):
+        np.testing.assert_allclose(got[key], ref[key], rtol=1e-6, atol=0, err_msg=key)
 
 
 if __name__ == "__main__":
