@@ -31,7 +31,9 @@ SNARE_GLOBS = ["ColomboAcousticDrumkit/snare-opaque*normal?shot*", "ForzeeStereo
                "Millo-Drums_v.1/snare*.flac", "Millo_MultiLayered2/?snare_0[2-5].flac",
                "The Black Pearl 1.0/PearlSnare-[HMS]*.wav"]
 # the onset model's training hits: none of them is in SNARE_GLOBS
-# (BJA Pacific's SN3_* are its "Snare Roll" instrument: several strokes a file, not hits)
+# hits that are not hits: BJA Pacific's "Snare Roll" instrument, several strokes a file
+# (restrikes() finds them); left out of every glob below
+ROLL_GLOBS = ("BJA_Pacific/SN3_*.aiff",)
 TRAIN_GLOBS = ["BJA_Pacific/SN_*.aiff", "BJA_Pacific/SN4_*.aiff", "ColomboAcousticDrumkit/snare-opaque-normal-mic-rimshot*",
                "ForzeeStereo/SnareOff-*.wav", "ForzeeStereo/SnareRim-*.wav", "ForzeeStereo/SnareOffRim-*.wav",
                "Millo_MultiLayered2/?snare_01.flac",

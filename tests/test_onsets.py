@@ -194,7 +194,7 @@ def test_onset_model_never_heard_the_benchmark_drums():
         hits = {p.name for p in onset_scenes.sample_paths(tuple(onset_scenes.TRAIN_GLOBS))}
         # the shipped model was trained before BJA Pacific's four "Snare Roll" files were
         # found to be rolls and left out of TRAIN_GLOBS (docs/onsets.md, "Rolls among the hits")
-        rolls = {p.name for p in onset_scenes.sample_paths(("BJA_Pacific/SN3_*.aiff",))}
+        rolls = {p.name for p in onset_scenes.sample_paths(onset_scenes.ROLL_GLOBS)}
         assert trained_on - rendered in (hits, hits | rolls)
     if onset_scenes.soundfonts_available():
         assert rendered == {s.name for s in onset_scenes.soundfont_samples()}

@@ -148,5 +148,5 @@ def test_every_hit_that_a_scene_calls_one_stroke_is_one_stroke():
     assert len(hits) > 50
     struck_again = [h.name for h in hits if len(onset_scenes.restrikes(h.audio[h.pre:], SR))]
     assert struck_again == []
-    rolls = onset_scenes.load_samples(SR, globs=("BJA_Pacific/SN3_*.aiff",))
+    rolls = onset_scenes.load_samples(SR, globs=onset_scenes.ROLL_GLOBS)
     assert len(rolls) == 4 and all(len(onset_scenes.restrikes(h.audio[h.pre:], SR)) for h in rolls)
