@@ -87,6 +87,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", nargs="*", default=None, help="leave out only these sources")
     ap.add_argument("--hidden", type=int, default=None, help="the network's convolution channels (default: the training script's)")
     ap.add_argument("--units", type=int, default=None, help="the network's dense units (default: the training script's)")
+    ap.add_argument("--extra-drums", action="store_true",
+                    help="every fold also trains on the installed soundfonts' snares that are not a source (never tested)")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
     if not args.shipped:

@@ -119,7 +119,8 @@ def soundfont_samples(sr: int = 44100, max_len: float = 0.6) -> tuple[Sample, ..
 @lru_cache(maxsize=4)
 def font_samples(spec: tuple, sr: int = 44100, max_len: float = 0.6) -> tuple[Sample, ...]:
     """The hits of one ``SOUNDFONT_HITS`` entry (rendered by fluidsynth), or none if its font
-    or fluidsynth is missing."""
+    or fluidsynth is missing.  A render that strikes again (``restrikes``: 4 of the 56 at
+    44.1 kHz, quiet velocities whose tails swell back) is left out, as the rolls are."""
     import shutil
     import subprocess
     import tempfile
@@ -158,6 +159,8 @@ def font_samples(spec: tuple, sr: int = 44100, max_len: float = 0.6) -> tuple[Sa
         a, pre = _trim(seg, sr, max_len)
         kit = f"sf:{font.split('.')[0]}:{prog}:{note}"
         if any(s.kit == kit and _same_recording(a, s.audio) for s in out):
+            continue
+        if len(restrikes(a[pre:], sr)):  # not one stroke (a flam, or a tail that swells back): no clean label
             continue
         out.append(Sample(f"{kit}:v{v}", a, pre, kit))
     return tuple(out)
@@ -399,18 +402,34 @@ SOURCES: dict[str, tuple[str, ...]] = {
     "ElectricEmpire": ("ElectricEmpireKit/EE_Snare_*.flac",),
     "FluidR3": (),  # the FluidR3 GM soundfont's snares, rendered by fluidsynth (if installed)
 }
+# the sources that are a soundfont's snares, not a hydrogen kit's files
+SOURCE_FONTS = {"FluidR3": "FluidR3_GM.sf2"}
 LOSO_CONDITIONS = ("clean", "noise20dB", "whine", "reverb", "clicks")
 NUISANCES = ("silence", "noise", "whine", "clicks", "clicks_noise")
 
 
 def source_samples(name: str, sr: int = 44100) -> tuple[Sample, ...]:
     """The hits of one of ``SOURCES`` (empty if it is not installed)."""
-    if name == "FluidR3":
-        spec = next(s for s in SOUNDFONT_HITS if s[0] == "FluidR3_GM.sf2")
+    if name in SOURCE_FONTS:
+        spec = next(s for s in SOUNDFONT_HITS if s[0] == SOURCE_FONTS[name])
         return font_samples(spec, sr)
     if not KITS.is_dir():
         return ()
     return load_samples(sr, globs=SOURCES[name])
+
+
+def extra_drums(sr: int = 44100) -> list[str]:
+    """The soundfonts of ``SOUNDFONT_HITS`` that are installed and not one of ``SOURCES``: drums
+    a leave-one-source-out fold may train on in every fold (never tested), as ``sf:<font>``."""
+    fonts = [spec for spec in SOUNDFONT_HITS if spec[0] not in SOURCE_FONTS.values()]
+    return [f"sf:{spec[0]}" for spec in fonts if font_samples(spec, sr)]
+
+
+def drum_samples(name: str, sr: int = 44100) -> tuple[Sample, ...]:
+    """The hits of a source (``source_samples``) or of an extra drum (``extra_drums``)."""
+    if name.startswith("sf:"):
+        return font_samples(next(s for s in SOUNDFONT_HITS if s[0] == name[3:]), sr)
+    return source_samples(name, sr)
 
 
 def sources(sr: int = 44100) -> list[str]:

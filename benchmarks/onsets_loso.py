@@ -37,7 +37,7 @@ TARGETS = {"f1": 0.95, "rebound": 0.9, "reverb": 0.9, "nuisance": 0, "ms_per_s":
 def source_block(job: tuple[str, range, int]):
     """Training candidates (patch, scalars, labels, offsets) of ``seeds`` scenes of one source."""
     name, seeds, recipe = job
-    samples = S.source_samples(name, SR)
+    samples = S.drum_samples(name, SR)
     p = OnsetConfig()
     X, Sc, Y, D = [], [], [], []
     for seed in seeds:
@@ -158,11 +158,17 @@ def main(args) -> int:
     recipe = args.recipe if args.recipe is not None else T.RECIPE
     version = args.features if args.features is not None else T.FEATURES
     t0 = time.time()
-    jobs = [(n, range(k * 10000, k * 10000 + args.train_scenes), recipe) for k, n in enumerate(names)]
+    # drums every fold trains on and none is tested on (--extra-drums); their scenes' seeds
+    # come after every source's, installed or not
+    extra = S.extra_drums(SR) if getattr(args, "extra_drums", False) else []
+    drums = names + extra
+    seed0 = {n: k for k, n in enumerate(names)} | {n: len(S.SOURCES) + j for j, n in enumerate(extra)}
+    jobs = [(n, range(seed0[n] * 10000, seed0[n] * 10000 + args.train_scenes), recipe) for n in drums]
     with ProcessPoolExecutor(max(1, args.workers)) as ex:
         blocks = dict(ex.map(source_block, jobs))
     n_cand = sum(len(b[2]) for b in blocks.values())
-    print(f"bench_onsets: leave one source out, {len(names)} sources ({', '.join(f'{n} {len(S.source_samples(n))}' for n in names)} hits); "
+    also = f"; every fold also trains on {', '.join(f'{n} {len(S.drum_samples(n))}' for n in extra)} hits" if extra else ""
+    print(f"bench_onsets: leave one source out, {len(names)} sources ({', '.join(f'{n} {len(S.source_samples(n))}' for n in names)} hits{also}); "
           f"training: {args.train_scenes} scenes per source (recipe {recipe}, {n_cand} candidates, {time.time() - t0:.0f} s), "
           f"{args.epochs} epochs, features v{version}, network {args.hidden or T.tuning.HIDDEN} channels / "
           f"{args.units or T.tuning.UNITS} units; test: {args.test_scenes} scenes x {args.duration:.0f} s per source and condition, "
