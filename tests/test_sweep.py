@@ -185,6 +185,78 @@ def test_the_comparisons_pair_runs_by_pattern_and_seed(reference, tmp_path):
     assert "| int | ext | 3 | 2 | 2 | 1 / 1 | 1 | 1 | 2 / 1 |" in md and "+0.217 [" in md
 
 
+def test_the_verdict_is_the_protocols_claim():
+    """A setting reproduces the claim only with mean recall >= 0.9, more double-stroke runs than
+    its baseline, and Holm-adjusted McNemar p < 0.05 (docs/experiments.md); the examples show
+    the reproducing setting with the smallest p, else the one with the most double-stroke runs."""
+    from zrob_imrl.sweep_report import chosen, verdict
+
+    settings = [{"setting": "a", "recall_mean": 0.95}, {"setting": "b", "recall_mean": 0.85},
+                {"setting": "c", "recall_mean": 0.9}, {"setting": "d", "recall_mean": 0.99}]
+    comps = [{"setting": "a", "baseline": "ext", "double_runs": 12, "only_setting": 11, "only_baseline": 1, "p_holm": 0.02},
+             {"setting": "b", "baseline": "ext", "double_runs": 20, "only_setting": 20, "only_baseline": 0, "p_holm": 1e-5},
+             {"setting": "c", "baseline": "ext", "double_runs": 9, "only_setting": 9, "only_baseline": 0, "p_holm": 0.049},
+             {"setting": "d", "baseline": "ext", "double_runs": 1, "only_setting": 0, "only_baseline": 11, "p_holm": 0.002}]
+    v = {x["setting"]: x for x in verdict(settings, comps)}
+    assert [s for s in "abcd" if v[s]["reproduces"]] == ["a", "c"]     # b: recall 0.85; d: fewer, not more
+    assert not v["b"]["keeps_midi"] and not v["d"]["more_double_runs"]
+    assert chosen(list(v.values()), comps)["setting"] == "a"            # the smaller p of the two
+    none = verdict(settings, [dict(c, p_holm=0.06) for c in comps])
+    assert not any(x["reproduces"] for x in none)
+    assert chosen(none, comps)["setting"] == "b"                        # the most double-stroke runs
+
+
+def test_the_readme_gets_the_verdict_the_table_and_the_figures(reference, tmp_path):
+    out = tmp_path / "sweep"
+    shutil.copytree(reference[0], out)
+    readme = tmp_path / "README.md"
+    readme.write_text("# x\n\nbefore\n<!-- experiment:start -->\nold\n<!-- experiment:end -->\nafter\n")
+    rep = sweep("--report", out, "--readme", readme)
+    assert rep.returncode == 0, rep.stderr
+    text = readme.read_text()
+    assert text.startswith("# x\n\nbefore\n<!-- experiment:start -->\n") and text.endswith("<!-- experiment:end -->\nafter\n")
+    assert "old" not in text and "8 runs: 2 patterns x 2 settings x 2 seeds 0-1" in text and "mean over 1 take of" in text
+    assert "No setting reproduces the claim" in text   # 4 pairs: no McNemar p can be under 0.05
+    assert "| `int` | `ext` | 4/4 |" in text and "| `ext` |  | 4/4 |" in text
+    assert f"\nzrob sweep --report {os.path.relpath(out, tmp_path)} --readme README.md\n" in text
+    for pattern in ("straight_eighths", "triplets"):
+        for setting in ("int", "ext"):
+            fig = out / f"fig14_{pattern}_{setting}.png"
+            assert fig.stat().st_size > 0 and f"({os.path.relpath(fig, tmp_path)})" in text
+    assert (out / "fig12_int-episodic_reward.png").stat().st_size > 0
+    assert "## Verdict" in (out / "results.md").read_text()
+    assert "[straight_eighths, seed 0](" in text
+    # kept runs (no policy): the examples come from eval.json; a run that keeps neither its
+    # takes nor its policy is not shown, and its pair gives way to the next seed
+    for p in out.rglob("*.pt"):
+        p.unlink()
+    ev = out / "runs" / "straight_eighths" / "int" / "seed-0" / "eval.json"
+    doc = json.loads(ev.read_text())
+    assert len(doc.pop("examples")) == 1   # the grid's 1 take (at most outcome.EXAMPLE_TAKES)
+    ev.write_text(json.dumps(doc))
+    for fig in out.glob("fig14_*.png"):
+        fig.unlink()
+    rep = sweep("--report", out, "--readme", readme)
+    assert rep.returncode == 0, rep.stderr
+    text = readme.read_text()
+    assert "[straight_eighths, seed 1](" in text and "[triplets, seed 0](" in text
+    assert len(list(out.glob("fig14_*.png"))) == 4
+
+
+def test_a_readme_without_the_block_is_refused_before_anything_runs(reference, tmp_path):
+    out = tmp_path / "sweep"
+    shutil.copytree(reference[0], out)
+    (out / "runs.csv").unlink()
+    readme = tmp_path / "README.md"
+    readme.write_text("# no block here\n")
+    rep = sweep("--report", out, "--readme", readme)
+    assert rep.returncode == 2 and len(rep.stderr.strip().splitlines()) == 1
+    assert "experiment:start" in rep.stderr and readme.read_text() == "# no block here\n"
+    assert not (out / "runs.csv").exists()
+    rep = sweep("--report", out, "--readme", tmp_path / "missing.md")
+    assert rep.returncode == 2 and "missing.md" in rep.stderr
+
+
 def test_a_grid_names_the_baseline_of_a_setting():
     from zrob_imrl.sweep import SweepError, baselines, grid_from_dict
 

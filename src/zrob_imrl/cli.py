@@ -584,11 +584,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.report:
         if args.grid:
             raise ConfigError("give a grid file to run a sweep, or --report DIR, not both")
-        for p in report(args.report, replay=args.replay):
+        for p in report(args.report, replay=args.replay, readme=args.readme):
             print(f"report: {p}")
         return 0
     if not args.grid:
         raise ConfigError("zrob sweep needs a grid file (GRID.yaml) or --report DIR")
+    if args.readme:
+        raise ConfigError("--readme goes with --report DIR (the README is written from a finished report)")
     res = run_sweep(load_grid(args.grid), out=args.out, address=args.address, cpus_per_run=args.cpus_per_run,
                     max_concurrent=args.max_concurrent, quiet=args.quiet, config=args.config,
                     overrides=args.overrides, group_seeds=args.group_seeds)
@@ -749,6 +751,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--report", metavar="DIR", help="only re-make the report of the sweep in DIR")
     p.add_argument("--replay", action="store_true", help="with --report: play every final policy again")
+    p.add_argument("--readme", metavar="FILE", help="with --report: write the verdict and table into FILE's "
+                                                    "<!-- experiment:start --> ... <!-- experiment:end --> block")
     p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("config", parents=[common], help="print the resolved config")

@@ -28,6 +28,9 @@ import numpy as np
 
 from .train import Run, RunError
 
+#: the first takes of ``evaluate`` kept in its document (``examples``: what was played, heard
+#: and predicted), so that a sweep's Fig. 14 can be drawn from a kept run without its policy
+EXAMPLE_TAKES = 3
 #: the version of the ``evaluate`` document; a cached eval.json of another version is remade
 EVAL_VERSION = 4  # 3: simulated rebounds need 20 % of the stroke's speed (chatter is not a stroke);
 #                  4: a note's stroke is the loudest of its cluster, hits 25 ms apart are one hit
@@ -233,4 +236,5 @@ def evaluate(run: str | Path | Run, takes: int) -> dict:
             "r_first": float(r[:k].mean()), "r_last": float(r[-k:].mean()),
             "r_ext_first": float(r_ext[:k].mean()), "r_ext_last": float(r_ext[-k:].mean()),
             **means, "double_run": double_stroke_run(means["multi"], means["recall"]),
-            "params": played[0].to_dict(pattern, cfg)["params"]}
+            "params": played[0].to_dict(pattern, cfg)["params"],
+            "examples": [t.to_dict(pattern, cfg) for t in played[:EXAMPLE_TAKES]]}

@@ -38,6 +38,13 @@ COMPARISON_COLUMNS = ["setting", "baseline", "pairs", "double_runs", "baseline_d
                       *[f"d_{k}{x}" for k in DIFFERENCES for x in ("", "_lo", "_hi")]]
 #: the bootstrap's seed: a report made again gives the same intervals
 BOOTSTRAP_SEED = 0
+#: the claim's thresholds (docs/experiments.md, "The claim under test"): a setting keeps the
+#: MIDI at this mean recall, and has significantly more double-stroke runs than its baseline
+#: at this Holm-adjusted McNemar p
+CLAIM_RECALL = 0.9
+CLAIM_ALPHA = 0.05
+#: the README block ``report(..., readme=...)`` rewrites
+README_START, README_END = "<!-- experiment:start -->", "<!-- experiment:end -->"
 
 
 def find_runs(out: Path) -> list[tuple[str, str, int, Path]]:
@@ -117,14 +124,127 @@ def comparisons(rows: list[dict], base: dict[str, str]) -> list[dict]:
     return out
 
 
-def report(out: str | Path, replay: bool = False) -> list[Path]:
+def verdict(settings: list[dict], comps: list[dict]) -> list[dict]:
+    """Per comparison, whether its setting reproduces the paper's claim (docs/experiments.md):
+    mean recall over its finished runs >= ``CLAIM_RECALL``, and more double-stroke runs than
+    its baseline with a Holm-adjusted exact McNemar p < ``CLAIM_ALPHA``."""
+    recall = {s["setting"]: s.get("recall_mean") for s in settings}
+    out = []
+    for c in comps:
+        r = recall.get(c["setting"])
+        keeps = isinstance(r, float) and r >= CLAIM_RECALL
+        more = c["only_setting"] > c["only_baseline"]
+        out.append({"setting": c["setting"], "baseline": c["baseline"], "recall": r, "keeps_midi": keeps,
+                    "more_double_runs": more, "p_holm": c["p_holm"],
+                    "reproduces": bool(keeps and more and c["p_holm"] < CLAIM_ALPHA)})
+    return out
+
+
+def chosen(verdicts: list[dict], comps: list[dict]) -> dict | None:
+    """The comparison the examples show: the reproducing setting with the smallest Holm p or,
+    if none reproduces, the one with the most double-stroke runs (then the smallest p)."""
+    if not comps:
+        return None
+    by = {c["setting"]: c for c in comps}
+    good = [v for v in verdicts if v["reproduces"]]
+    if good:
+        return by[min(good, key=lambda v: (v["p_holm"], v["setting"]))["setting"]]
+    return min(comps, key=lambda c: (-c["double_runs"], c["p_holm"], c["setting"]))
+
+
+def _example_takes(path: Path) -> list | None:
+    """The takes a Fig. 14 of the finished run at ``path`` shows: those its ``eval.json`` keeps
+    (``outcome.EXAMPLE_TAKES``; no audio), else ``EXAMPLE_TAKES`` played again from its policy
+    (with audio), else None (a kept run evaluated before the examples were kept)."""
+    from types import SimpleNamespace
+
+    from .audio.onsets import Onsets
+    from .outcome import EXAMPLE_TAKES
+    from .play import play
+
+    def onsets(items: list[dict]) -> Onsets:
+        return Onsets(np.array([x["time"] for x in items], float), np.array([x["strength"] for x in items], float))
+
+    try:
+        kept = json.loads((path / "eval.json").read_text()).get("examples")
+    except (OSError, ValueError):
+        kept = None
+    if kept:
+        return [SimpleNamespace(audio=None, onsets=onsets(t["onsets"]), predicted=onsets(t["predicted"])) for t in kept]
+    if (path / "policy.pt").exists():
+        return play(path, repeat=EXAMPLE_TAKES)[1]
+    return None
+
+
+def _example_seed(rows: list[dict], pattern: str, setting: str, baseline: str, showable) -> int | None:
+    """The lowest seed of ``pattern`` where both runs finished and can be shown (``showable``),
+    preferring one where the setting's run is a double-stroke run."""
+    done = {(r["setting"], r["seed"]): r for r in rows if r["pattern"] == pattern and "f1" in r}
+    both = sorted(n for s, n in done if s == setting and (baseline, n) in done)
+    both = [n for n in both if showable(done[setting, n]) and showable(done[baseline, n])]
+    doubles = [n for n in both if done[setting, n]["double_run"]]
+    return (doubles or both or [None])[0]
+
+
+def examples(out: Path, rows: list[dict], comp: dict) -> tuple[list[Path], dict[str, int]]:
+    """Fig. 14 for the chosen comparison: per pattern, the first takes of the final policy of
+    the setting's run and of its baseline's on the same seed (``_example_seed``), as
+    ``fig14_<pattern>_<setting>.png``.  Returns the paths and each pattern's seed."""
+    from .plots import plot_performance
+    from .score import load_midi
+    from .train import Run
+
+    cache: dict[str, list | None] = {}
+
+    def takes(r: dict) -> list | None:
+        if r["path"] not in cache:
+            cache[r["path"]] = _example_takes(out / r["path"])
+        return cache[r["path"]]
+
+    paths, seeds = [], {}
+    for pattern in dict.fromkeys(r["pattern"] for r in rows):
+        seed = _example_seed(rows, pattern, comp["setting"], comp["baseline"], lambda r: takes(r) is not None)
+        if seed is None:
+            continue
+        seeds[pattern] = seed
+        for setting in (comp["setting"], comp["baseline"]):
+            r = next(x for x in rows if (x["pattern"], x["setting"], x["seed"]) == (pattern, setting, seed))
+            run = Run.open(out / r["path"])
+            pat = load_midi(run.midi, run.cfg)
+            kind = "double-stroke run" if r["double_run"] else "no double-stroke run"
+            paths.append(plot_performance(out / f"fig14_{pattern}_{setting}.png", takes(r), pat.times, pat.duration,
+                                          title=f"{pattern}, {setting}, seed {seed} ({kind})"))
+    return paths, seeds
+
+
+def _comparison_figures(out: Path, rows: list[dict], comp: dict) -> list[Path]:
+    """Figs. 12-13 of the chosen comparison: per pattern, its setting and its baseline, means
+    with bands over the seeds (``fig12_<setting>-episodic_reward.png``, ...)."""
+    from .plots import plot_training
+    from .train import Run, episodic_groups
+
+    groups = {}
+    for pattern in dict.fromkeys(r["pattern"] for r in rows):
+        for setting in (comp["setting"], comp["baseline"]):
+            rs = [r for r in rows if (r["pattern"], r["setting"]) == (pattern, setting) and "f1" in r]
+            g = episodic_groups(Run(out / r["path"]) for r in rs)
+            if g:
+                groups[f"{pattern} {setting}"] = next(iter(g.values()))
+    return [Path(p) for p in plot_training(out, groups, name=f"fig12_{comp['setting']}")] if groups else []
+
+
+def report(out: str | Path, replay: bool = False, readme: str | Path | None = None) -> list[Path]:
     """Tables and figures of the sweep in ``out``, from its run directories alone; plays a
-    final policy only for a run without a current ``eval.json`` (or all with ``replay``).
+    final policy only for a run without a current ``eval.json`` (or all with ``replay``),
+    and the Fig. 14 examples' takes.  With ``readme``, rewrites that file's block between
+    ``README_START`` and ``README_END`` with the verdict and tables (``readme_block``).
     Returns the paths written."""
     from .plots import plot_training
     from .train import CURVES_FILE, Run, episodic_groups
 
     out = Path(out)
+    if readme is not None:
+        _readme_text(Path(readme))  # a README without the block fails before anything is played
     runs = find_runs(out)
     if not runs:
         raise SweepError(f"{str(out)!r} holds no sweep runs (OUT/runs/<pattern>/<setting>/seed-<n>)")
@@ -166,7 +286,17 @@ def report(out: str | Path, replay: bool = False) -> list[Path]:
     paths[1].write_text(_csv(summary, sum_cols))
     paths[2].write_text(_csv(settings, set_cols))
     paths[3].write_text(_csv(comps, COMPARISON_COLUMNS))
-    paths[4].write_text(_markdown(summary, settings, comps, rows, run_cols, takes, windows))
+    verdicts = verdict(settings, comps)
+    paths[4].write_text(_markdown(summary, settings, comps, rows, run_cols, takes, windows, verdicts))
+    comp = chosen(verdicts, comps)
+    seeds: dict[str, int] = {}
+    if comp is not None:
+        shown, seeds = examples(out, rows, comp)
+        paths += _comparison_figures(out, rows, comp) + shown
+    if readme is not None:
+        write_readme(Path(readme), readme_block(out, Path(readme), settings, comps, verdicts, rows, comp, windows,
+                                                takes, seeds))
+        paths.append(Path(readme))
     figure_groups = {}
     for (pattern, setting), rs in groups.items():
         g = episodic_groups(Run(out / r["path"]) for r in rs if run_state(out / r["path"]) != "fresh")
@@ -196,8 +326,38 @@ def _ci(c: dict, k: str) -> str:
     return f"{c[f'd_{k}']:+.3f} [{c[f'd_{k}_lo']:+.3f}, {c[f'd_{k}_hi']:+.3f}]"
 
 
+def _verdict_lines(settings: list[dict], comps: list[dict], verdicts: list[dict], rows: list[dict]) -> list[str]:
+    """The claim's verdict in words: which settings reproduce it, or that none does."""
+    done = sum("f1" in r for r in rows)
+    lines = []
+    if done < len(rows):
+        lines += [f"**Provisional: {done} of {len(rows)} runs finished.** The claim is judged on the whole grid."]
+    by = {c["setting"]: c for c in comps}
+    good = [v for v in verdicts if v["reproduces"]]
+    rule = (f"mean recall >= {CLAIM_RECALL} and more double-stroke runs than the baseline, exact McNemar test, "
+            f"Holm-adjusted p < {CLAIM_ALPHA}")
+    for v in good:
+        c = by[v["setting"]]
+        lines.append(f"- **`{v['setting']}` reproduces the claim** against `{v['baseline']}` ({rule}): "
+                     f"{c['double_runs']} against {c['baseline_double_runs']} double-stroke runs of {c['pairs']} pairs "
+                     f"(discordant {c['only_setting']} / {c['only_baseline']}), Holm p = {c['p_holm']:.3g}, "
+                     f"recall {v['recall']:.3f}; share of notes with a double/triple stroke "
+                     f"{_ci(c, 'multi')} (detected), {_ci(c, 'multi_hits')} (simulator's hits).")
+    if not good:
+        lines.append(f"- **No setting reproduces the claim** ({rule}).")
+        for v in sorted(verdicts, key=lambda v: (v["p_holm"], v["setting"])):
+            c = by[v["setting"]]
+            why = [w for w, bad in (("recall under the threshold", not v["keeps_midi"]),
+                                    ("not more double-stroke runs", not v["more_double_runs"]),
+                                    (f"Holm p = {c['p_holm']:.3g}", v["more_double_runs"])) if bad]
+            lines.append(f"  - `{v['setting']}` vs `{v['baseline']}`: {c['double_runs']} against "
+                         f"{c['baseline_double_runs']} double-stroke runs of {c['pairs']} pairs, recall "
+                         f"{v['recall']:.3f}, Δ share of notes with a double/triple stroke {_ci(c, 'multi')}: {', '.join(why)}.")
+    return lines
+
+
 def _markdown(summary: list[dict], settings: list[dict], comps: list[dict], rows: list[dict],
-              run_cols: list[str], takes: int, windows: set) -> str:
+              run_cols: list[str], takes: int, windows: set, verdicts: list[dict] | None = None) -> str:
     window = ", ".join(f"±{1e3 * w:.0f} ms" for w in sorted(windows)) or "the reward's window"
     lines = [f"{takes} takes of each final policy; onsets matched one-to-one to the notes at the reward's "
              f"window ({window}); per run the means over its takes, per row mean ± SD over the finished runs. "
@@ -205,7 +365,10 @@ def _markdown(summary: list[dict], settings: list[dict], comps: list[dict], rows
              "multi: share of notes with a double/triple stroke (an extra onset 25-120 ms after the note's, "
              "10 ms or more before the next note), multi_hits: the same from the simulator's hits per arm; "
              "triple, triple_hits: share of notes with two or more rebounds; double-stroke run: multi >= 0.2 "
-             "with recall >= 0.9.", "", "## Per setting", ""]
+             "with recall >= 0.9.", ""]
+    if verdicts is not None and comps:
+        lines += ["## Verdict", "", *_verdict_lines(settings, comps, verdicts, rows), ""]
+    lines += ["## Per setting", ""]
     for s in settings:
         s["double"] = f"{s['double_runs']}/{s['finished']}"
     lines += _table(["setting", "runs", "finished", *SETTING_METRICS, "double"], settings,
@@ -231,3 +394,80 @@ def _markdown(summary: list[dict], settings: list[dict], comps: list[dict], rows
     lines += _table(["pattern", "setting", "runs", "finished", "double_runs", *METRICS[:-1]], summary)
     lines += ["", "## Every run", ""] + _table([c for c in run_cols if c != "path"], rows)
     return "\n".join(lines) + "\n"
+
+
+def _grid_file(out: Path) -> str | None:
+    """The grid file a sweep was made from, as its manifest names it (``grid 'PATH'``)."""
+    source = str(_manifest(out).get("source", ""))
+    return source[6:-1] if source.startswith("grid '") and source.endswith("'") else None
+
+
+def readme_block(out: Path, readme: Path, settings: list[dict], comps: list[dict], verdicts: list[dict],
+                 rows: list[dict], comp: dict | None, windows: set, takes: int, seeds: dict[str, int]) -> str:
+    """The README's results: the verdict, the per-setting table with the paired statistics, the
+    figures of the chosen comparison, and the commands that make it all again."""
+    import os
+
+    rel = Path(os.path.relpath(out.resolve(), readme.resolve().parent)).as_posix()
+    by = {c["setting"]: c for c in comps}
+    all_seeds = sorted({r["seed"] for r in rows})
+    seed_text = f"seeds {all_seeds[0]}-{all_seeds[-1]}" if all_seeds == list(range(all_seeds[0], all_seeds[-1] + 1)) \
+        else "seeds " + ", ".join(map(str, all_seeds))
+    window = ", ".join(f"±{1e3 * w:.0f} ms" for w in sorted(windows)) or "the reward's window"
+    n_patterns = len({r["pattern"] for r in rows})
+    lines = [f"{len(rows)} runs: {n_patterns} patterns x {len(settings)} settings x {len(all_seeds)} {seed_text} "
+             f"(`{rel}`); the protocol is [docs/experiments.md](docs/experiments.md). Per setting the mean "
+             f"± SD over its runs of each run's mean over {takes} take{'s' * (takes != 1)} of its final policy; onsets matched to the "
+             f"notes at {window}.", "", *_verdict_lines(settings, comps, verdicts, rows), ""]
+    head = ["setting", "baseline", "finished", "recall", "F1", "extra strokes / take",
+            "notes with a double/triple stroke (detected)", "(simulator's hits)", "double-stroke runs",
+            "only setting / only baseline", "McNemar p (Holm)", "sign test +/- (p)", "Δ double/triple share [95 % CI]",
+            "Δ recall [95 % CI]"]
+    table = []
+    for s in settings:
+        c = by.get(s["setting"])
+        table.append({"setting": f"`{s['setting']}`", "baseline": f"`{c['baseline']}`" if c else "",
+                      "finished": f"{s['finished']}/{s['runs']}", "recall": s["recall"], "F1": s["f1"],
+                      "extra": s["extra"], "multi": s["multi"], "multi_hits": s["multi_hits"],
+                      "double": f"{s['double_runs']}/{s['finished']}",
+                      "discordant": f"{c['only_setting']} / {c['only_baseline']}" if c else "",
+                      "p": f"{c['p_mcnemar']:.3g} ({c['p_holm']:.3g})" if c else "",
+                      "sign": f"{c['sign_pos']}/{c['sign_neg']} ({c['p_sign']:.3g})" if c else "",
+                      "d_multi": _ci(c, "multi") if c else "", "d_recall": _ci(c, "recall") if c else ""})
+    cols = ["setting", "baseline", "finished", "recall", "F1", "extra", "multi", "multi_hits", "double",
+            "discordant", "p", "sign", "d_multi", "d_recall"]
+    lines += _table(cols, table, head)
+    if comp is not None:
+        lines += ["", f"Figures of `{comp['setting']}` against `{comp['baseline']}` (the reproducing setting with the "
+                  "smallest p or, if none reproduces, the one with the most double-stroke runs): "
+                  f"[Figs. 12-13]({rel}/fig12_{comp['setting']}-episodic_reward.png) (means with ±1 SD bands over "
+                  f"the seeds), Fig. 14 (the first takes of a final policy, same seed for both; MIDI green, "
+                  "detected red, internal-model prediction purple): "
+                  + (", ".join(f"[{p}, seed {n}]({rel}/fig14_{p}_{comp['setting']}.png) / [{comp['baseline']}]"
+                               f"({rel}/fig14_{p}_{comp['baseline']}.png)" for p, n in seeds.items())
+                     or "none (no pair of finished runs keeps its takes or its policy)")
+                  + "."]
+    grid = _grid_file(out)
+    # text, not console: the docs' tests run console blocks, and the first line trains for hours
+    lines += ["", "Made again by (from the repository root):", "", "```text"]
+    if grid:
+        lines.append(f"zrob sweep {grid} --out {rel}     # trains the runs not finished yet")
+    lines += [f"zrob sweep --report {rel} --readme {readme.name}", "```"]
+    return "\n".join(lines) + "\n"
+
+
+def _readme_text(readme: Path) -> tuple[str, int, int]:
+    """``readme``'s text and where its block's contents start and end (SweepError if it has none)."""
+    try:
+        body = readme.read_text()
+    except OSError as exc:
+        raise SweepError(f"--readme {str(readme)!r}: {exc.strerror or exc}") from None
+    if README_START not in body or README_END not in body or body.index(README_START) > body.index(README_END):
+        raise SweepError(f"--readme {str(readme)!r} has no {README_START} ... {README_END} block to fill")
+    return body, body.index(README_START) + len(README_START), body.index(README_END)
+
+
+def write_readme(readme: Path, block: str) -> None:
+    """Replace what stands between ``README_START`` and ``README_END`` in ``readme``."""
+    body, a, b = _readme_text(readme)
+    readme.write_text(body[:a] + "\n" + block + body[b:])
