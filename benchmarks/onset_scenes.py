@@ -105,7 +105,7 @@ def soundfonts_available() -> bool:
 
 
 @lru_cache(maxsize=2)
-def soundfont_samples(sr: int = 44100, max_len: float = 0.6) -> tuple[Sample, ...]:
+def soundfont_samples(sr: int = 44100, max_len: float = 0.6, restriking: bool = False) -> tuple[Sample, ...]:
     """Every ``SOUNDFONT_HITS`` hit at every ``SOUNDFONT_VELOCITIES``, rendered by fluidsynth,
     with the renders that differ only in gain (one recording at several velocities) once.
 
@@ -113,14 +113,15 @@ def soundfont_samples(sr: int = 44100, max_len: float = 0.6) -> tuple[Sample, ..
     """
     if not soundfonts_available():
         return ()
-    return tuple(s for spec in SOUNDFONT_HITS for s in font_samples(spec, sr, max_len))
+    return tuple(s for spec in SOUNDFONT_HITS for s in font_samples(spec, sr, max_len, restriking))
 
 
 @lru_cache(maxsize=4)
-def font_samples(spec: tuple, sr: int = 44100, max_len: float = 0.6) -> tuple[Sample, ...]:
+def font_samples(spec: tuple, sr: int = 44100, max_len: float = 0.6, restriking: bool = False) -> tuple[Sample, ...]:
     """The hits of one ``SOUNDFONT_HITS`` entry (rendered by fluidsynth), or none if its font
-    or fluidsynth is missing.  A render that strikes again (``restrikes``: 4 of the 56 at
-    44.1 kHz, quiet velocities whose tails swell back) is left out, as the rolls are."""
+    or fluidsynth is missing.  A render that strikes again (``restrikes``: 3 of the 52 at
+    44.1 kHz, whose tails swell back to within 10 dB of the attack) is left out, as the rolls
+    are, unless ``restriking``."""
     import shutil
     import subprocess
     import tempfile
@@ -160,7 +161,7 @@ def font_samples(spec: tuple, sr: int = 44100, max_len: float = 0.6) -> tuple[Sa
         kit = f"sf:{font.split('.')[0]}:{prog}:{note}"
         if any(s.kit == kit and _same_recording(a, s.audio) for s in out):
             continue
-        if len(restrikes(a[pre:], sr)):  # not one stroke (a flam, or a tail that swells back): no clean label
+        if not restriking and len(restrikes(a[pre:], sr)):  # not one stroke: no clean label
             continue
         out.append(Sample(f"{kit}:v{v}", a, pre, kit))
     return tuple(out)

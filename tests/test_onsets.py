@@ -197,7 +197,9 @@ def test_onset_model_never_heard_the_benchmark_drums():
         rolls = {p.name for p in onset_scenes.sample_paths(onset_scenes.ROLL_GLOBS)}
         assert trained_on - rendered in (hits, hits | rolls)
     if onset_scenes.soundfonts_available():
-        assert rendered == {s.name for s in onset_scenes.soundfont_samples()}
+        # and before the renders that strike again were left out (onset_scenes.font_samples)
+        assert rendered in ({s.name for s in onset_scenes.soundfont_samples()},
+                            {s.name for s in onset_scenes.soundfont_samples(restriking=True)})
     assert isinstance(default_model(), OnsetModel)
 
 
