@@ -175,9 +175,11 @@ def main(args) -> int:
           f"{len(S.NUISANCES)} clips without strokes per source; F1 at +-20 ms", flush=True)
     per: dict[tuple[str, str], Tally] = {}
     nuis: dict[str, int] = {k: 0 for k in S.NUISANCES}
+    nuis_fold: dict[str, int] = {}  # the same per source left out
     cpu = []
-    # other decision thresholds, scored with the same fold models (one line each at the end)
-    others = {q: ({}, {k: 0 for k in S.NUISANCES}) for q in (args.min_prob or [])}
+    # other decision thresholds, scored with the same fold models (one line each at the end):
+    # per threshold, tallies by (source, condition) and detections without strokes by source
+    others: dict[float, tuple[dict, dict]] = {q: ({}, {}) for q in (args.min_prob or [])}
     for n_done, name in enumerate(left_out):
         # the source's own test scenes, whichever others are left out too (--only)
         k = names.index(name)
@@ -194,9 +196,11 @@ def main(args) -> int:
                     op.setdefault((name, cond), Tally()).add(sc, detect_with(model, sc.audio, OnsetConfig(min_prob=q))[0])
         for kind in S.NUISANCES:
             clip = S.make_nuisance(2000 + k, kind, SR, args.duration)
-            nuis[kind] += len(detect_with(model, clip)[0])
+            n = len(detect_with(model, clip)[0])
+            nuis[kind] += n
+            nuis_fold[name] = nuis_fold.get(name, 0) + n
             for q, (_, on) in others.items():
-                on[kind] += len(detect_with(model, clip, OnsetConfig(min_prob=q))[0])
+                on[name] = on.get(name, 0) + len(detect_with(model, clip, OnsetConfig(min_prob=q))[0])
         print(f"  fold {n_done + 1}/{len(left_out)} ({name} left out) done, {time.time() - t0:.0f} s", flush=True)
     code = report(per, nuis, cpu, left_out)
     for q, (op, on) in others.items():
@@ -208,7 +212,40 @@ def main(args) -> int:
         print(f"  min_prob {q}: F1 {total.f1:.3f}, rebound recall {_r(total.reb):.3f}, primaries {_r(total.prim):.3f}, "
               f"F1 under reverb {rev.f1:.3f}, detections without strokes {sum(on.values())}, bins "
               + " ".join(f"{b[0] / max(1, b[1]):.2f}" for b in total.bins))
+    if others:
+        held_out({OnsetConfig().min_prob: (per, nuis_fold), **others}, left_out)
     return code
+
+
+def held_out(by_q: dict[float, tuple[dict, dict]], names: list[str]) -> Tally:
+    """Each source scored at the threshold that the *other* sources' folds give the best F1
+    (ties: the one nearest the default), so that no source's own scenes choose its threshold.
+    ``by_q``: threshold -> (tallies by (source, condition), detections without strokes by
+    source).  Prints one line; returns the merged tally."""
+    q0 = OnsetConfig().min_prob
+
+    def f1_without(name: str, q: float) -> float:
+        t = Tally()
+        for (n, _), x in by_q[q][0].items():
+            if n != name:
+                t.merge(x)
+        return t.f1
+
+    total, rev, nuisance, chosen = Tally(), Tally(), 0, {}
+    for name in names:
+        q = max(sorted(by_q), key=lambda q: (f1_without(name, q), -abs(q - q0)))
+        chosen[name] = q
+        for (n, cond), x in by_q[q][0].items():
+            if n == name:
+                total.merge(x)
+                if cond == "reverb":
+                    rev.merge(x)
+        nuisance += by_q[q][1].get(name, 0)
+    print(f"  min_prob chosen for each source on the other sources' folds "
+          f"({', '.join(f'{n} {q:g}' for n, q in chosen.items())}): F1 {total.f1:.3f}, rebound recall "
+          f"{_r(total.reb):.3f}, primaries {_r(total.prim):.3f}, F1 under reverb {rev.f1:.3f}, "
+          f"detections without strokes {nuisance}")
+    return total
 
 
 def report(per: dict, nuis: dict, cpu: list[float], names: list[str]) -> int:

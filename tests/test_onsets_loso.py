@@ -150,3 +150,25 @@ def test_every_hit_that_a_scene_calls_one_stroke_is_one_stroke():
     assert struck_again == []
     rolls = onset_scenes.load_samples(SR, globs=onset_scenes.ROLL_GLOBS)
     assert len(rolls) == 4 and all(len(onset_scenes.restrikes(h.audio[h.pre:], SR)) for h in rolls)
+
+
+def test_each_source_gets_the_threshold_the_other_sources_folds_choose(capsys):
+    """bench_onsets --min-prob: the held-out threshold line scores each source at the min_prob
+    with the best F1 over the *other* sources' scenes, never its own."""
+    pytest.importorskip("onset_scenes")
+    import onsets_loso as L
+
+    def tally(tp: int) -> "L.Tally":
+        t = L.Tally()
+        t.n_ref = t.n_est = 10
+        t.tp = tp
+        return t
+
+    # F1 of A, B, C: at 0.5 (the default) 0.8, 0.9, 0.5; at 0.4 1.0, 0.6, 1.0
+    by_q = {0.5: ({("A", "clean"): tally(8), ("B", "clean"): tally(9), ("C", "clean"): tally(5)}, {"C": 1}),
+            0.4: ({("A", "clean"): tally(10), ("B", "clean"): tally(6), ("C", "clean"): tally(10)}, {"B": 2})}
+    total = L.held_out(by_q, ["A", "B", "C"])
+    # A: B and C give 0.7 at 0.5, 0.8 at 0.4; B: A and C 0.65 / 1.0; C: A and B 0.85 / 0.8
+    assert (total.tp, total.n_ref, total.n_est) == (10 + 6 + 5, 30, 30)
+    out = capsys.readouterr().out
+    assert "(A 0.4, B 0.4, C 0.5): F1 0.700" in out and "detections without strokes 3" in out
