@@ -85,10 +85,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--min-prob", type=float, nargs="*", default=None,
                     help="also score these onsets.min_prob with the same fold models")
     ap.add_argument("--only", nargs="*", default=None, help="leave out only these sources")
+    ap.add_argument("--exclude", nargs="*", default=None, help="sources used for nothing, neither training nor tests")
     ap.add_argument("--hidden", type=int, default=None, help="the network's convolution channels (default: the training script's)")
     ap.add_argument("--units", type=int, default=None, help="the network's dense units (default: the training script's)")
     ap.add_argument("--extra-drums", action="store_true",
                     help="every fold also trains on the installed soundfonts' snares that are not a source (never tested)")
+    ap.add_argument("--ensemble", type=int, default=1, metavar="K",
+                    help="each fold's detector: K models of training seeds 0..K-1, probabilities averaged")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
     if not args.shipped:

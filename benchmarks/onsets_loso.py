@@ -69,6 +69,20 @@ def fold_model(blocks: dict, left_out: str, epochs: int, version: int, seed: int
                              bands=M.BANDS, before=M.BEFORE, after=M.AFTER, n_scalars=M.LAYOUTS[version][1]))
 
 
+class Ensemble:
+    """Several fold models as one: their probabilities and offsets averaged per candidate
+    (``--ensemble K``: K training seeds), with ``OnsetModel``'s ``version`` and ``predict``."""
+
+    def __init__(self, models: list[M.OnsetModel]):
+        self.models = models
+        self.version = models[0].version
+
+    def predict(self, f, plain: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        outs = [m.predict(f, plain) for m in self.models]
+        return (np.mean([o[0] for o in outs], axis=0, dtype=np.float32),
+                np.mean([o[1] for o in outs], axis=0, dtype=np.float32))
+
+
 def detect_with(model: M.OnsetModel, y: np.ndarray, p: OnsetConfig | None = None) -> tuple[np.ndarray, float]:
     """Onset times by ``detect_onsets`` (default config, or ``p``) with ``model`` in place of the
     shipped one, and the CPU time it took (s, this thread)."""
@@ -150,7 +164,10 @@ def _r(a: list[int] | np.ndarray) -> float:
 
 
 def main(args) -> int:
-    names = S.sources(SR)
+    # a source left out of everything (--exclude) keeps the others' seeds: they come from
+    # the source's place among all installed ones
+    installed = S.sources(SR)
+    names = [n for n in installed if n not in (getattr(args, "exclude", None) or [])]
     if not names:
         print("bench_onsets: no drum samples installed (apt-get install hydrogen-drumkits)")
         return 2
@@ -162,7 +179,7 @@ def main(args) -> int:
     # come after every source's, installed or not
     extra = S.extra_drums(SR) if getattr(args, "extra_drums", False) else []
     drums = names + extra
-    seed0 = {n: k for k, n in enumerate(names)} | {n: len(S.SOURCES) + j for j, n in enumerate(extra)}
+    seed0 = {n: installed.index(n) for n in names} | {n: len(S.SOURCES) + j for j, n in enumerate(extra)}
     jobs = [(n, range(seed0[n] * 10000, seed0[n] * 10000 + args.train_scenes), recipe) for n in drums]
     with ProcessPoolExecutor(max(1, args.workers)) as ex:
         blocks = dict(ex.map(source_block, jobs))
@@ -171,7 +188,7 @@ def main(args) -> int:
     print(f"bench_onsets: leave one source out, {len(names)} sources ({', '.join(f'{n} {len(S.source_samples(n))}' for n in names)} hits{also}); "
           f"training: {args.train_scenes} scenes per source (recipe {recipe}, {n_cand} candidates, {time.time() - t0:.0f} s), "
           f"{args.epochs} epochs, features v{version}, network {args.hidden or T.tuning.HIDDEN} channels / "
-          f"{args.units or T.tuning.UNITS} units; test: {args.test_scenes} scenes x {args.duration:.0f} s per source and condition, "
+          f"{args.units or T.tuning.UNITS} units{f' x {args.ensemble} seeds' if getattr(args, 'ensemble', 1) > 1 else ''}; test: {args.test_scenes} scenes x {args.duration:.0f} s per source and condition, "
           f"{len(S.NUISANCES)} clips without strokes per source; F1 at +-20 ms", flush=True)
     per: dict[tuple[str, str], Tally] = {}
     nuis: dict[str, int] = {k: 0 for k in S.NUISANCES}
@@ -182,8 +199,10 @@ def main(args) -> int:
     others: dict[float, tuple[dict, dict]] = {q: ({}, {}) for q in (args.min_prob or [])}
     for n_done, name in enumerate(left_out):
         # the source's own test scenes, whichever others are left out too (--only)
-        k = names.index(name)
-        model = fold_model(blocks, name, args.epochs, version, hidden=args.hidden, units=args.units)
+        k = installed.index(name)
+        models = [fold_model(blocks, name, args.epochs, version, seed=j, hidden=args.hidden, units=args.units)
+                  for j in range(max(1, getattr(args, "ensemble", 1)))]
+        model = models[0] if len(models) == 1 else Ensemble(models)
         samples = S.source_samples(name, SR)
         for cond in S.LOSO_CONDITIONS:
             tally = per.setdefault((name, cond), Tally())
