@@ -257,6 +257,12 @@ def test_a_readme_without_the_block_is_refused_before_anything_runs(reference, t
     assert rep.returncode == 2 and "missing.md" in rep.stderr
 
 
+def test_readme_without_report_is_refused(tmp_path):
+    rep = sweep(write_grid(tmp_path / "grid.yaml"), "--out", tmp_path / "sweep", "--readme", tmp_path / "README.md")
+    assert rep.returncode == 2 and "--readme goes with --report" in rep.stderr
+    assert len(rep.stderr.strip().splitlines()) == 1 and not (tmp_path / "sweep").exists()
+
+
 def test_a_grid_names_the_baseline_of_a_setting():
     from zrob_imrl.sweep import SweepError, baselines, grid_from_dict
 
