@@ -189,21 +189,30 @@ def test_the_verdict_is_the_protocols_claim():
     """A setting reproduces the claim only with mean recall >= 0.9, more double-stroke runs than
     its baseline, and Holm-adjusted McNemar p < 0.05 (docs/experiments.md); the examples show
     the reproducing setting with the smallest p, else the one with the most double-stroke runs."""
-    from zrob_imrl.sweep_report import chosen, verdict
+    from zrob_imrl.sweep_report import _verdict_lines, chosen, verdict
 
-    settings = [{"setting": "a", "recall_mean": 0.95}, {"setting": "b", "recall_mean": 0.85},
-                {"setting": "c", "recall_mean": 0.9}, {"setting": "d", "recall_mean": 0.99}]
+    settings = [{"setting": "a", "recall_mean": 0.95, "intrinsic": True}, {"setting": "b", "recall_mean": 0.85, "intrinsic": True},
+                {"setting": "c", "recall_mean": 0.9, "intrinsic": True}, {"setting": "d", "recall_mean": 0.99, "intrinsic": True},
+                {"setting": "e", "recall_mean": 1.0, "intrinsic": False}]
     comps = [{"setting": "a", "baseline": "ext", "double_runs": 12, "only_setting": 11, "only_baseline": 1, "p_holm": 0.02},
              {"setting": "b", "baseline": "ext", "double_runs": 20, "only_setting": 20, "only_baseline": 0, "p_holm": 1e-5},
              {"setting": "c", "baseline": "ext", "double_runs": 9, "only_setting": 9, "only_baseline": 0, "p_holm": 0.049},
-             {"setting": "d", "baseline": "ext", "double_runs": 1, "only_setting": 0, "only_baseline": 11, "p_holm": 0.002}]
+             {"setting": "d", "baseline": "ext", "double_runs": 1, "only_setting": 0, "only_baseline": 11, "p_holm": 0.002},
+             {"setting": "e", "baseline": "ext", "double_runs": 30, "only_setting": 29, "only_baseline": 0, "p_holm": 1e-8}]
     v = {x["setting"]: x for x in verdict(settings, comps)}
-    assert [s for s in "abcd" if v[s]["reproduces"]] == ["a", "c"]     # b: recall 0.85; d: fewer, not more
+    assert [s for s in "abcde" if v[s]["reproduces"]] == ["a", "c"]    # b: recall 0.85; d: fewer, not more
     assert not v["b"]["keeps_midi"] and not v["d"]["more_double_runs"]
+    assert v["e"]["significant"] and not v["e"]["reproduces"]           # no intrinsic reward: not the claim
     assert chosen(list(v.values()), comps)["setting"] == "a"            # the smaller p of the two
     none = verdict(settings, [dict(c, p_holm=0.06) for c in comps])
     assert not any(x["reproduces"] for x in none)
-    assert chosen(none, comps)["setting"] == "b"                        # the most double-stroke runs
+    assert chosen(none, comps)["setting"] == "b"                        # the most double-stroke runs with r_int
+    # the verdict in words names the extrinsic-only effect as such, never as the claim
+    ci = {"d_multi": 0.2, "d_multi_lo": 0.1, "d_multi_hi": 0.3, "d_multi_hits": 0.2, "d_multi_hits_lo": 0.1,
+          "d_multi_hits_hi": 0.3, "baseline_double_runs": 1, "pairs": 30}
+    text = "\n".join(_verdict_lines(settings, [dict(c, **ci) for c in comps], list(v.values()), []))
+    assert "**`a` reproduces the claim**" in text and "`e` reproduces" not in text
+    assert "`e` has no intrinsic reward, yet passes the same test" in text
 
 
 def test_the_readme_gets_the_verdict_the_table_and_the_figures(reference, tmp_path):
@@ -216,7 +225,7 @@ def test_the_readme_gets_the_verdict_the_table_and_the_figures(reference, tmp_pa
     text = readme.read_text()
     assert text.startswith("# x\n\nbefore\n<!-- experiment:start -->\n") and text.endswith("<!-- experiment:end -->\nafter\n")
     assert "old" not in text and "8 runs: 2 patterns x 2 settings x 2 seeds 0-1" in text and "mean over 1 take of" in text
-    assert "No setting reproduces the claim" in text   # 4 pairs: no McNemar p can be under 0.05
+    assert "No setting with the intrinsic reward reproduces the claim" in text   # 4 pairs: no McNemar p can be under 0.05
     assert "| `int` | `ext` | 4/4 |" in text and "| `ext` |  | 4/4 |" in text
     assert f"\nzrob sweep --report {os.path.relpath(out, tmp_path)} --readme README.md\n" in text
     for pattern in ("straight_eighths", "triplets"):

@@ -92,6 +92,14 @@ def _stats(key: dict, rs: list[dict], metrics: tuple[str, ...]) -> dict:
     return s
 
 
+def _intrinsic(body: dict, rs: list[dict]) -> bool:
+    """Whether a setting trains with the intrinsic reward: its grid entry's ``intrinsic``, else
+    its runs' ``run.json`` (a setting is intrinsic when any of its runs is)."""
+    if isinstance(body.get("intrinsic"), bool):
+        return body["intrinsic"]
+    return any(r.get("intrinsic") for r in rs)
+
+
 def compare(rows: list[dict], setting: str, baseline: str) -> dict:
     """``setting`` against ``baseline`` on the (pattern, seed) pairs where both runs are
     finished: double-stroke runs, McNemar and sign tests, bootstrap CIs of the differences."""
@@ -126,30 +134,38 @@ def comparisons(rows: list[dict], base: dict[str, str]) -> list[dict]:
 
 def verdict(settings: list[dict], comps: list[dict]) -> list[dict]:
     """Per comparison, whether its setting reproduces the paper's claim (docs/experiments.md):
-    mean recall over its finished runs >= ``CLAIM_RECALL``, and more double-stroke runs than
-    its baseline with a Holm-adjusted exact McNemar p < ``CLAIM_ALPHA``."""
+    it trains with the intrinsic reward, its mean recall over its finished runs is >=
+    ``CLAIM_RECALL``, and it has more double-stroke runs than its baseline with a
+    Holm-adjusted exact McNemar p < ``CLAIM_ALPHA``.  A setting without the intrinsic reward
+    that passes the same test (``significant``) shows an effect of the extrinsic reward's
+    form, not the claim (change 9); the Holm family is every comparison either way."""
     recall = {s["setting"]: s.get("recall_mean") for s in settings}
+    intrinsic = {s["setting"]: s.get("intrinsic") is not False for s in settings}
     out = []
     for c in comps:
         r = recall.get(c["setting"])
         keeps = isinstance(r, float) and r >= CLAIM_RECALL
         more = c["only_setting"] > c["only_baseline"]
+        significant = bool(keeps and more and c["p_holm"] < CLAIM_ALPHA)
+        has_int = intrinsic.get(c["setting"], True)
         out.append({"setting": c["setting"], "baseline": c["baseline"], "recall": r, "keeps_midi": keeps,
-                    "more_double_runs": more, "p_holm": c["p_holm"],
-                    "reproduces": bool(keeps and more and c["p_holm"] < CLAIM_ALPHA)})
+                    "more_double_runs": more, "p_holm": c["p_holm"], "intrinsic": has_int,
+                    "significant": significant, "reproduces": significant and has_int})
     return out
 
 
 def chosen(verdicts: list[dict], comps: list[dict]) -> dict | None:
     """The comparison the examples show: the reproducing setting with the smallest Holm p or,
-    if none reproduces, the one with the most double-stroke runs (then the smallest p)."""
+    if none reproduces, the setting with the intrinsic reward with the most double-stroke runs
+    (then the smallest p)."""
     if not comps:
         return None
     by = {c["setting"]: c for c in comps}
     good = [v for v in verdicts if v["reproduces"]]
     if good:
         return by[min(good, key=lambda v: (v["p_holm"], v["setting"]))["setting"]]
-    return min(comps, key=lambda c: (-c["double_runs"], c["p_holm"], c["setting"]))
+    pool = [by[v["setting"]] for v in verdicts if v.get("intrinsic", True)] or comps
+    return min(pool, key=lambda c: (-c["double_runs"], c["p_holm"], c["setting"]))
 
 
 def _example_takes(path: Path) -> list | None:
@@ -275,8 +291,10 @@ def report(out: str | Path, replay: bool = False, readme: str | Path | None = No
     by_setting: dict[str, list[dict]] = {}
     for r in rows:
         by_setting.setdefault(r["setting"], []).append(r)
-    settings = [_stats({"setting": s}, rs, SETTING_METRICS) for s, rs in by_setting.items()]
-    given = {name: (body or {}).get("baseline") for name, body in (manifest.get("settings") or {}).items()}
+    grid = {name: body or {} for name, body in (manifest.get("settings") or {}).items()}
+    settings = [_stats({"setting": s, "intrinsic": _intrinsic(grid.get(s, {}), rs)}, rs, SETTING_METRICS)
+                for s, rs in by_setting.items()]
+    given = {name: body.get("baseline") for name, body in grid.items()}
     comps = comparisons(rows, baselines(by_setting, given))
     sum_cols = ["pattern", "setting", "runs", "finished", "double_runs",
                 *[f"{k}_{x}" for k in METRICS[:-1] for x in ("mean", "sd")]]
@@ -344,8 +362,10 @@ def _verdict_lines(settings: list[dict], comps: list[dict], verdicts: list[dict]
                      f"recall {v['recall']:.3f}; share of notes with a double/triple stroke "
                      f"{_ci(c, 'multi')} (detected), {_ci(c, 'multi_hits')} (simulator's hits).")
     if not good:
-        lines.append(f"- **No setting reproduces the claim** ({rule}).")
+        lines.append(f"- **No setting with the intrinsic reward reproduces the claim** ({rule}).")
         for v in sorted(verdicts, key=lambda v: (v["p_holm"], v["setting"])):
+            if not v["intrinsic"]:
+                continue
             c = by[v["setting"]]
             why = [w for w, bad in (("recall under the threshold", not v["keeps_midi"]),
                                     ("not more double-stroke runs", not v["more_double_runs"]),
@@ -353,6 +373,14 @@ def _verdict_lines(settings: list[dict], comps: list[dict], verdicts: list[dict]
             lines.append(f"  - `{v['setting']}` vs `{v['baseline']}`: {c['double_runs']} against "
                          f"{c['baseline_double_runs']} double-stroke runs of {c['pairs']} pairs, recall "
                          f"{v['recall']:.3f}, Δ share of notes with a double/triple stroke {_ci(c, 'multi')}: {', '.join(why)}.")
+    for v in verdicts:
+        if v["significant"] and not v["intrinsic"]:
+            c = by[v["setting"]]
+            lines.append(f"- `{v['setting']}` has no intrinsic reward, yet passes the same test against "
+                         f"`{v['baseline']}`: {c['double_runs']} against {c['baseline_double_runs']} double-stroke "
+                         f"runs of {c['pairs']} pairs (discordant {c['only_setting']} / {c['only_baseline']}), "
+                         f"Holm p = {c['p_holm']:.3g}, Δ share of notes with a double/triple stroke "
+                         f"{_ci(c, 'multi')}: an effect of the extrinsic reward's form, not the claim.")
     return lines
 
 
