@@ -501,3 +501,22 @@ def test_a_sweep_kept_without_its_large_files_is_finished_and_reports_the_same(r
     rep = subprocess.run([*ZROB, "sweep", "--report", str(kept), "--replay"], capture_output=True, text=True)
     assert rep.returncode == 2 and len(rep.stderr.strip().splitlines()) == 1
     assert "kept without its policy.pt" in rep.stderr
+
+
+def test_start_region_splits_every_run_by_where_it_started(reference, capsys):
+    """benchmarks/start_region.py (exploratory): every finished run is counted once, under
+    the start it shares with the other settings of its seed, and the double-stroke runs it
+    counts are the report's."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+    import start_region
+
+    out = reference[0]
+    assert start_region.main([str(out), "--takes", "1"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("4 starts (pattern x seed), ")
+    rows = {r["setting"]: r for r in csv.DictReader((out / "settings.csv").open())}
+    for line in lines[2:4]:
+        name, runs, d1, _, n1, d2, _, n2, *_ = line.split()
+        assert int(runs) == int(n1) + int(n2) == 4
+        assert int(d1) + int(d2) == int(rows[name]["double_runs"])
+    assert start_region.main([str(out / "runs")]) == 2   # not a sweep directory: one line, status 2
