@@ -520,3 +520,26 @@ def test_start_region_splits_every_run_by_where_it_started(reference, capsys):
         assert int(runs) == int(n1) + int(n2) == 4
         assert int(d1) + int(d2) == int(rows[name]["double_runs"])
     assert start_region.main([str(out / "runs")]) == 2   # not a sweep directory: one line, status 2
+
+
+def test_a_kept_run_gets_its_examples_back_only_by_an_identical_run(reference, tmp_path):
+    """scripts/restore_examples.py trains a kept run again (no policy on disk) and writes the
+    examples into its eval.json only when every number and curves.json come out the same."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
+    import restore_examples
+
+    run = tmp_path / "run"
+    shutil.copytree(reference[0] / "runs" / KEYS[1], run)
+    for p in run.rglob("*.pt"):
+        p.unlink()
+    doc = json.loads((run / "eval.json").read_text())
+    examples = doc.pop("examples")
+    (run / "eval.json").write_text(json.dumps(doc))
+    assert restore_examples.main([str(run)]) == 0
+    assert json.loads((run / "eval.json").read_text()) == {**doc, "examples": examples}
+    # a kept run that its config no longer reproduces is left as it was
+    doc["f1"] = doc["f1"] - 0.5
+    (run / "eval.json").write_text(json.dumps(doc))
+    assert restore_examples.restore(run).endswith("differs from the kept run in f1")
+    assert "examples" not in json.loads((run / "eval.json").read_text())
+    assert restore_examples.main([str(tmp_path / "nothing")]) == 2
