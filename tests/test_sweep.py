@@ -188,7 +188,7 @@ def test_the_comparisons_pair_runs_by_pattern_and_seed(reference, tmp_path):
 def test_the_verdict_is_the_protocols_claim():
     """A setting reproduces the claim only with mean recall >= 0.9, more double-stroke runs than
     its baseline, and Holm-adjusted McNemar p < 0.05 (docs/experiments.md); the examples show
-    the reproducing setting with the smallest p, else the one with the most double-stroke runs."""
+    the reproducing setting with the smallest p, else the setting with the intrinsic reward with the most double-stroke runs."""
     from zrob_imrl.sweep_report import _verdict_lines, chosen, verdict
 
     settings = [{"setting": "a", "recall_mean": 0.95, "intrinsic": True}, {"setting": "b", "recall_mean": 0.85, "intrinsic": True},

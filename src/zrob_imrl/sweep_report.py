@@ -467,7 +467,8 @@ def readme_block(out: Path, readme: Path, settings: list[dict], comps: list[dict
     lines += _table(cols, table, head)
     if comp is not None:
         lines += ["", f"Figures of `{comp['setting']}` against `{comp['baseline']}` (the reproducing setting with the "
-                  "smallest p or, if none reproduces, the one with the most double-stroke runs): "
+                  "smallest p or, if none reproduces, the setting with the intrinsic reward with the most "
+                  "double-stroke runs): "
                   f"[Figs. 12-13]({rel}/fig12_{comp['setting']}-episodic_reward.png) (means with ±1 SD bands over "
                   f"the seeds), Fig. 14 (the first takes of a final policy, same seed for both; MIDI green, "
                   "detected red, internal-model prediction purple): "
