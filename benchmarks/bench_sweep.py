@@ -3,19 +3,21 @@
 Paper-scale runs by default (N = 200 episodes of T = 25 steps, intrinsic reward, one
 pattern, seeds 0..RUNS-1).  First the runs are started one after the other, each as a
 plain ``zrob train`` process; then the same runs as one sweep on a local Ray cluster of
-``--cpus`` cores (one CPU per run).  Printed: runs per hour of each, their ratio, the
+``--cpus`` cores (one CPU per task; a task trains up to ``--group-seeds`` seeds together,
+the sweep's default).  Printed: runs per hour of each, their ratio, the
 median seconds per run, and the overhead per run: the wall-clock time per run and CPU
 slot that is not the training loop itself (``elapsed_s`` in ``run.json``), i.e. process
 start and imports for the plain runs, and Ray's start, scheduling, worker start and the
 one-take evaluation of each run for the sweep.
 
-    python benchmarks/bench_sweep.py [--episodes 200] [--steps 25] [--runs 4] [--cpus 2] [--set KEY=VALUE]
+    python benchmarks/bench_sweep.py [--episodes 200] [--steps 25] [--runs 4] [--cpus 2] [--group-seeds K] [--set KEY=VALUE]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import shutil
 import statistics
 import subprocess
@@ -23,6 +25,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from zrob_imrl.sweep import GROUP_SEEDS
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -52,7 +56,7 @@ def on_ray(midi: Path, args: argparse.Namespace, where: Path) -> tuple[float, li
                            "set": list(args.set), "settings": {"int": {"intrinsic": True}},
                            "evaluate": {"takes": 1}})
     t0 = time.perf_counter()
-    res = run_sweep(grid, where, num_cpus=args.cpus, quiet=True, report_at_end=False)
+    res = run_sweep(grid, where, num_cpus=args.cpus, quiet=True, report_at_end=False, group_seeds=args.group_seeds)
     total = time.perf_counter() - t0
     if res.failed:
         raise SystemExit(f"bench_sweep: runs failed: {res.failed}")
@@ -67,6 +71,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", type=int, default=4, help="runs in each mode (seeds 0..RUNS-1)")
     ap.add_argument("--cpus", type=int, default=2, help="cores of the local Ray cluster")
     ap.add_argument("--midi", default=str(ROOT / "midi" / "straight_eighths.mid"))
+    ap.add_argument("--group-seeds", type=int, default=GROUP_SEEDS,
+                    help=f"the sweep's --group-seeds (default {GROUP_SEEDS}, the sweep's own; 1: a Ray task per run)")
     ap.add_argument("--set", action="append", metavar="KEY=VALUE",
                     help="config overrides of every run in both modes (default: train.record=false, as the "
                          "experiment's grids)")
@@ -85,13 +91,18 @@ def main(argv: list[str] | None = None) -> int:
     med = statistics.median
     s_rate, r_rate = 3600 * args.runs / s_total, 3600 * args.runs / r_total
     s_over = (s_total - sum(s_loops)) / args.runs
+    # a task trains `size` seeds together in one loop on one CPU, and each of them records the
+    # group's wall time as its elapsed_s: a run's share of a CPU is elapsed_s / size
+    size = max(1, min(args.group_seeds, math.ceil(args.runs / max(args.cpus, 1))))
+    r_loops = [x / size for x in r_loops]
     r_over = (r_total * min(args.cpus, args.runs) - sum(r_loops)) / args.runs
     print(f"{'':22} {'runs/h':>8} {'total s':>8} {'s/run':>8} {'loop s/run':>10} {'overhead s/run':>14}")
     print(f"{'one after the other':22} {s_rate:8.1f} {s_total:8.1f} {med(s_walls):8.1f} {med(s_loops):10.1f} {s_over:14.1f}")
     print(f"{f'sweep, Ray {args.cpus} CPUs':22} {r_rate:8.1f} {r_total:8.1f} {med(r_tasks):8.1f} {med(r_loops):10.1f} {r_over:14.1f}")
     print(f"ratio (sweep / one after the other): {r_rate / s_rate:.2f}x the runs per hour; "
           f"Ray's overhead per run: {r_over:.1f} s against {s_over:.1f} s for a plain process "
-          f"(s/run: the process's wall time, or the Ray task's; loop: the training loop alone)")
+          f"(s/run: the process's wall time, or the Ray task's; loop: the training loop's CPU share a run, "
+          f"its seconds / {size} seeds a task in the sweep)")
     return 0
 
 
