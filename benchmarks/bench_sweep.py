@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import shutil
 import statistics
 import subprocess
@@ -48,19 +47,23 @@ def sequential(midi: Path, args: argparse.Namespace, where: Path) -> tuple[float
 
 
 def on_ray(midi: Path, args: argparse.Namespace, where: Path) -> tuple[float, list[float], list[float]]:
-    """Total wall time (Ray's start and stop included), per-run task times and training-loop times."""
-    from zrob_imrl.sweep import grid_from_dict, run_sweep
+    """Total wall time (Ray's start and stop included), per-run task times and each run's share
+    of its task's training loop: a task trains its seeds together in one loop on one CPU, and
+    each seed records the task's wall time as its ``elapsed_s``."""
+    from zrob_imrl.sweep import execution_order, grid_from_dict, plan, run_sweep, tasks
 
     grid = grid_from_dict({"name": "bench", "patterns": [str(midi)], "seeds": {"from": 0, "count": args.runs},
                            "episodes": args.episodes, "steps": args.steps,
                            "set": list(args.set), "settings": {"int": {"intrinsic": True}},
                            "evaluate": {"takes": 1}})
+    seats = {spec.path: len(task) for task in tasks(execution_order(plan(grid, where)), args.cpus, args.group_seeds)
+             for spec in task}   # the grouping the sweep will use
     t0 = time.perf_counter()
     res = run_sweep(grid, where, num_cpus=args.cpus, quiet=True, report_at_end=False, group_seeds=args.group_seeds)
     total = time.perf_counter() - t0
     if res.failed:
         raise SystemExit(f"bench_sweep: runs failed: {res.failed}")
-    loops = [json.loads(p.read_text())["elapsed_s"] for p in sorted(where.glob("runs/*/*/seed-*/run.json"))]
+    loops = [json.loads((path / "run.json").read_text())["elapsed_s"] / k for path, k in sorted(seats.items())]
     return total, list(res.seconds.values()), loops
 
 
@@ -91,18 +94,14 @@ def main(argv: list[str] | None = None) -> int:
     med = statistics.median
     s_rate, r_rate = 3600 * args.runs / s_total, 3600 * args.runs / r_total
     s_over = (s_total - sum(s_loops)) / args.runs
-    # a task trains `size` seeds together in one loop on one CPU, and each of them records the
-    # group's wall time as its elapsed_s: a run's share of a CPU is elapsed_s / size
-    size = max(1, min(args.group_seeds, math.ceil(args.runs / max(args.cpus, 1))))
-    r_loops = [x / size for x in r_loops]
     r_over = (r_total * min(args.cpus, args.runs) - sum(r_loops)) / args.runs
     print(f"{'':22} {'runs/h':>8} {'total s':>8} {'s/run':>8} {'loop s/run':>10} {'overhead s/run':>14}")
     print(f"{'one after the other':22} {s_rate:8.1f} {s_total:8.1f} {med(s_walls):8.1f} {med(s_loops):10.1f} {s_over:14.1f}")
     print(f"{f'sweep, Ray {args.cpus} CPUs':22} {r_rate:8.1f} {r_total:8.1f} {med(r_tasks):8.1f} {med(r_loops):10.1f} {r_over:14.1f}")
     print(f"ratio (sweep / one after the other): {r_rate / s_rate:.2f}x the runs per hour; "
           f"Ray's overhead per run: {r_over:.1f} s against {s_over:.1f} s for a plain process "
-          f"(s/run: the process's wall time, or the Ray task's; loop: the training loop's CPU share a run, "
-          f"its seconds / {size} seeds a task in the sweep)")
+          f"(s/run: the process's wall time, or the Ray task's; loop: the training loop's share of a CPU "
+          f"per run, a task's seconds divided among its seeds in the sweep)")
     return 0
 
 

@@ -63,24 +63,21 @@ def main(argv: list[str] | None = None) -> int:
     if not runs:
         print(f"{args.sweep}: no finished runs (runs/<pattern>/<setting>/seed-<n>/eval.json)", file=sys.stderr)
         return 2
-    rows = []
+    rows, where = [], {}
     for ev in runs:
         d = ev.parent
         info = json.loads((d / "run.json").read_text())
         e = json.loads(ev.read_text())
         moved = [(abs(e["params"][arm]["f"] - p["f"]), abs(e["params"][arm]["A"] - p["A"]))
                  for arm, p in info["start_params"].items()]
-        rows.append({"pattern": d.parent.parent.name, "setting": d.parent.name, "seed": d.name,
-                     "double": bool(e["double_run"]), "df": float(np.mean([m[0] for m in moved])),
-                     "dA": float(np.mean([m[1] for m in moved]))})
-    starts: dict[tuple[str, str], dict] = {}
-    for r in rows:
-        key = (r["pattern"], r["seed"])
-        if key in starts:
-            continue
-        base = args.sweep / "runs" / key[0] / args.baseline / key[1]
-        starts[key] = start_outcome(base if base.is_dir() else next(
-            d.parent for d in runs if d.parent.parent.parent.name == key[0] and d.parent.name == key[1]), args.takes)
+        row = {"pattern": d.parent.parent.name, "setting": d.parent.name, "seed": d.name,
+               "double": bool(e["double_run"]), "df": float(np.mean([m[0] for m in moved])),
+               "dA": float(np.mean([m[1] for m in moved]))}
+        rows.append(row)
+        key = (row["pattern"], row["seed"])   # the baseline's run plays the start, else the first one
+        if row["setting"] == args.baseline or key not in where:
+            where[key] = d
+    starts = {key: start_outcome(d, args.takes) for key, d in where.items()}
     n_double = sum(s["double"] for s in starts.values())
     print(f"{len(starts)} starts (pattern x seed), {n_double} of them double-stroke starts "
           f"({args.takes} takes each, configs of `{args.baseline}`)")

@@ -164,7 +164,7 @@ def chosen(verdicts: list[dict], comps: list[dict]) -> dict | None:
     good = [v for v in verdicts if v["reproduces"]]
     if good:
         return by[min(good, key=lambda v: (v["p_holm"], v["setting"]))["setting"]]
-    pool = [by[v["setting"]] for v in verdicts if v.get("intrinsic", True)] or comps
+    pool = [by[v["setting"]] for v in verdicts if v["intrinsic"]] or comps
     return min(pool, key=lambda c: (-c["double_runs"], c["p_holm"], c["setting"]))
 
 
