@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from zrob_imrl.audio.onset_tuning import servo_click  # noqa: F401 - the scenes' clicks are the package's
+
 KITS = Path("/usr/share/hydrogen/data/drumkits")
 # acoustic snare hits (rim shots and electronic snares left out)
 SNARE_GLOBS = ["ColomboAcousticDrumkit/snare-opaque*normal?shot*", "ForzeeStereo/Snare-*.wav",
@@ -436,15 +438,6 @@ def drum_samples(name: str, sr: int = 44100) -> tuple[Sample, ...]:
 def sources(sr: int = 44100) -> list[str]:
     """The names of the ``SOURCES`` installed on this machine."""
     return [s for s in SOURCES if source_samples(s, sr)]
-
-
-def servo_click(rng: np.random.Generator, sr: int = 44100) -> np.ndarray:
-    """A servo's mechanical click: a 1-6 kHz ring decaying in 0.2-0.8 ms with a little noise, peak 1."""
-    t = np.arange(int(0.004 * sr)) / sr
-    f, tau = rng.uniform(1500, 6000), rng.uniform(0.0002, 0.0008)
-    c = np.sin(2 * np.pi * f * t + rng.uniform(0, 6.3)) + 0.3 * rng.standard_normal(len(t))
-    c *= np.exp(-t / tau)
-    return (c / np.abs(c).max()).astype(np.float32)
 
 
 def _add(y: np.ndarray, start: int, a: np.ndarray) -> None:

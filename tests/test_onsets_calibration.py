@@ -20,6 +20,7 @@ from zrob_imrl.audio.onsets import detect_onsets
 from zrob_imrl.calibrate import calibrate_onsets, calibration_plan, save_onset_model
 from zrob_imrl.cli import main
 from zrob_imrl.config import load_config
+from zrob_imrl.errors import ZRobError
 from zrob_imrl.reward import match_times
 from zrob_imrl.standin import StandinRig
 
@@ -180,3 +181,49 @@ def test_a_config_that_cannot_take_the_key_leaves_no_model_file(calibrated, tmp_
         save_onset_model(calibrated.model, tmp_path / "rig.onsets.npz", rig_yaml)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rig.yaml"]
     assert rig_yaml.read_text() == "onsets: {method: learned}\n"
+
+
+def test_the_base_model_is_what_hears_the_strokes(cfg):
+    """``base=``: the strokes are heard by the given model, not the shipped one (the
+    leave-one-source-out benchmark calibrates fold models that have not heard the drum).  A
+    base whose output layer says "no stroke" to everything hears none, and is refused."""
+    shipped = default_model()
+    deaf = OnsetModel(dict(shipped.weights, f2_bias=np.array([-60.0, 0.0], dtype=np.float32)))
+    with pytest.raises(ZRobError, match="heard 0 single strokes"):
+        calibrate_onsets(StandinRig(cfg, seed=0), cfg, soft=4, loud=0, scenes=1, check_scenes=1, epochs=1, base=deaf)
+
+
+def test_calibration_scenes_carry_clicks_that_are_no_strokes():
+    """``drum_scene(clicks=...)``: servo clicks beside stroke groups and scenes of clicks alone,
+    none of them labelled; ``clicks=0`` draws the scene exactly as without the argument.
+
+    The "drum" is a unit impulse, so each stroke is one burst over the floor and so is each
+    click (a 4 ms ring): without clicks the bursts are the strokes, one for one."""
+    from zrob_imrl.audio.onset_tuning import drum_scene
+
+    sr, pre = 44100, 88
+    hit = np.zeros(4000, np.float32)
+    hit[pre] = 1.0
+    noise = [(1e-4 * np.random.default_rng(7).standard_normal(sr)).astype(np.float32)]
+
+    def bursts(y: np.ndarray) -> int:
+        loud = np.flatnonzero(np.abs(y) > 3e-3)
+        return int(len(loud) and 1 + np.count_nonzero(np.diff(loud) > int(0.001 * sr)))
+
+    plain = drum_scene([hit], pre, noise, np.random.default_rng(1), sr)
+    same = drum_scene([hit], pre, noise, np.random.default_rng(1), sr, clicks=0.0)
+    for a, b in zip(plain, same):
+        np.testing.assert_array_equal(a, b)
+    alone = groups = clicks = 0
+    for seed in range(40):
+        y, times, rebound = drum_scene([hit], pre, noise, np.random.default_rng(seed), sr)
+        assert bursts(y) == len(times)                        # no clicks: a burst per stroke
+        y, times, rebound = drum_scene([hit], pre, noise, np.random.default_rng(seed), sr, clicks=1.0)
+        if len(times) == 0:
+            alone += 1
+            assert bursts(y) >= 5                             # clicks alone, none labelled
+        else:
+            groups += int(np.count_nonzero(~rebound))
+            clicks += bursts(y) - len(times)
+    assert 10 <= alone <= 30
+    assert clicks >= 0.7 * groups                             # a click beside (nearly) every group

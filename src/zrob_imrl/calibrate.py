@@ -241,6 +241,9 @@ SOFT_SPAN = 0.1
 BOUNCE = 0.2
 #: the fraction of training scenes heard through another room as well
 REVERB = 0.25
+#: the fraction of stroke groups with a servo click beside them (and half that of scenes of clicks
+#: alone) in the training scenes: without them a fine-tune unlearns that a click is no stroke
+CLICKS = 0.3
 
 
 @dataclass
@@ -315,8 +318,9 @@ def onset_calibration_plans(cfg, arm: str, soft: int = 16, loud: int = 4, seed: 
     return plans
 
 
-def record_strokes(rig, cfg, plans: list, search: float = 0.1, progress=None):
-    """Play ``plans`` and cut each take's stroke out of it, as heard by the shipped detector:
+def record_strokes(rig, cfg, plans: list, search: float = 0.1, progress=None, model=None):
+    """Play ``plans`` and cut each take's stroke out of it, as heard by the shipped detector
+    (or by ``model``, an onset model in its place):
     ``(hits, noise, missed, bad_takes, bounced)``.  A hit starts ``HIT_PRE`` before the strongest
     onset within ``search`` of the commanded lowest point and lasts ``HIT_LEN``; a stroke heard
     again within it (an onset of ``BOUNCE`` of its strength or more) bounced and is left out.
@@ -339,7 +343,7 @@ def record_strokes(rig, cfg, plans: list, search: float = 0.1, progress=None):
             raise ConfigError(f"the rig recorded at {take.sr} Hz, the config says audio.sr = {cfg.audio.sr}")
         y = np.asarray(take.audio, dtype=np.float32)
         y = y.mean(axis=1) if y.ndim == 2 else y
-        on = detect_onsets(y, take.sr, p)
+        on = detect_onsets(y, take.sr, p, model=model)
         target = plan.strokes[0].time - take.t0 - cfg.audio.latency   # in seconds from the first sample
         near = np.abs(on.times - target) <= search
         j = int(np.flatnonzero(near)[np.argmax(on.strengths[near])]) if near.any() else -1
@@ -369,7 +373,7 @@ def drum_candidates(hits: list, noise: list, sr: int, p, version: int, scenes: i
     X, S, Y, D = [], [], [], []
     pre = int(round(HIT_PRE * sr))
     for _ in range(scenes):
-        y, truth, _ = drum_scene(hits, pre, noise, rng, sr, reverb=REVERB)
+        y, truth, _ = drum_scene(hits, pre, noise, rng, sr, reverb=REVERB, clicks=CLICKS)
         env, P, bg, n_fft, hop = onset_envelope(y, sr, p)
         idx, _, _, f = candidates(len(y), env, P, bg, n_fft, hop, p, version)
         if f is None:
@@ -401,7 +405,7 @@ def drum_figures(scenes: list, sr: int, p, model) -> DrumFigures:
 
 def calibrate_onsets(rig, cfg, arm: str | None = None, soft: int = 16, loud: int = 4, scenes: int = 160,
                      check_scenes: int = 24, epochs: int = 6, lr: float = 3e-4, seed: int = 0,
-                     progress=None) -> OnsetCalibration:
+                     progress=None, base=None) -> OnsetCalibration:
     """Adapt the onset model to the rig's drum (``docs/onsets.md``, "Self-calibration").
 
     The stiff arm (``stiff_arm``) plays ``soft`` single strokes of small amplitude, which do not
@@ -412,6 +416,10 @@ def calibrate_onsets(rig, cfg, arm: str | None = None, soft: int = 16, loud: int
     head), label ``scenes`` scenes by where each was placed, on which the shipped model is trained
     further for ``epochs`` (``onset_tuning.fine_tune``).  The figures before and after are on
     ``check_scenes`` scenes of the strokes kept for checking.
+
+    ``base``: the onset model to start from and to hear the strokes with (default the shipped
+    one); the leave-one-source-out benchmark calibrates each fold's model, which has not heard
+    the drum, where the shipped model may have (``bench_onsets.py --calibrate``).
     """
     from .audio.onset_model import default_model
     from .audio.onset_tuning import drum_scene, fine_tune
@@ -425,14 +433,14 @@ def calibrate_onsets(rig, cfg, arm: str | None = None, soft: int = 16, loud: int
     say = progress or (lambda line: None)
     plans = onset_calibration_plans(cfg, arm, soft, loud, seed)
     say(f"playing {len(plans)} single strokes of arm {arm!r} ({soft} soft, {loud} loud)")
-    hits, noise, missed, bad, bounced = record_strokes(rig, cfg, plans, progress=say)
+    base = default_model() if base is None else base
+    hits, noise, missed, bad, bounced = record_strokes(rig, cfg, plans, progress=say, model=base)
     if len(hits) < 4 or not noise:
         raise ZRobError(f"calibrate --onsets heard {len(hits)} single strokes of the {len(plans)} of arm {arm!r} "
                         f"({bad} bad takes, {bounced} bounced): it needs at least 4; is the microphone on and "
                         "the drum in reach (or, if they bounced, try the stiffer arm with --arm)?")
     sr = cfg.audio.sr
     p = dataclasses.replace(cfg.onsets, model="", method="learned")
-    base = default_model()
     check, train = hits[3::4], [h for i, h in enumerate(hits) if i % 4 != 3]
     say(f"{len(hits)} single strokes heard ({bounced} bounced, {missed} missed): {len(train)} to train on, {len(check)} to check; "
         f"building {scenes} scenes")

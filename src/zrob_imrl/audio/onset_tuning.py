@@ -155,8 +155,31 @@ def room_ir(sr: int, rng: np.random.Generator, rt60: float = 0.5) -> np.ndarray:
     return ir.astype(np.float32)
 
 
+def servo_click(rng: np.random.Generator, sr: int = 44100) -> np.ndarray:
+    """A servo's mechanical click: a 1-6 kHz ring decaying in 0.2-0.8 ms with a little noise, peak 1.
+
+    Loud, sharp and broadband like a stroke's attack, with no drum behind it: the onset
+    model must call it no stroke.  The leave-one-source-out benchmark's click scenes and
+    clips, and recipes 2-5 of the training scenes, use the same model of a click."""
+    t = np.arange(int(0.004 * sr)) / sr
+    f, tau = rng.uniform(1500, 6000), rng.uniform(0.0002, 0.0008)
+    c = np.sin(2 * np.pi * f * t + rng.uniform(0, 6.3)) + 0.3 * rng.standard_normal(len(t))
+    c *= np.exp(-t / tau)
+    return (c / np.abs(c).max()).astype(np.float32)
+
+
+def _add_at(y: np.ndarray, start: int, a: np.ndarray) -> None:
+    """``y[start:start + len(a)] += a``, cut at both ends of ``y``."""
+    if start < 0:
+        a, start = a[-start:], 0
+    m = min(len(a), len(y) - start)
+    if m > 0:
+        y[start:start + m] += a[:m]
+
+
 def drum_scene(hits: Sequence[np.ndarray], pre: int, noise: Sequence[np.ndarray], rng: np.random.Generator,
-               sr: int, duration: float = 3.0, reverb: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+               sr: int, duration: float = 3.0, reverb: float = 0.0,
+               clicks: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A training scene of one drum: ``(audio, onset times, is_rebound)``.
 
     ``hits``: recorded single strokes, each with its onset at sample ``pre``; ``noise``: recorded
@@ -166,7 +189,12 @@ def drum_scene(hits: Sequence[np.ndarray], pre: int, noise: Sequence[np.ndarray]
     of the same head: that hit or another, and 1 in 2 of them 0.97-1.03 times as fast) - a
     third of the groups are single strokes, whose tail alone must give no onset.  ``reverb``: the
     fraction of scenes heard through a room of RT60 0.2-0.9 s besides the one recorded (so a
-    room's decay stays no stroke for the model).
+    room's decay stays no stroke for the model).  ``clicks``: the fraction of stroke groups with a
+    servo click (:func:`servo_click`) 3-15 ms before them or 100-200 ms after, 10-30 dB under the
+    group's first stroke, and half that fraction of scenes that are clicks alone over the floor
+    (peaks 0.01-0.5 of the loudest recorded stroke's), so that a fine-tune on one drum does not
+    unlearn that a click is no stroke (``docs/onsets.md``, "Self-calibration").  With
+    ``clicks=0`` the scene is drawn as before, from the same random numbers.
     """
     n = int(duration * sr)
     y = np.zeros(n + sr, dtype=np.float32)
@@ -179,6 +207,13 @@ def drum_scene(hits: Sequence[np.ndarray], pre: int, noise: Sequence[np.ndarray]
         pos += max(1, len(seg))
     times, rebound = [], []
     peaks = np.array([float(np.abs(h).max()) + 1e-12 for h in hits])
+    if clicks and rng.random() < 0.5 * clicks:  # clicks alone: loud transients that are no strokes
+        t = rng.uniform(0.05, 0.2)
+        while t < duration - 0.01:
+            level = float(np.exp(rng.uniform(np.log(0.01), np.log(0.5)))) * float(peaks.max())
+            _add_at(y, int(t * sr), level * servo_click(rng, sr))
+            t += rng.uniform(0.15, 0.5)
+        return np.clip(y[:n], -1.0, 1.0), np.zeros(0), np.zeros(0, dtype=bool)
     lo, hi = np.log(0.5 * peaks.min()), np.log(2.0 * peaks.max())
     t = 0.15 + rng.uniform(0, 0.05)
     while t < duration - 0.35:
@@ -201,6 +236,9 @@ def drum_scene(hits: Sequence[np.ndarray], pre: int, noise: Sequence[np.ndarray]
             y[start:start + m] += lv * h[:m]
             times.append(tt)
             rebound.append(k > 0)
+        if clicks and rng.random() < clicks:  # a servo click just before the stroke, or in the gap
+            tc = t - rng.uniform(0.003, 0.015) if rng.random() < 0.6 else tt + rng.uniform(0.1, 0.2)
+            _add_at(y, int(round(tc * sr)), level * peaks[i] * 10 ** (-rng.uniform(10, 30) / 20) * servo_click(rng, sr))
         t = tt + rng.uniform(0.15, 0.45)
     y = y[:n]
     if reverb and rng.random() < reverb:  # another room than the calibration's (rooms change)
@@ -211,4 +249,4 @@ def drum_scene(hits: Sequence[np.ndarray], pre: int, noise: Sequence[np.ndarray]
 
 
 __all__ = ["WINDOW", "OFFSET_SCALE", "labels", "make_net", "fit", "net_weights", "model_weights", "fine_tune",
-           "room_ir", "drum_scene"]
+           "room_ir", "servo_click", "drum_scene"]
