@@ -14,6 +14,12 @@ without strokes and the CPU time per second of audio, with the targets and PASS/
 
     nice -n 10 python benchmarks/bench_onsets.py [--train-scenes 60] [--epochs 4] [--test-scenes 4]
 
+``--calibrate`` also runs ``zrob calibrate --onsets`` for each fold: the stand-in rig plays one
+recording of the drum left out, the fold's model (which has not heard it) is fine-tuned on
+it, and both models are scored on the same drum's other recordings
+(``onsets_loso.calibration_split``).  ``--only A B --save a.pkl`` beside ``--only C D --save
+b.pkl`` runs the folds in two processes; ``--merge a.pkl b.pkl`` reports them as one run.
+
 **Shipped model** (``--shipped``): scenes come from ``onset_scenes.py`` (Debian's ``hydrogen-drumkits`` samples placed as
 single, double and triple strokes).  For each condition it reports F1 at +-20 ms and
 +-50 ms (mir_eval), the median and 90th percentile absolute timing error of the
@@ -92,8 +98,19 @@ def main(argv: list[str] | None = None) -> int:
                     help="every fold also trains on the installed soundfonts' snares that are not a source (never tested)")
     ap.add_argument("--ensemble", type=int, default=1, metavar="K",
                     help="each fold's detector: K models of training seeds 0..K-1, probabilities averaged")
-    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--calibrate", action="store_true",
+                    help="also calibrate each fold's model on the drum left out (zrob calibrate --onsets on the "
+                         "stand-in rig, one recording) and score both on the drum's other recordings")
+    ap.add_argument("--workers", type=int, default=2, help="processes making the training scenes' candidates")
+    ap.add_argument("--save", metavar="FILE", help="also save the folds' tallies (a pickle) for --merge")
+    ap.add_argument("--merge", nargs="+", metavar="FILE",
+                    help="report the folds saved by several runs (--save) together, e.g. the sources split "
+                         "between two processes with --only; trains nothing")
     args = ap.parse_args(argv)
+    if args.merge:
+        from onsets_loso import merge
+
+        return merge(args.merge)
     if not args.shipped:
         from onsets_loso import main as loso_main
 

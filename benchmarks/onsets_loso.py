@@ -83,6 +83,55 @@ class Ensemble:
                 np.mean([o[1] for o in outs], axis=0, dtype=np.float32))
 
 
+def stroke_group(name: str) -> str:
+    """Which drum and stroke a recording is, from its file name: the stem without a trailing take
+    number or velocity word (``Snare-3.wav`` and ``Snare-0.wav`` are one drum's strokes,
+    ``SnareRim-0.wav`` another stroke, ``PearlSnare-Soft.wav`` the same drum as ``PearlSnare-Hard``)."""
+    import re
+
+    stem = Path(name).stem
+    return re.sub(r"[-_ ]*(\d+|Hardest|Hard|Medium|Med|Softest|Soft)$", "", stem)
+
+
+def calibration_split(samples: tuple) -> tuple:
+    """The recording the stand-in rig plays for ``--calibrate``, and the recordings both fold
+    models are scored on: the other recordings of the same drum and stroke (``stroke_group``).
+
+    A user calibrates on the drum the robot will play, struck as it will strike it, so the
+    test is that drum's other recordings (other takes, other velocities), not the source's
+    other drums. The group is the largest whose name does not say rim shot (the stick on the
+    head, as the arms play), the first by name on a tie; the recording is its middle one by
+    name, so the choice does not depend on the sound."""
+    groups: dict[str, list] = {}
+    for s in sorted(samples, key=lambda s: s.name):
+        groups.setdefault(stroke_group(s.name), []).append(s)
+    heads = {g: v for g, v in groups.items() if "rim" not in g.lower()} or groups
+    members = max(sorted(heads), key=lambda g: len(heads[g]))
+    group = heads[members]
+    chosen = group[len(group) // 2]
+    rest = tuple(s for s in group if s is not chosen)
+    return chosen, rest or (chosen,)
+
+
+def calibrate_fold(model: M.OnsetModel, sample, seed: int = 0):
+    """``zrob calibrate --onsets`` with its defaults on the stand-in rig (hidden seed 2, as
+    ``bench_onsets_calibrate.py``) playing ``sample``, starting from the fold's ``model`` (which
+    has not heard the drum); the calibration (``.model`` the fine-tuned model)."""
+    import tempfile
+
+    import soundfile as sf
+
+    from zrob_imrl import calibrate as C
+    from zrob_imrl.config import load_config
+    from zrob_imrl.standin import StandinRig
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "hit.wav"
+        sf.write(path, sample.audio, SR, subtype="FLOAT")
+        cfg = load_config(ROOT / "configs" / "standin.yaml", ["standin.seed=2", f"standin.sound={path}"])
+        return C.calibrate_onsets(StandinRig(cfg, seed=0), cfg, seed=seed, base=model)
+
+
 def detect_with(model: M.OnsetModel, y: np.ndarray, p: OnsetConfig | None = None) -> tuple[np.ndarray, float]:
     """Onset times by ``detect_onsets`` (default config, or ``p``) with ``model`` in place of the
     shipped one, and the CPU time it took (s, this thread)."""
@@ -163,6 +212,62 @@ def _r(a: list[int] | np.ndarray) -> float:
     return a[0] / a[1] if a[1] else float("nan")
 
 
+#: what the folds read (set by ``main`` before the folds run, inherited by forked workers)
+_FOLD_STATE: tuple = ()
+
+
+def _fold(name: str) -> dict:
+    """One source left out: train its fold model (and calibrate it, ``--calibrate``), detect on
+    the source's test scenes and clips; the tallies, as plain objects to send back."""
+    blocks, args, version, installed, calibrating, thresholds = _FOLD_STATE
+    k = installed.index(name)  # the source's own test scenes, whichever others are left out too
+    models = [fold_model(blocks, name, args.epochs, version, seed=j, hidden=args.hidden, units=args.units)
+              for j in range(max(1, getattr(args, "ensemble", 1)))]
+    model = models[0] if len(models) == 1 else Ensemble(models)
+    samples = S.source_samples(name, SR)
+    out = {"name": name, "per": {}, "per_cal": {}, "cpu": [], "cpu_cal": [], "heard": "",
+           "nuis": {kind: 0 for kind in S.NUISANCES}, "nuis_cal": {kind: 0 for kind in S.NUISANCES},
+           "others": {q: ({}, 0) for q in thresholds}}
+    cal = None
+    if calibrating:
+        from types import SimpleNamespace
+
+        from zrob_imrl.errors import ZRobError
+
+        chosen, samples = calibration_split(samples)
+        try:
+            cal = calibrate_fold(model, chosen)
+            out["heard"] = (f"{name}: {chosen.name}, {cal.heard} of {cal.takes} strokes heard ({cal.bounced} "
+                            f"bounced), check scenes F1 {cal.before.f1:.3f} -> {cal.after.f1:.3f}")
+        except ZRobError as exc:
+            # what a user gets: the one-line refusal, and the detector as it was
+            cal = SimpleNamespace(model=model)
+            out["heard"] = f"{name}: {chosen.name}, REFUSED ({exc}); scored uncalibrated"
+    for cond in S.LOSO_CONDITIONS:
+        tally = out["per"].setdefault((name, cond), Tally())
+        for i in range(args.test_scenes):
+            sc = S.make_source_scene(1000 + 100 * k + i, samples, cond, SR, args.duration)
+            est, dt = detect_with(model, sc.audio)
+            out["cpu"].append(dt / args.duration * 1e3)
+            tally.add(sc, est)
+            if cal is not None:
+                est, dt = detect_with(cal.model, sc.audio)
+                out["cpu_cal"].append(dt / args.duration * 1e3)
+                out["per_cal"].setdefault((name, cond), Tally()).add(sc, est)
+            for q in thresholds:
+                out["others"][q][0].setdefault((name, cond), Tally()).add(
+                    sc, detect_with(model, sc.audio, OnsetConfig(min_prob=q))[0])
+    for kind in S.NUISANCES:
+        clip = S.make_nuisance(2000 + k, kind, SR, args.duration)
+        out["nuis"][kind] += len(detect_with(model, clip)[0])
+        if cal is not None:
+            out["nuis_cal"][kind] += len(detect_with(cal.model, clip)[0])
+        for q in thresholds:
+            op, n = out["others"][q]
+            out["others"][q] = (op, n + len(detect_with(model, clip, OnsetConfig(min_prob=q))[0]))
+    return out
+
+
 def main(args) -> int:
     # a source left out of everything (--exclude) keeps the others' seeds: they come from
     # the source's place among all installed ones
@@ -172,6 +277,13 @@ def main(args) -> int:
         print("bench_onsets: no drum samples installed (apt-get install hydrogen-drumkits)")
         return 2
     left_out = names if not args.only else [n for n in names if n in args.only]
+    calibrating = getattr(args, "calibrate", False)
+    if calibrating and getattr(args, "ensemble", 1) > 1:
+        print("bench_onsets: --calibrate fine-tunes one fold model; it cannot be used with --ensemble")
+        return 2
+    if calibrating and args.min_prob:
+        print("bench_onsets: --calibrate scores the default threshold only; leave out --min-prob")
+        return 2
     recipe = args.recipe if args.recipe is not None else T.RECIPE
     version = args.features if args.features is not None else T.FEATURES
     t0 = time.time()
@@ -190,37 +302,86 @@ def main(args) -> int:
           f"{args.epochs} epochs, features v{version}, network {args.hidden or T.tuning.HIDDEN} channels / "
           f"{args.units or T.tuning.UNITS} units{f' x {args.ensemble} seeds' if getattr(args, 'ensemble', 1) > 1 else ''}; test: {args.test_scenes} scenes x {args.duration:.0f} s per source and condition, "
           f"{len(S.NUISANCES)} clips without strokes per source; F1 at +-20 ms", flush=True)
+    global _FOLD_STATE
+    thresholds = tuple(args.min_prob or [])
+    _FOLD_STATE = (blocks, args, version, installed, calibrating, thresholds)
+    results: dict[str, dict] = {}
+    for n_done, name in enumerate(left_out):
+        results[name] = _fold(name)
+        print(f"  fold {n_done + 1}/{len(left_out)} ({name} left out) done, {time.time() - t0:.0f} s", flush=True)
+    if getattr(args, "save", None):
+        import pickle
+
+        with open(args.save, "wb") as f:
+            pickle.dump({"results": results, "calibrating": calibrating, "thresholds": thresholds}, f)
+        print(f"  the folds' tallies saved to {args.save} (bench_onsets.py --merge FILE ... reports several together)")
+    return summarize(results, [n for n in installed if n in results], calibrating, thresholds)
+
+
+def merge(paths: list[str]) -> int:
+    """``--merge``: one report of the folds saved by several runs (``--save``; e.g. the sources
+    split between two processes with ``--only``), in the sources' order."""
+    import pickle
+
+    results: dict[str, dict] = {}
+    kinds = set()
+    for path in paths:
+        try:
+            with open(path, "rb") as f:
+                saved = pickle.load(f)
+            results.update(saved["results"])
+            kinds.add((saved["calibrating"], saved["thresholds"]))
+        except (OSError, pickle.UnpicklingError, EOFError, KeyError, TypeError) as exc:
+            print(f"bench_onsets: --merge: {path} is not a file that --save wrote ({type(exc).__name__}: {exc})")
+            return 2
+    if len(kinds) != 1:
+        print("bench_onsets: --merge needs runs made alike (all with --calibrate or none, the same --min-prob)")
+        return 2
+    calibrating, thresholds = kinds.pop()
+    order = [n for n in S.SOURCES if n in results] + sorted(n for n in results if n not in S.SOURCES)
+    print(f"bench_onsets: {len(order)} folds merged from {len(paths)} runs")
+    return summarize(results, order, calibrating, thresholds)
+
+
+def summarize(results: dict[str, dict], left_out: list[str], calibrating: bool, thresholds: tuple) -> int:
+    """The report of the folds' tallies (``_fold``'s), merged in ``left_out``'s order."""
     per: dict[tuple[str, str], Tally] = {}
     nuis: dict[str, int] = {k: 0 for k in S.NUISANCES}
     nuis_fold: dict[str, int] = {}  # the same per source left out
-    cpu = []
+    cpu: list[float] = []
     # other decision thresholds, scored with the same fold models (one line each at the end):
     # per threshold, tallies by (source, condition) and detections without strokes by source
-    others: dict[float, tuple[dict, dict]] = {q: ({}, {}) for q in (args.min_prob or [])}
-    for n_done, name in enumerate(left_out):
-        # the source's own test scenes, whichever others are left out too (--only)
-        k = installed.index(name)
-        models = [fold_model(blocks, name, args.epochs, version, seed=j, hidden=args.hidden, units=args.units)
-                  for j in range(max(1, getattr(args, "ensemble", 1)))]
-        model = models[0] if len(models) == 1 else Ensemble(models)
-        samples = S.source_samples(name, SR)
-        for cond in S.LOSO_CONDITIONS:
-            tally = per.setdefault((name, cond), Tally())
-            for i in range(args.test_scenes):
-                sc = S.make_source_scene(1000 + 100 * k + i, samples, cond, SR, args.duration)
-                est, dt = detect_with(model, sc.audio)
-                cpu.append(dt / args.duration * 1e3)
-                tally.add(sc, est)
-                for q, (op, _) in others.items():
-                    op.setdefault((name, cond), Tally()).add(sc, detect_with(model, sc.audio, OnsetConfig(min_prob=q))[0])
+    others: dict[float, tuple[dict, dict]] = {q: ({}, {}) for q in thresholds}
+    # --calibrate: the calibrated fold models' tallies on the same scenes, and what each
+    # calibration heard
+    per_cal: dict[tuple[str, str], Tally] = {}
+    nuis_cal: dict[str, int] = {k: 0 for k in S.NUISANCES}
+    cpu_cal: list[float] = []
+    heard: list[str] = []
+    for name in left_out:
+        out = results[name]
+        per.update(out["per"])
+        per_cal.update(out["per_cal"])
+        cpu += out["cpu"]
+        cpu_cal += out["cpu_cal"]
         for kind in S.NUISANCES:
-            clip = S.make_nuisance(2000 + k, kind, SR, args.duration)
-            n = len(detect_with(model, clip)[0])
-            nuis[kind] += n
-            nuis_fold[name] = nuis_fold.get(name, 0) + n
-            for q, (_, on) in others.items():
-                on[name] = on.get(name, 0) + len(detect_with(model, clip, OnsetConfig(min_prob=q))[0])
-        print(f"  fold {n_done + 1}/{len(left_out)} ({name} left out) done, {time.time() - t0:.0f} s", flush=True)
+            nuis[kind] += out["nuis"][kind]
+            nuis_cal[kind] += out["nuis_cal"][kind]
+        nuis_fold[name] = sum(out["nuis"].values())
+        if out["heard"]:
+            heard.append(out["heard"])
+        for q, (op, on) in others.items():
+            op.update(out["others"][q][0])
+            on[name] = out["others"][q][1]
+    if calibrating:
+        print("\n  calibrations (zrob calibrate --onsets defaults, stand-in hidden seed 2, the fold's model as base; "
+              "every source scored on the same drum's and stroke's other recordings):")
+        for line in heard:
+            print(f"    {line}")
+        print("\n  WITHOUT calibration (the fold model):")
+        report(per, nuis, cpu, left_out)
+        print("\n  CALIBRATED on the drum left out (the fold model fine-tuned by zrob calibrate --onsets):")
+        return report(per_cal, nuis_cal, cpu_cal, left_out)
     code = report(per, nuis, cpu, left_out)
     for q, (op, on) in others.items():
         total, rev = Tally(), Tally()

@@ -197,3 +197,51 @@ def test_an_ensemble_averages_its_models_probabilities_and_offsets():
     assert len(pe) == len(p1) > 0
     np.testing.assert_allclose(pe, (p1 + p2) / 2, rtol=1e-6)
     np.testing.assert_allclose(oe, (o1 + o2) / 2, rtol=1e-6)
+
+
+def test_calibration_is_on_one_recording_of_a_drum_and_scored_on_its_other_recordings():
+    """``--calibrate``: the stand-in plays one recording of the largest group of one drum's
+    strokes on the head (not rim shots); the scores are on that group's other recordings."""
+    pytest.importorskip("onset_scenes")
+    import onsets_loso as L
+
+    assert L.stroke_group("Snare-3.wav") == L.stroke_group("Snare-0.wav") == "Snare"
+    assert L.stroke_group("PearlSnare-Softest.wav") == L.stroke_group("PearlSnare-Hard.wav") == "PearlSnare"
+    assert L.stroke_group("SnareRim-0.wav") != "Snare" and L.stroke_group("EE_Snare_Ring.flac") != "EE_Snare"
+    names = ["SnareRim-0.wav", "SnareRim-1.wav", "SnareRim-2.wav", "Snare-1.wav", "Snare-0.wav", "Other-0.wav"]
+    samples = tuple(L.S.Sample(n, np.zeros(4, np.float32), 0) for n in names)
+    chosen, rest = L.calibration_split(samples)
+    assert chosen.name == "Snare-1.wav" and [s.name for s in rest] == ["Snare-0.wav"]
+    # a drum heard once: scored on that recording (other scenes of it)
+    chosen, rest = L.calibration_split(samples[-1:])
+    assert rest == (chosen,)
+
+
+def test_folds_saved_by_two_runs_merge_into_the_one_runs_report(tmp_path):
+    """``--save`` and ``--merge``: the sources split between two runs (``--only``) give the
+    report of one run over both, line for line (timings aside)."""
+    pytest.importorskip("onset_scenes")
+    require_system("hydrogen")
+    import argparse
+    import contextlib
+    import io
+
+    import onsets_loso as L
+
+    def run(only, save=None):
+        args = argparse.Namespace(only=only, exclude=None, recipe=5, features=1, train_scenes=2, epochs=1,
+                                  test_scenes=1, duration=1.0, hidden=None, units=None, min_prob=[0.4],
+                                  workers=1, ensemble=1, extra_drums=False, calibrate=False, save=save)
+        buf = io.StringIO()
+        with contextlib.redirect_stdout(buf):
+            code = L.main(args) if only else L.merge(save)
+        return code, [line for line in buf.getvalue().splitlines()
+                      if " done, " not in line and "CPU ms" not in line and not line.startswith("bench_onsets")
+                      and "saved to" not in line]
+
+    code, whole = run(["Millo1", "VariBreaks"])
+    run(["VariBreaks"], str(tmp_path / "b.pkl"))
+    run(["Millo1"], str(tmp_path / "a.pkl"))
+    merged_code, merged = run(None, [str(tmp_path / "b.pkl"), str(tmp_path / "a.pkl")])
+    assert merged == whole and merged_code == code
+    assert any(line.strip().startswith("Millo1") for line in whole) and any("min_prob 0.4" in line for line in whole)
