@@ -227,3 +227,14 @@ def test_calibration_scenes_carry_clicks_that_are_no_strokes():
             clicks += bursts(y) - len(times)
     assert 10 <= alone <= 30
     assert clicks >= 0.7 * groups                             # a click beside (nearly) every group
+
+
+def test_strokes_heard_twice_on_most_takes_are_named_in_the_refusal(cfg):
+    """A base model that hears a second stroke after every stroke (here: an offset-free model
+    whose every candidate is a stroke) leaves no single stroke; the refusal says that the
+    detector may be hearing the tail, in one line."""
+    shipped = default_model()
+    eager = OnsetModel(dict(shipped.weights, f2_bias=np.array([60.0, 0.0], dtype=np.float32)))
+    with pytest.raises(ZRobError, match="heard twice") as info:
+        calibrate_onsets(StandinRig(cfg, seed=0), cfg, soft=4, loud=0, scenes=1, check_scenes=1, epochs=1, base=eager)
+    assert "\n" not in str(info.value) and "bounced" in str(info.value)

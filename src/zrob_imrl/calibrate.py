@@ -436,9 +436,13 @@ def calibrate_onsets(rig, cfg, arm: str | None = None, soft: int = 16, loud: int
     base = default_model() if base is None else base
     hits, noise, missed, bad, bounced = record_strokes(rig, cfg, plans, progress=say, model=base)
     if len(hits) < 4 or not noise:
+        hint = ("is the microphone on and the drum in reach (or, if they bounced, try the stiffer arm with --arm)?"
+                if bounced <= len(plans) // 2 else
+                "most strokes were heard twice: if the arm does not bounce at these small amplitudes, the "
+                "detector hears the drum's ringing tail as a second stroke; try the stiffer arm with --arm, "
+                "or damp the drum")
         raise ZRobError(f"calibrate --onsets heard {len(hits)} single strokes of the {len(plans)} of arm {arm!r} "
-                        f"({bad} bad takes, {bounced} bounced): it needs at least 4; is the microphone on and "
-                        "the drum in reach (or, if they bounced, try the stiffer arm with --arm)?")
+                        f"({bad} bad takes, {bounced} bounced): it needs at least 4; {hint}")
     sr = cfg.audio.sr
     p = dataclasses.replace(cfg.onsets, model="", method="learned")
     check, train = hits[3::4], [h for i, h in enumerate(hits) if i % 4 != 3]
