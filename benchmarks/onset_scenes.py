@@ -421,6 +421,29 @@ def source_samples(name: str, sr: int = 44100) -> tuple[Sample, ...]:
     return load_samples(sr, globs=SOURCES[name])
 
 
+def kit_instruments(name: str) -> dict[str, str]:
+    """File name -> instrument of one of ``SOURCES`` that is a hydrogen kit, from its
+    ``drumkit.xml`` (empty for a soundfont or a kit without one): which recordings are layers
+    of one drum, and which are other drums of the same kit."""
+    import xml.etree.ElementTree as ET
+
+    globs = SOURCES.get(name, ())
+    if not globs:
+        return {}
+    path = KITS / globs[0].split("/")[0] / "drumkit.xml"
+    try:
+        root = ET.parse(path).getroot()
+    except (OSError, ET.ParseError):
+        return {}
+    ns = root.tag[: root.tag.index("}") + 1] if root.tag.startswith("{") else ""
+    out = {}
+    for ins in root.iter(ns + "instrument"):
+        for f in ins.iter(ns + "filename"):
+            if f.text:
+                out[Path(f.text).name] = ins.findtext(ns + "name") or ""
+    return out
+
+
 def extra_drums(sr: int = 44100) -> list[str]:
     """The soundfonts of ``SOUNDFONT_HITS`` that are installed and not one of ``SOURCES``: drums
     a leave-one-source-out fold may train on in every fold (never tested), as ``sf:<font>``."""

@@ -83,33 +83,37 @@ class Ensemble:
                 np.mean([o[1] for o in outs], axis=0, dtype=np.float32))
 
 
-def stroke_group(name: str) -> str:
-    """Which drum and stroke a recording is, from its file name: the stem without a trailing take
-    number or velocity word (``Snare-3.wav`` and ``Snare-0.wav`` are one drum's strokes,
-    ``SnareRim-0.wav`` another stroke, ``PearlSnare-Soft.wav`` the same drum as ``PearlSnare-Hard``)."""
+def stroke_group(name: str, instruments: dict[str, str] | None = None) -> str:
+    """Which drum a recording is: its instrument in the kit's ``drumkit.xml`` (``instruments``,
+    file name -> instrument, ``onset_scenes.kit_instruments``), or else the file's stem without a
+    trailing take number or velocity word (``Snare-3.wav`` and ``Snare-0.wav`` one drum)."""
     import re
 
+    if instruments and name in instruments:
+        return instruments[name]
     stem = Path(name).stem
     return re.sub(r"[-_ ]*(\d+|Hardest|Hard|Medium|Med|Softest|Soft)$", "", stem)
 
 
-def calibration_split(samples: tuple) -> tuple:
+def calibration_split(samples: tuple, instruments: dict[str, str] | None = None) -> tuple:
     """The recording the stand-in rig plays for ``--calibrate``, and the recordings both fold
-    models are scored on: the other recordings of the same drum and stroke (``stroke_group``).
+    models are scored on: the same drum's other head strokes (``stroke_group``).
 
-    A user calibrates on the drum the robot will play, struck as it will strike it, so the
-    test is that drum's other recordings (other takes, other velocities), not the source's
-    other drums. The group is the largest whose name does not say rim shot (the stick on the
-    head, as the arms play), the first by name on a tie; the recording is its middle one by
-    name, so the choice does not depend on the sound."""
+    A user calibrates on the drum the arms will play, struck as they strike it (on the head,
+    not the rim), so the test is that drum's other recordings (other takes and velocity
+    layers), not the source's other drums; a drum recorded once is tested on other scenes of
+    that recording. The drum is the one with the most head strokes (file names without
+    "rim"; the first by name on a tie), the recording its middle head stroke by name, so the
+    choice does not depend on the sound."""
     groups: dict[str, list] = {}
     for s in sorted(samples, key=lambda s: s.name):
-        groups.setdefault(stroke_group(s.name), []).append(s)
-    heads = {g: v for g, v in groups.items() if "rim" not in g.lower()} or groups
-    members = max(sorted(heads), key=lambda g: len(heads[g]))
-    group = heads[members]
-    chosen = group[len(group) // 2]
-    rest = tuple(s for s in group if s is not chosen)
+        groups.setdefault(stroke_group(s.name, instruments), []).append(s)
+    heads = {g: [s for s in v if "rim" not in s.name.lower()] for g, v in groups.items()}
+    if not any(heads.values()):
+        heads = groups
+    drum = max(sorted(heads), key=lambda g: len(heads[g]))
+    chosen = heads[drum][len(heads[drum]) // 2]
+    rest = tuple(s for s in heads[drum] if s is not chosen)
     return chosen, rest or (chosen,)
 
 
@@ -234,7 +238,7 @@ def _fold(name: str) -> dict:
 
         from zrob_imrl.errors import ZRobError
 
-        chosen, samples = calibration_split(samples)
+        chosen, samples = calibration_split(samples, S.kit_instruments(name))
         try:
             cal = calibrate_fold(model, chosen)
             out["heard"] = (f"{name}: {chosen.name}, {cal.heard} of {cal.takes} strokes heard ({cal.bounced} "
@@ -375,7 +379,7 @@ def summarize(results: dict[str, dict], left_out: list[str], calibrating: bool, 
             on[name] = out["others"][q][1]
     if calibrating:
         print("\n  calibrations (zrob calibrate --onsets defaults, stand-in hidden seed 2, the fold's model as base; "
-              "every source scored on the same drum's and stroke's other recordings):")
+              "every source scored on the same drum's other head strokes):")
         for line in heard:
             print(f"    {line}")
         print("\n  WITHOUT calibration (the fold model):")

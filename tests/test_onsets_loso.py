@@ -215,6 +215,21 @@ def test_calibration_is_on_one_recording_of_a_drum_and_scored_on_its_other_recor
     # a drum heard once: scored on that recording (other scenes of it)
     chosen, rest = L.calibration_split(samples[-1:])
     assert rest == (chosen,)
+    # the kit's own instruments, where it names them, say which recordings are one drum
+    kit = {"Snare-1.wav": "Jazz", "Snare-0.wav": "Rock", "Other-0.wav": "Rock", "SnareRim-0.wav": "Rock"}
+    assert L.stroke_group("Snare-1.wav", kit) == "Jazz" and L.stroke_group("Snare-9.wav", kit) == "Snare"
+    chosen, rest = L.calibration_split(samples, kit)
+    assert chosen.name == "Snare-0.wav" and [s.name for s in rest] == ["Other-0.wav"]   # rim shots not among them
+
+
+def test_the_kits_instruments_group_their_layers():
+    onset_scenes = pytest.importorskip("onset_scenes")
+    require_system("hydrogen")
+    kit = onset_scenes.kit_instruments("VariBreaks")
+    assert len({kit[n] for n in ("VP Snare 1.flac", "VP Snare 2.flac", "VP Snare 3.flac")}) == 3
+    kit = onset_scenes.kit_instruments("Forzee")
+    assert kit["Snare-0.wav"] == kit["Snare-4.wav"] != kit["SnareRim-0.wav"]
+    assert onset_scenes.kit_instruments("FluidR3") == {}
 
 
 def test_folds_saved_by_two_runs_merge_into_the_one_runs_report(tmp_path):
