@@ -543,3 +543,26 @@ def test_a_kept_run_gets_its_examples_back_only_by_an_identical_run(reference, t
     assert restore_examples.restore(run).endswith("differs from the kept run in f1")
     assert "examples" not in json.loads((run / "eval.json").read_text())
     assert restore_examples.main([str(tmp_path / "nothing")]) == 2
+
+
+def test_a_run_made_with_another_onset_model_is_not_kept_as_this_grids(reference, tmp_path):
+    """Every run records its onset model's SHA-256; a sweep started again over a run made
+    with another detector (the shipped model changed since) stops in one line, and a run
+    made before the record existed is kept as it is."""
+    out, _ = reference
+    copy = tmp_path / "sweep"
+    shutil.copytree(out, copy)
+    run = copy / "runs" / KEYS[0]
+    doc = info(run)
+    assert len(doc["onset_model"]["sha256"]) == 64 and doc["onset_model"]["file"] == ""
+    del doc["onset_model"]
+    (run / "run.json").write_text(json.dumps(doc))             # a run from before the record: kept
+    again = sweep(write_grid(tmp_path / "grid.yaml"), "--out", copy, "--quiet")
+    assert again.returncode == 0, again.stderr
+    doc["onset_model"] = {"file": "", "sha256": "0" * 64}
+    (run / "run.json").write_text(json.dumps(doc))
+    before = files(run)
+    again = sweep(write_grid(tmp_path / "grid.yaml"), "--out", copy, "--quiet")
+    assert again.returncode == 2 and again.stderr.strip().count("\n") == 0, again.stderr
+    assert "another detector" in again.stderr and KEYS[0] in again.stderr
+    assert files(run) == before

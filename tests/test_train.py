@@ -324,3 +324,41 @@ def test_a_resume_refused_after_the_recorder_started_leaves_no_writer_process(tm
     with pytest.raises(RunError, match="cannot be cut to 1"):
         train(resume=run.path, episodes=1, quiet=True)          # refused in load_checkpoint, after the
     assert _writer_children() == []                              # recorder's writer had started
+
+
+def test_a_run_records_its_onset_model_and_resume_refuses_another(tmp_path, capsys):
+    """run.json names the onset model and its SHA-256; a resume whose model file has changed
+    since (a drum calibrated again) is refused in one line and touches nothing: its rewards
+    would come from another detector."""
+    import hashlib
+    import shutil as sh
+
+    import numpy as np
+
+    from zrob_imrl.audio.onset_model import MODEL_FILE, OnsetModel, default_model
+    from zrob_imrl.cli import main
+
+    import zrob_imrl.audio
+
+    shipped = Path(zrob_imrl.audio.__file__).parent / MODEL_FILE
+    run = run_train(tmp_path / "a", episodes=1, steps=2)
+    assert run.info["onset_model"] == {"file": "", "sha256": hashlib.sha256(shipped.read_bytes()).hexdigest()}
+    rules = train(midi=MIDI, intrinsic=True, quiet=True, episodes=1, steps=2,
+                  overrides=[f"train.runs_dir={tmp_path / 'r'}", "onsets.method=rules"])
+    assert "onset_model" not in rules.info                     # the rules detector uses no model
+
+    model = tmp_path / "rig.onsets.npz"
+    sh.copyfile(shipped, model)
+    run = train(midi=MIDI, intrinsic=True, quiet=True, episodes=1, steps=2,
+                overrides=[f"train.runs_dir={tmp_path / 'b'}", f"onsets.model={model}"])
+    assert run.info["onset_model"]["file"] == str(model)
+    code = main(["train", "--resume", str(run.path), "--episodes", "2", "--quiet"])
+    assert code == 0, capsys.readouterr().err                  # the same file: resumed
+    w = dict(default_model().weights)
+    w["f2_bias"] = w["f2_bias"] + np.float32(0.5)
+    OnsetModel(w).save(model)                                  # calibrated again
+    before = {str(p): p.read_bytes() for p in run.path.rglob("*") if p.is_file()}
+    code = main(["train", "--resume", str(run.path), "--episodes", "3", "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "another detector" in err and "rig.onsets.npz" in err
+    assert {str(p): p.read_bytes() for p in run.path.rglob("*") if p.is_file()} == before

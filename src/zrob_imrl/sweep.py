@@ -52,7 +52,7 @@ import yaml
 from .config import load_config, to_dict
 from .errors import ZRobError
 from .score import load_midi
-from .train import CURVES_FILE, Run, train
+from .train import CURVES_FILE, Run, onset_model_mismatch, train
 
 GRID_KEYS = ("name", "patterns", "seeds", "episodes", "steps", "set", "settings", "evaluate")
 SETTING_KEYS = ("intrinsic", "set", "baseline")
@@ -294,6 +294,9 @@ def _check_existing(spec: RunSpec) -> None:
                          f"the grid asks for {want[k]!r}; use another --out or remove that run")
     if run.midi.read_bytes() != spec.midi.read_bytes():
         raise SweepError(f"{spec.key} was made with another {spec.midi.name}; use another --out or remove that run")
+    why = onset_model_mismatch(run.info, run.cfg)
+    if why:
+        raise SweepError(f"{spec.key} in {str(spec.path.parents[3])!r}: {why}; use another --out or remove that run")
 
 
 # ------------------------------------------------------------------- one run

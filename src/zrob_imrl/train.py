@@ -684,16 +684,45 @@ def _create_run(midi: str | Path, cfg: Config, intrinsic: bool,
             raise file_error(exc, "read", midi) from None
         atomic_write_bytes(path / "pattern.mid", pattern)
         atomic_write_bytes(path / "metrics.jsonl", b"")
-        atomic_write_text(path / "run.json", json.dumps({
-            "midi": midi.name, "intrinsic": intrinsic, "seed": cfg.seed,
-            "created": datetime.now().isoformat(timespec="seconds"),
-            "episodes": cfg.train.episodes, "steps": cfg.train.steps, "status": "started"}, indent=2) + "\n")
+        info = {"midi": midi.name, "intrinsic": intrinsic, "seed": cfg.seed,
+                "created": datetime.now().isoformat(timespec="seconds"),
+                "episodes": cfg.train.episodes, "steps": cfg.train.steps, "status": "started"}
+        detector = onset_model_record(cfg)
+        if detector:
+            info["onset_model"] = detector
+        atomic_write_text(path / "run.json", json.dumps(info, indent=2) + "\n")
     except BaseException:
         if lock is not None:
             lock.release()
         shutil.rmtree(path, ignore_errors=True)
         raise
     return Run(path), lock
+
+
+def onset_model_record(cfg: Config) -> dict | None:
+    """What a run records of its onset detector: the ``onsets.model`` file (``""``: the shipped
+    one) and its SHA-256; None for ``onsets.method: rules``, which uses no model."""
+    if cfg.onsets.method != "learned":
+        return None
+    from .audio.onset_model import model_digest
+
+    return {"file": cfg.onsets.model, "sha256": model_digest(cfg.onsets.model)}
+
+
+def onset_model_mismatch(info: dict, cfg: Config) -> str | None:
+    """Why the onset model ``cfg`` would detect with is not the one the run (``run.json``:
+    ``info``) was trained with, or None if it is (or the run predates the record)."""
+    had = info.get("onset_model")
+    if not isinstance(had, dict) or "sha256" not in had:
+        return None
+    now = onset_model_record(cfg)
+    if now is not None and now["sha256"] == had["sha256"]:
+        return None
+    what = repr(had.get("file")) if had.get("file") else "the shipped one"
+    if now is None:
+        return f"it was trained with the onset model {what} and the config now says onsets.method: rules"
+    return (f"it was trained with the onset model {what} (SHA-256 {str(had['sha256'])[:12]}), and that "
+            f"model is now {now['sha256'][:12]}: its rewards would come from another detector")
 
 
 def _named_run_dir(run_dir: str | Path) -> Path:
@@ -798,6 +827,9 @@ def resumed_trainer(run: Run, episodes: int | None = None, **kw: Any) -> tuple[T
             raise RunError(f"{str(run.path)!r} has no checkpoint (it stopped before its first take); "
                            "start it again")
         cfg = run.cfg
+        why = onset_model_mismatch(run.info, cfg)
+        if why:
+            raise RunError(f"cannot resume {str(run.path)!r}: {why}; put that model back, or start a new run")
         if episodes is None or episodes == cfg.train.episodes:
             if run.info.get("status") == "done":
                 n = cfg.train.episodes

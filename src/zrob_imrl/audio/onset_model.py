@@ -292,6 +292,39 @@ def _model_file(path: str, mtime_ns: int, size: int) -> OnsetModel:
     return OnsetModel.load(path)
 
 
+def model_digest(path: str = "") -> str:
+    """SHA-256 (hex) of the onset model file of ``onsets.model`` (``""``: the shipped one).
+
+    A run records it (``run.json``, ``onset_model``): its rewards come from that detector, so
+    resuming it or keeping it in a sweep with another one would mix two detectors' rewards."""
+    if not path:
+        return _shipped_digest()
+    p = Path(path).expanduser()
+    try:
+        st = p.stat()
+    except OSError as e:
+        raise AudioError(f"onsets.model {path!r} cannot be read ({e.strerror or e}); "
+                         "make one with zrob calibrate --onsets, or set onsets.model to ''") from None
+    return _file_digest(str(p.resolve()), st.st_mtime_ns, st.st_size)
+
+
+@lru_cache(maxsize=1)
+def _shipped_digest() -> str:
+    import hashlib
+
+    return hashlib.sha256(resources.files(__package__).joinpath(MODEL_FILE).read_bytes()).hexdigest()
+
+
+@lru_cache(maxsize=4)
+def _file_digest(path: str, mtime_ns: int, size: int) -> str:
+    import hashlib
+
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError as e:
+        raise AudioError(f"onsets.model {path!r} cannot be read ({e.strerror or e})") from None
+
+
 def vote(times: np.ndarray, prob: np.ndarray, strengths: np.ndarray,
          group: float = GROUP) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Merge candidates' predicted onset times closer than ``group`` (chained) into one onset each.
