@@ -101,6 +101,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--calibrate", action="store_true",
                     help="also calibrate each fold's model on the drum left out (zrob calibrate --onsets on the "
                          "stand-in rig, one recording) and score both on the drum's other recordings")
+    ap.add_argument("--calibration-seed", type=int, default=0,
+                    help="--calibrate: the calibration's seed (its plans, scenes and fine-tuning order)")
     ap.add_argument("--workers", type=int, default=2, help="processes making the training scenes' candidates")
     ap.add_argument("--save", metavar="FILE", help="also save the folds' tallies (a pickle) for --merge")
     ap.add_argument("--merge", nargs="+", metavar="FILE",

@@ -240,7 +240,7 @@ def _fold(name: str) -> dict:
 
         chosen, samples = calibration_split(samples, S.kit_instruments(name))
         try:
-            cal = calibrate_fold(model, chosen)
+            cal = calibrate_fold(model, chosen, seed=getattr(args, "calibration_seed", 0))
             out["heard"] = (f"{name}: {chosen.name}, {cal.heard} of {cal.takes} strokes heard ({cal.bounced} "
                             f"bounced), check scenes F1 {cal.before.f1:.3f} -> {cal.after.f1:.3f}")
         except ZRobError as exc:
