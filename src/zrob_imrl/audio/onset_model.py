@@ -278,13 +278,19 @@ def model_for(path: str) -> OnsetModel:
     calibrated on a drum by ``zrob calibrate --onsets``), read once per version of the file."""
     if not path:
         return default_model()
+    return _model_file(*_file_version(path))
+
+
+def _file_version(path: str) -> tuple[str, int, int]:
+    """``(resolved path, mtime ns, size)`` of an ``onsets.model`` file: the key under which
+    what is read from it is cached, so a file written again is read again."""
     p = Path(path).expanduser()
     try:
         st = p.stat()
     except OSError as e:
         raise AudioError(f"onsets.model {path!r} cannot be read ({e.strerror or e}); "
                          "make one with zrob calibrate --onsets, or set onsets.model to ''") from None
-    return _model_file(str(p.resolve()), st.st_mtime_ns, st.st_size)
+    return str(p.resolve()), st.st_mtime_ns, st.st_size
 
 
 @lru_cache(maxsize=4)
@@ -299,13 +305,7 @@ def model_digest(path: str = "") -> str:
     resuming it or keeping it in a sweep with another one would mix two detectors' rewards."""
     if not path:
         return _shipped_digest()
-    p = Path(path).expanduser()
-    try:
-        st = p.stat()
-    except OSError as e:
-        raise AudioError(f"onsets.model {path!r} cannot be read ({e.strerror or e}); "
-                         "make one with zrob calibrate --onsets, or set onsets.model to ''") from None
-    return _file_digest(str(p.resolve()), st.st_mtime_ns, st.st_size)
+    return _file_digest(*_file_version(path))
 
 
 @lru_cache(maxsize=1)
