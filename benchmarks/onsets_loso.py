@@ -216,14 +216,10 @@ def _r(a: list[int] | np.ndarray) -> float:
     return a[0] / a[1] if a[1] else float("nan")
 
 
-#: what the folds read (set by ``main`` before the folds run, inherited by forked workers)
-_FOLD_STATE: tuple = ()
-
-
-def _fold(name: str) -> dict:
+def _fold(name: str, blocks: dict, args, version: int, installed: list[str], calibrating: bool,
+          thresholds: tuple) -> dict:
     """One source left out: train its fold model (and calibrate it, ``--calibrate``), detect on
-    the source's test scenes and clips; the tallies, as plain objects to send back."""
-    blocks, args, version, installed, calibrating, thresholds = _FOLD_STATE
+    the source's test scenes and clips; the tallies, as plain objects (what ``--save`` keeps)."""
     k = installed.index(name)  # the source's own test scenes, whichever others are left out too
     models = [fold_model(blocks, name, args.epochs, version, seed=j, hidden=args.hidden, units=args.units)
               for j in range(max(1, getattr(args, "ensemble", 1)))]
@@ -306,12 +302,10 @@ def main(args) -> int:
           f"{args.epochs} epochs, features v{version}, network {args.hidden or T.tuning.HIDDEN} channels / "
           f"{args.units or T.tuning.UNITS} units{f' x {args.ensemble} seeds' if getattr(args, 'ensemble', 1) > 1 else ''}; test: {args.test_scenes} scenes x {args.duration:.0f} s per source and condition, "
           f"{len(S.NUISANCES)} clips without strokes per source; F1 at +-20 ms", flush=True)
-    global _FOLD_STATE
     thresholds = tuple(args.min_prob or [])
-    _FOLD_STATE = (blocks, args, version, installed, calibrating, thresholds)
     results: dict[str, dict] = {}
     for n_done, name in enumerate(left_out):
-        results[name] = _fold(name)
+        results[name] = _fold(name, blocks, args, version, installed, calibrating, thresholds)
         print(f"  fold {n_done + 1}/{len(left_out)} ({name} left out) done, {time.time() - t0:.0f} s", flush=True)
     if getattr(args, "save", None):
         import pickle
