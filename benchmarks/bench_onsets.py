@@ -104,6 +104,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--calibration-seed", type=int, default=0,
                     help="--calibrate: the calibration's seed (its plans, scenes and fine-tuning order)")
     ap.add_argument("--workers", type=int, default=2, help="processes making the training scenes' candidates")
+    ap.add_argument("--models", metavar="DIR",
+                    help="keep each fold's trained model in DIR and read it from there when the same fold "
+                         "(sources, recipe, features, sizes, seed) is asked for again: a rerun that changes only "
+                         "the calibration or the scoring trains nothing")
     ap.add_argument("--save", metavar="FILE", help="also save the folds' tallies (a pickle) for --merge")
     ap.add_argument("--merge", nargs="+", metavar="FILE",
                     help="report the folds saved by several runs (--save) together, e.g. the sources split "

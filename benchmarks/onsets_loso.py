@@ -216,12 +216,37 @@ def _r(a: list[int] | np.ndarray) -> float:
     return a[0] / a[1] if a[1] else float("nan")
 
 
-def _fold(name: str, blocks: dict, args, version: int, installed: list[str], calibrating: bool,
-          thresholds: tuple) -> dict:
+def model_key(left_out: str, drums: list[str], args, recipe: int, version: int, seed: int) -> str:
+    """A fold model's file name in ``--models DIR``: what it was trained on and how, hashed
+    (the training is deterministic for these, so a file of this name is that model)."""
+    import hashlib
+
+    what = repr((left_out, sorted(drums), recipe, version, args.train_scenes, args.epochs, args.hidden,
+                 args.units, seed))
+    return f"{left_out}-{hashlib.sha256(what.encode()).hexdigest()[:12]}.npz"
+
+
+def cached_fold_model(blocks, name: str, args, version: int, seed: int, key: str | None) -> M.OnsetModel:
+    """:func:`fold_model`, read from ``--models DIR`` if it was trained there before, written there if not."""
+    path = Path(args.models) / key if getattr(args, "models", None) and key else None
+    if path is not None and path.exists():
+        return M.OnsetModel.load(path)
+    model = fold_model(blocks(), name, args.epochs, version, seed=seed, hidden=args.hidden, units=args.units)
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        model.save(path)
+    return model
+
+
+def _fold(name: str, blocks, args, version: int, installed: list[str], calibrating: bool,
+          thresholds: tuple, keys: list[str] | None = None) -> dict:
     """One source left out: train its fold model (and calibrate it, ``--calibrate``), detect on
-    the source's test scenes and clips; the tallies, as plain objects (what ``--save`` keeps)."""
+    the source's test scenes and clips; the tallies, as plain objects (what ``--save`` keeps).
+    ``blocks``: every source's training candidates, or a function that makes them (called only
+    when a fold model is not in ``--models DIR``); ``keys``: the fold models' file names there."""
     k = installed.index(name)  # the source's own test scenes, whichever others are left out too
-    models = [fold_model(blocks, name, args.epochs, version, seed=j, hidden=args.hidden, units=args.units)
+    get = blocks if callable(blocks) else (lambda: blocks)
+    models = [cached_fold_model(get, name, args, version, j, keys[j] if keys else None)
               for j in range(max(1, getattr(args, "ensemble", 1)))]
     model = models[0] if len(models) == 1 else Ensemble(models)
     samples = S.source_samples(name, SR)
@@ -293,19 +318,32 @@ def main(args) -> int:
     drums = names + extra
     seed0 = {n: installed.index(n) for n in names} | {n: len(S.SOURCES) + j for j, n in enumerate(extra)}
     jobs = [(n, range(seed0[n] * 10000, seed0[n] * 10000 + args.train_scenes), recipe) for n in drums]
-    with ProcessPoolExecutor(max(1, args.workers)) as ex:
-        blocks = dict(ex.map(source_block, jobs))
-    n_cand = sum(len(b[2]) for b in blocks.values())
+    seeds = range(max(1, getattr(args, "ensemble", 1)))
+    keys = {n: [model_key(n, drums, args, recipe, version, j) for j in seeds] for n in left_out}
+    made: dict = {}
+
+    def blocks() -> dict:
+        """Every source's training candidates, made once, when a fold model is first trained."""
+        if not made:
+            with ProcessPoolExecutor(max(1, args.workers)) as ex:
+                made.update(ex.map(source_block, jobs))
+        return made
+
+    cached = bool(getattr(args, "models", None)) and all(
+        (Path(args.models) / key).exists() for ks in keys.values() for key in ks)
+    if not cached:
+        blocks()
+    n_cand = f"{sum(len(b[2]) for b in made.values())} candidates" if made else f"the fold models read from {args.models}"
     also = f"; every fold also trains on {', '.join(f'{n} {len(S.drum_samples(n))}' for n in extra)} hits" if extra else ""
     print(f"bench_onsets: leave one source out, {len(names)} sources ({', '.join(f'{n} {len(S.source_samples(n))}' for n in names)} hits{also}); "
-          f"training: {args.train_scenes} scenes per source (recipe {recipe}, {n_cand} candidates, {time.time() - t0:.0f} s), "
+          f"training: {args.train_scenes} scenes per source (recipe {recipe}, {n_cand}, {time.time() - t0:.0f} s), "
           f"{args.epochs} epochs, features v{version}, network {args.hidden or T.tuning.HIDDEN} channels / "
           f"{args.units or T.tuning.UNITS} units{f' x {args.ensemble} seeds' if getattr(args, 'ensemble', 1) > 1 else ''}; test: {args.test_scenes} scenes x {args.duration:.0f} s per source and condition, "
           f"{len(S.NUISANCES)} clips without strokes per source; F1 at +-20 ms", flush=True)
     thresholds = tuple(args.min_prob or [])
     results: dict[str, dict] = {}
     for n_done, name in enumerate(left_out):
-        results[name] = _fold(name, blocks, args, version, installed, calibrating, thresholds)
+        results[name] = _fold(name, blocks, args, version, installed, calibrating, thresholds, keys[name])
         print(f"  fold {n_done + 1}/{len(left_out)} ({name} left out) done, {time.time() - t0:.0f} s", flush=True)
     if getattr(args, "save", None):
         import pickle

@@ -260,3 +260,34 @@ def test_folds_saved_by_two_runs_merge_into_the_one_runs_report(tmp_path):
     merged_code, merged = run(None, [str(tmp_path / "b.pkl"), str(tmp_path / "a.pkl")])
     assert merged == whole and merged_code == code
     assert any(line.strip().startswith("Millo1") for line in whole) and any("min_prob 0.4" in line for line in whole)
+
+
+def test_fold_models_kept_in_a_directory_are_read_back_and_give_the_same_report(tmp_path):
+    """``--models DIR``: the second run of the same folds trains nothing (no training
+    candidates are made) and reports the same figures; another training setting is
+    another file."""
+    pytest.importorskip("onset_scenes")
+    require_system("hydrogen")
+    import argparse
+    import contextlib
+    import io
+    from unittest import mock
+
+    import onsets_loso as L
+
+    def run(epochs, models):
+        args = argparse.Namespace(only=["Millo1"], exclude=None, recipe=5, features=1, train_scenes=2, epochs=epochs,
+                                  test_scenes=1, duration=1.0, hidden=None, units=None, min_prob=None,
+                                  workers=1, ensemble=1, extra_drums=False, calibrate=False, models=models)
+        buf = io.StringIO()
+        with contextlib.redirect_stdout(buf):
+            code = L.main(args)  # 1: a tiny fold misses the targets
+        return code, [line for line in buf.getvalue().splitlines()
+                if " done, " not in line and "CPU ms" not in line and not line.startswith("bench_onsets")]
+
+    first = run(1, str(tmp_path))
+    assert len(list(tmp_path.glob("Millo1-*.npz"))) == 1
+    with mock.patch.object(L, "source_block", side_effect=AssertionError("trained again")):
+        assert run(1, str(tmp_path)) == first
+    run(2, str(tmp_path))
+    assert len(list(tmp_path.glob("Millo1-*.npz"))) == 2
