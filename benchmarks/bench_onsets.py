@@ -103,6 +103,9 @@ def main(argv: list[str] | None = None) -> int:
                          "stand-in rig, one recording) and score both on the drum's other recordings")
     ap.add_argument("--calibration-seed", type=int, default=0,
                     help="--calibrate: the calibration's seed (its plans, scenes and fine-tuning order)")
+    ap.add_argument("--calibration-swells", type=float, default=None, metavar="F",
+                    help="--calibrate: the fraction of the calibration scenes' strokes with swelling tails "
+                         "(calibrate.SWELLS; 0: the scenes as before the swells)")
     ap.add_argument("--workers", type=int, default=2, help="processes making the training scenes' candidates")
     ap.add_argument("--models", metavar="DIR",
                     help="keep each fold's trained model in DIR and read it from there when the same fold "

@@ -26,6 +26,10 @@ from pathlib import Path
 import numpy as np
 
 from zrob_imrl.audio.onset_tuning import servo_click  # noqa: F401 - the scenes' clicks are the package's
+# recipes 4 and 5's swelling tails are the package's too (the calibration's scenes use them)
+from zrob_imrl.audio.onset_tuning import band_swells as _band_swells
+from zrob_imrl.audio.onset_tuning import swell_band as _swell_band  # noqa: F401 - pinned by the tests
+from zrob_imrl.audio.onset_tuning import tail_swells as _tail_swells
 
 KITS = Path("/usr/share/hydrogen/data/drumkits")
 # acoustic snare hits (rim shots and electronic snares left out)
@@ -272,47 +276,6 @@ def _vary(a: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         num, den = ss.butter(1, rng.uniform(2000, 8000) / 22050, kind)
         b = (0.6 * b + 0.4 * ss.lfilter(num, den, b)).astype(np.float32)
     return b / np.abs(b).max()
-
-
-def _tail_swells(a: np.ndarray, rng: np.random.Generator, sr: int = 44100) -> np.ndarray:
-    """The hit with its tail swelling and ebbing: from 8-15 ms after the onset on, a gain
-    that moves linearly in dB between random levels within +-2..6 dB, one every 12-60 ms
-    (a ringing head's beats, the wires' buzz building up). The attack is untouched, so
-    the rises are 1 dB a millisecond at most where a stroke's attack is tens: not strokes."""
-    n = len(a)
-    start = int(rng.uniform(0.008, 0.015) * sr)
-    step = max(1, int(rng.uniform(0.012, 0.060) * sr))
-    depth = rng.uniform(2.0, 6.0)
-    knots = start + np.arange(0, n - start + step, step)
-    level = rng.uniform(-depth, depth, len(knots))
-    level[0] = 0.0
-    gain = 10.0 ** (np.interp(np.arange(n), knots, level) / 20.0)  # 0 dB up to the first knot
-    return (a * gain).astype(np.float32)
-
-
-def _swell_band(a: np.ndarray, rng: np.random.Generator, sr: int, fc: float, high: bool) -> np.ndarray:
-    """The hit with only the part of its spectrum above (``high``) or below ``fc`` Hz swelling
-    as in :func:`_tail_swells`; the rest of the spectrum, and the first 8 ms, as they were.
-
-    The split is a zero-phase FFT mask with a half-octave raised-cosine crossover, and the
-    other part is the hit minus this one, so the two add up to the hit exactly."""
-    f = np.fft.rfftfreq(len(a), 1.0 / sr)
-    x = np.clip(np.log2(np.maximum(f, 1e-9) / fc) / 0.5 + 0.5, 0.0, 1.0)
-    up = 0.5 - 0.5 * np.cos(np.pi * x)  # 0 below fc / 2^0.25, 1 above fc * 2^0.25
-    part = np.fft.irfft(np.fft.rfft(a.astype(np.float64)) * (up if high else 1.0 - up), len(a)).astype(np.float32)
-    swollen = _tail_swells(part, rng, sr)
-    return (a + (swollen - part)).astype(np.float32)
-
-
-def _band_swells(a: np.ndarray, rng: np.random.Generator, sr: int = 44100) -> np.ndarray:
-    """:func:`_tail_swells` in one part of the spectrum only: above a crossover of 1.5-6 kHz
-    (the wires' buzz building up) or below one of 400-1500 Hz (a head's modes beating),
-    half the time each. A stroke, rebound or not, excites the whole spectrum at once; a
-    tail's own swings move a part of it (docs/onsets.md, "Band-limited swells")."""
-    high = bool(rng.random() < 0.5)
-    fc = float(np.exp(rng.uniform(np.log(1500.0), np.log(6000.0)) if high
-                      else rng.uniform(np.log(400.0), np.log(1500.0))))
-    return _swell_band(a, rng, sr, fc, high)
 
 
 def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, samples: tuple[Sample, ...] | None = None,

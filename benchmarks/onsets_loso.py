@@ -260,6 +260,10 @@ def _fold(name: str, blocks, args, version: int, installed: list[str], calibrati
         from zrob_imrl.errors import ZRobError
 
         chosen, samples = calibration_split(samples, S.kit_instruments(name))
+        if getattr(args, "calibration_swells", None) is not None:
+            from zrob_imrl import calibrate as C
+
+            C.SWELLS = float(args.calibration_swells)
         try:
             cal = calibrate_fold(model, chosen, seed=getattr(args, "calibration_seed", 0))
             out["heard"] = (f"{name}: {chosen.name}, {cal.heard} of {cal.takes} strokes heard ({cal.bounced} "

@@ -229,12 +229,112 @@ def test_calibration_scenes_carry_clicks_that_are_no_strokes():
     assert clicks >= 0.7 * groups                             # a click beside (nearly) every group
 
 
+def test_calibration_scenes_swell_the_strokes_tails_not_their_attacks():
+    """``drum_scene(swells=...)``: a placed stroke's tail swells and ebbs in one band (training
+    recipe 5's ``band_swells``), its first 6 ms after the onset stay the recorded stroke's;
+    ``swells=0`` draws the scene exactly as without the argument."""
+    from zrob_imrl.audio.onset_tuning import drum_scene
+
+    sr, pre = 44100, 88
+    t = np.arange(int(0.6 * sr)) / sr
+    hit = (np.random.default_rng(3).standard_normal(len(t)) * np.exp(-t / 0.08)).astype(np.float32)
+    hit[:pre] = 0.0
+    hit *= 0.1 / np.abs(hit).max()   # placed at up to twice its peak: far from clipping
+    noise = [(1e-6 * np.random.default_rng(7).standard_normal(sr)).astype(np.float32)]
+    plain = drum_scene([hit], pre, noise, np.random.default_rng(1), sr)
+    for a, b in zip(plain, drum_scene([hit], pre, noise, np.random.default_rng(1), sr, swells=0.0)):
+        np.testing.assert_array_equal(a, b)
+    swings = []
+    for seed in range(6):
+        for swells in (0.0, 1.0):
+            y, times, _ = drum_scene([hit], pre, noise, np.random.default_rng(seed), sr, swells=swells)
+            i0 = int(round(times[0] * sr))   # the scene's first stroke, 150-200 ms in, alone so far
+            attack = hit[pre:pre + int(0.006 * sr)]
+            level = float(np.dot(y[i0:i0 + len(attack)], attack) / np.dot(attack, attack))
+            # the attack: the stroke, scaled (the floor is 1e-6)
+            np.testing.assert_allclose(y[i0:i0 + len(attack)], level * attack, atol=1e-4 * abs(level))
+            end = min(i0 + int(0.05 * sr), int(round(times[1] * sr)) - pre if len(times) > 1 else len(y))
+            recorded = level * hit[pre + int(0.02 * sr):pre + end - i0]
+            moved = y[i0 + int(0.02 * sr):end] - recorded        # 20-50 ms after the onset
+            swings.append((swells, float(np.sqrt(np.mean(moved ** 2) / np.mean(recorded ** 2)))))
+    assert all(s < 1e-3 for w, s in swings if w == 0.0)                  # no swells: the tail as recorded
+    assert sum(s > 0.03 for w, s in swings if w == 1.0) >= 4               # swells: the tail moved (one band)
+
+
+def _drum_strokes(n: int, sr: int, seed: int = 3) -> list[np.ndarray]:
+    """``n`` recordings of one stroke of a drum whose tail swells at 36 ms (as BJA Pacific's
+    snare does for a detector that never heard it), each over its own faint floor."""
+    from zrob_imrl.calibrate import HIT_LEN, HIT_PRE
+
+    pre, t = int(round(HIT_PRE * sr)), np.arange(int(round(HIT_LEN * sr))) / sr
+    tail = np.exp(-t / 0.02) * (1.0 + 1.5 * np.exp(-((t - 0.036) / 0.006) ** 2))  # -8 dB at 36 ms
+    hit = np.random.default_rng(seed).standard_normal(len(t)) * tail
+    out = []
+    for k in range(n):
+        floor = 1e-4 * np.random.default_rng(100 + k).standard_normal(pre + len(t))
+        out.append((floor + np.concatenate([np.zeros(pre), hit])).astype(np.float32))
+    return out
+
+
+def test_a_later_onset_that_every_stroke_shares_is_the_drum_a_new_attack_is_a_bounce():
+    """``bounced_strokes``: the detector hears a second onset 36 ms after each of six strokes;
+    where the stroke sounds as its kind's other strokes do there (the drum's own swelling
+    tail) it did not bounce, where a second copy of the stroke starts (half as loud) it did.
+    A kind with fewer than 3 strokes has nothing to compare with: a later onset is a bounce."""
+    from zrob_imrl.calibrate import HIT_PRE, bounced_strokes
+
+    sr = 44100
+    segs = _drum_strokes(6, sr)
+    later = [np.array([0.036])] * 6
+    assert bounced_strokes(segs, later, ["soft"] * 6, sr) == [False] * 6
+    at = int(round((HIT_PRE + 0.036) * sr)) - int(round(HIT_PRE * sr))
+    for k in (1, 4):
+        segs[k][at:] += 0.5 * segs[k][:len(segs[k]) - at]
+    assert bounced_strokes(segs, later, ["soft"] * 6, sr) == [False, True, False, False, True, False]
+    # no later onset heard: no bounce, whatever the sound; a kind of two: every later onset is one
+    assert bounced_strokes(segs, [np.zeros(0)] * 6, ["soft"] * 6, sr) == [False] * 6
+    assert bounced_strokes(segs[:2], later[:2], ["loud"] * 2, sr) == [True, True]
+
+
+def test_the_soft_arms_real_bounce_is_left_out_and_its_single_strokes_kept(cfg):
+    """On the stand-in, the soft arm's 8 soft strokes: the simulator's contacts say one
+    bounced (a second contact 52 ms after the first at half its speed); the recording keeps
+    the other seven."""
+    from zrob_imrl.calibrate import HIT_LEN, onset_calibration_plans, record_strokes
+
+    rig = StandinRig(cfg, seed=0)
+    contacts = []
+    simulate = rig._simulate
+
+    def counting(plan, drum):  # the simulator's own contacts, which the takes do not carry
+        out = simulate(plan, drum)
+        contacts.append([h.time for h in out[3].hits if h.arm == "left"])
+        return out
+
+    rig._simulate = counting
+    plans = onset_calibration_plans(cfg, "left", soft=8, loud=0)
+    hits, noise, missed, bad, bounced = record_strokes(rig, cfg, plans, kinds=["soft"] * 8)
+    truly = sum(any(0.025 < c - h[0] < HIT_LEN for c in h[1:]) for h in contacts)
+    assert truly == 1 and missed == 0 and bad == 0
+    assert bounced == truly and len(hits) == 8 - truly and noise
+
+
 def test_strokes_heard_twice_on_most_takes_are_named_in_the_refusal(cfg):
-    """A base model that hears a second stroke after every stroke (here: an offset-free model
-    whose every candidate is a stroke) leaves no single stroke; the refusal says that the
-    detector may be hearing the tail, in one line."""
-    shipped = default_model()
-    eager = OnsetModel(dict(shipped.weights, f2_bias=np.array([60.0, 0.0], dtype=np.float32)))
+    """A rig where the other arm strikes softly 50-100 ms after 8 of 10 calibration strokes
+    (at four delays, two strokes at each) leaves too few single
+    strokes; the refusal says so, and that the detector may be hearing the tail, in one line."""
+    from zrob_imrl.trajectory import Stroke, make_plan
+
+    class Doubling(StandinRig):
+        def perform(self, plan):
+            s = plan.strokes[0]
+            if self.takes % 5:
+                other = cfg.arm("left")
+                late = Stroke("left", s.time + 0.05 + 0.012 * (self.takes % 5), other.f_range[0],
+                              other.A_range[0], other.B)
+                plan = make_plan(plan.duration, plan.arms, [s, late], plan.hold)
+            return super().perform(plan)
+
     with pytest.raises(ZRobError, match="heard twice") as info:
-        calibrate_onsets(StandinRig(cfg, seed=0), cfg, soft=4, loud=0, scenes=1, check_scenes=1, epochs=1, base=eager)
+        calibrate_onsets(Doubling(cfg, seed=0), cfg, soft=10, loud=0, scenes=1, check_scenes=1, epochs=1)
     assert "\n" not in str(info.value) and "bounced" in str(info.value)

@@ -244,6 +244,10 @@ REVERB = 0.25
 #: the fraction of stroke groups with a servo click beside them (and half that of scenes of clicks
 #: alone) in the training scenes: without them a fine-tune unlearns that a click is no stroke
 CLICKS = 0.3
+#: the fraction of placed strokes in the training scenes whose tail swells in one band (training
+#: recipe 5's fraction): the recorded strokes are few, and a drum's other strokes buzz and ring
+#: otherwise than they did
+SWELLS = 0.5
 
 
 @dataclass
@@ -318,17 +322,86 @@ def onset_calibration_plans(cfg, arm: str, soft: int = 16, loud: int = 4, seed: 
     return plans
 
 
-def record_strokes(rig, cfg, plans: list, search: float = 0.1, progress=None, model=None):
+#: a second onset is the arm's bounce only if the stroke sounds at least this much louder there
+#: (dB, mean over bands) than the other strokes of its kind do at the same delay: a bounce is a
+#: new excitation of the head, the drum's own tail is the same after every stroke
+RISE_DB = 3.0
+#: the bounce check's frames (s) and band edges (Hz)
+_FRAME, _HOP, _BANDS = 0.006, 0.0015, (0.0, 1000.0, 3000.0, 8000.0, np.inf)
+
+
+def band_power(y: np.ndarray, sr: int) -> np.ndarray:
+    """Power per band (``_BANDS``) and frame (``_FRAME`` long, ``_HOP`` apart, frame i centred
+    at sample i * hop) of ``y``: (bands, frames)."""
+    n, hop = int(round(_FRAME * sr)), int(round(_HOP * sr))
+    x = np.pad(np.asarray(y, np.float64), (n // 2, n))
+    frames = np.lib.stride_tricks.sliding_window_view(x, n)[::hop][: len(y) // hop + 1]
+    power = np.abs(np.fft.rfft(frames * np.hanning(n), axis=1)) ** 2
+    f = np.fft.rfftfreq(n, 1.0 / sr)
+    return np.stack([power[:, (f >= lo) & (f < hi)].sum(axis=1) for lo, hi in zip(_BANDS[:-1], _BANDS[1:])])
+
+
+def stroke_levels(seg: np.ndarray, sr: int, floor: np.ndarray | None = None) -> np.ndarray:
+    """Level (dB) per band and frame (:func:`band_power`) of one recorded stroke against its own
+    loudest frame, over the floor's median power per band (``floor``: the audio before the
+    stroke) so that a soft stroke's end sits at the floor's level, as a loud one's does."""
+    P = band_power(seg, sr)
+    if floor is not None and len(floor) > int(round(2 * _FRAME * sr)):
+        P = P + np.median(band_power(floor, sr)[:, 1:-1], axis=1)[:, None]
+    return 10.0 * np.log10(P / max(float(P.sum(axis=0).max()), 1e-30) + 1e-12)
+
+
+def bounced_strokes(segments: list[np.ndarray], seconds: list[np.ndarray], kinds: list[str], sr: int,
+                    floors: list | None = None) -> list[bool]:
+    """Which strokes bounced: those with a later onset (``seconds``: delays after the stroke, s)
+    where the stroke sounds at least ``RISE_DB`` louder (mean over bands, best frame within
+    +-3 ms) than the quieter quarter of the other strokes of its kind (``kinds``; their lower
+    quartile per band and frame) do at that delay.
+
+    A stroke's second onset that its kind's other strokes share at the same delay is the drum's
+    own tail (a buzz building, a ringing head beating) heard as a stroke by a detector that has
+    not heard this drum, not a bounce: one recording played 16 times gives it every time, a
+    bounce adds a new attack that the others do not have.  A kind of fewer than 3 strokes has
+    nothing to compare with: every later onset is a bounce, as before this check."""
+    levels = [stroke_levels(seg, sr, None if floors is None else floors[k]) for k, seg in enumerate(segments)]
+    out = []
+    hop, near = _HOP, int(round(0.003 / _HOP))
+    for k, (lv, delays) in enumerate(zip(levels, seconds)):
+        if not len(delays):
+            out.append(False)
+            continue
+        same = [levels[j] for j in range(len(levels)) if kinds[j] == kinds[k] and j != k]
+        if len(same) < 2:
+            out.append(True)
+            continue
+        m = min(x.shape[1] for x in same + [lv])
+        # against the lower quartile, not the median: where most strokes of a kind bounce, each at
+        # its own delay, the median at one stroke's delay is another's bounce ringing
+        excess = (lv[:, :m] - np.percentile(np.stack([x[:, :m] for x in same]), 25, axis=0)).mean(axis=0)
+        rise = False
+        for d in delays:
+            i = int(round((d + HIT_PRE) / hop))
+            if i - near < m and excess[max(0, i - near):i + near + 1].max() >= RISE_DB:
+                rise = True
+        out.append(rise)
+    return out
+
+
+def record_strokes(rig, cfg, plans: list, search: float = 0.1, progress=None, model=None,
+                   kinds: list[str] | None = None):
     """Play ``plans`` and cut each take's stroke out of it, as heard by the shipped detector
     (or by ``model``, an onset model in its place):
     ``(hits, noise, missed, bad_takes, bounced)``.  A hit starts ``HIT_PRE`` before the strongest
     onset within ``search`` of the commanded lowest point and lasts ``HIT_LEN``; a stroke heard
-    again within it (an onset of ``BOUNCE`` of its strength or more) bounced and is left out.
-    The take's audio before the stroke (more than 50 ms before the onset) is its noise floor."""
+    again within it (an onset of ``BOUNCE`` of its strength or more) that sounds louder there than
+    the other strokes of its kind (``kinds``, one per plan: soft, loud) do at that delay bounced
+    and is left out (:func:`bounced_strokes`).  The take's audio before the stroke (more than
+    50 ms before the onset) is its noise floor."""
     from .audio.onsets import detect_onsets
 
     p = dataclasses.replace(cfg.onsets, model="")
-    hits, noise, missed, bad, bounced = [], [], 0, 0, 0
+    kinds = list(kinds) if kinds is not None else ["stroke"] * len(plans)
+    segs, later, kind_of, floors, missed, bad = [], [], [], [], 0, 0
     pre, length = int(round(HIT_PRE * cfg.audio.sr)), int(round(HIT_LEN * cfg.audio.sr))
     for k, plan in enumerate(plans):
         take = rig.perform(plan)
@@ -351,17 +424,19 @@ def record_strokes(rig, cfg, plans: list, search: float = 0.1, progress=None, mo
         if i0 - pre < 0 or i0 + length > len(y):
             missed += 1
             continue
-        after = (on.times > on.times[j] + p.min_gap) & (on.times < on.times[j] + HIT_LEN)
-        if (on.strengths[after] >= BOUNCE * on.strengths[j]).any():
-            bounced += 1
-            continue
-        hits.append(y[i0 - pre:i0 + length].copy())
+        after = ((on.times > on.times[j] + p.min_gap) & (on.times < on.times[j] + HIT_LEN)
+                 & (on.strengths >= BOUNCE * on.strengths[j]))
+        segs.append(y[i0 - pre:i0 + length].copy())
+        later.append(on.times[after] - on.times[j])
+        kind_of.append(kinds[k])
         floor = y[:i0 - int(0.05 * take.sr)]
-        if len(floor) >= int(0.1 * take.sr):
-            noise.append(floor.copy())
+        floors.append(floor.copy() if len(floor) >= int(0.1 * take.sr) else None)
         if progress is not None and (k + 1) % 5 == 0:
-            progress(f"stroke {k + 1}/{len(plans)} recorded ({len(hits)} heard)")
-    return hits, noise, missed, bad, bounced
+            progress(f"stroke {k + 1}/{len(plans)} recorded ({len(segs)} heard)")
+    flags = bounced_strokes(segs, later, kind_of, cfg.audio.sr, floors)
+    hits = [seg for seg, b in zip(segs, flags) if not b]
+    noise = [fl for fl, b in zip(floors, flags) if not b and fl is not None]
+    return hits, noise, missed, bad, int(sum(flags))
 
 
 def drum_candidates(hits: list, noise: list, sr: int, p, version: int, scenes: int, seed: int):
@@ -373,7 +448,7 @@ def drum_candidates(hits: list, noise: list, sr: int, p, version: int, scenes: i
     X, S, Y, D = [], [], [], []
     pre = int(round(HIT_PRE * sr))
     for _ in range(scenes):
-        y, truth, _ = drum_scene(hits, pre, noise, rng, sr, reverb=REVERB, clicks=CLICKS)
+        y, truth, _ = drum_scene(hits, pre, noise, rng, sr, reverb=REVERB, clicks=CLICKS, swells=SWELLS)
         env, P, bg, n_fft, hop = onset_envelope(y, sr, p)
         idx, _, _, f = candidates(len(y), env, P, bg, n_fft, hop, p, version)
         if f is None:
@@ -434,7 +509,8 @@ def calibrate_onsets(rig, cfg, arm: str | None = None, soft: int = 16, loud: int
     plans = onset_calibration_plans(cfg, arm, soft, loud, seed)
     say(f"playing {len(plans)} single strokes of arm {arm!r} ({soft} soft, {loud} loud)")
     base = default_model() if base is None else base
-    hits, noise, missed, bad, bounced = record_strokes(rig, cfg, plans, progress=say, model=base)
+    hits, noise, missed, bad, bounced = record_strokes(rig, cfg, plans, progress=say, model=base,
+                                                       kinds=["soft"] * soft + ["loud"] * loud)
     if len(hits) < 4 or not noise:
         hint = ("is the microphone on and the drum in reach (or, if they bounced, try the stiffer arm with --arm)?"
                 if bounced <= len(plans) // 2 else

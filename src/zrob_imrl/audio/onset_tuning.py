@@ -168,6 +168,47 @@ def servo_click(rng: np.random.Generator, sr: int = 44100) -> np.ndarray:
     return (c / np.abs(c).max()).astype(np.float32)
 
 
+def tail_swells(a: np.ndarray, rng: np.random.Generator, sr: int = 44100) -> np.ndarray:
+    """The hit with its tail swelling and ebbing: from 8-15 ms after the onset on, a gain
+    that moves linearly in dB between random levels within +-2..6 dB, one every 12-60 ms
+    (a ringing head's beats, the wires' buzz building up). The attack is untouched, so
+    the rises are 1 dB a millisecond at most where a stroke's attack is tens: not strokes."""
+    n = len(a)
+    start = int(rng.uniform(0.008, 0.015) * sr)
+    step = max(1, int(rng.uniform(0.012, 0.060) * sr))
+    depth = rng.uniform(2.0, 6.0)
+    knots = start + np.arange(0, n - start + step, step)
+    level = rng.uniform(-depth, depth, len(knots))
+    level[0] = 0.0
+    gain = 10.0 ** (np.interp(np.arange(n), knots, level) / 20.0)  # 0 dB up to the first knot
+    return (a * gain).astype(np.float32)
+
+
+def swell_band(a: np.ndarray, rng: np.random.Generator, sr: int, fc: float, high: bool) -> np.ndarray:
+    """The hit with only the part of its spectrum above (``high``) or below ``fc`` Hz swelling
+    as in :func:`tail_swells`; the rest of the spectrum, and the first 8 ms, as they were.
+
+    The split is a zero-phase FFT mask with a half-octave raised-cosine crossover, and the
+    other part is the hit minus this one, so the two add up to the hit exactly."""
+    f = np.fft.rfftfreq(len(a), 1.0 / sr)
+    x = np.clip(np.log2(np.maximum(f, 1e-9) / fc) / 0.5 + 0.5, 0.0, 1.0)
+    up = 0.5 - 0.5 * np.cos(np.pi * x)  # 0 below fc / 2^0.25, 1 above fc * 2^0.25
+    part = np.fft.irfft(np.fft.rfft(a.astype(np.float64)) * (up if high else 1.0 - up), len(a)).astype(np.float32)
+    swollen = tail_swells(part, rng, sr)
+    return (a + (swollen - part)).astype(np.float32)
+
+
+def band_swells(a: np.ndarray, rng: np.random.Generator, sr: int = 44100) -> np.ndarray:
+    """:func:`tail_swells` in one part of the spectrum only: above a crossover of 1.5-6 kHz
+    (the wires' buzz building up) or below one of 400-1500 Hz (a head's modes beating),
+    half the time each. A stroke, rebound or not, excites the whole spectrum at once; a
+    tail's own swings move a part of it (docs/onsets.md, "Band-limited swells"; training recipe 5, and the calibration's scenes)."""
+    high = bool(rng.random() < 0.5)
+    fc = float(np.exp(rng.uniform(np.log(1500.0), np.log(6000.0)) if high
+                      else rng.uniform(np.log(400.0), np.log(1500.0))))
+    return swell_band(a, rng, sr, fc, high)
+
+
 def _add_at(y: np.ndarray, start: int, a: np.ndarray) -> None:
     """``y[start:start + len(a)] += a``, cut at both ends of ``y``."""
     if start < 0:
@@ -179,7 +220,7 @@ def _add_at(y: np.ndarray, start: int, a: np.ndarray) -> None:
 
 def drum_scene(hits: Sequence[np.ndarray], pre: int, noise: Sequence[np.ndarray], rng: np.random.Generator,
                sr: int, duration: float = 3.0, reverb: float = 0.0,
-               clicks: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+               clicks: float = 0.0, swells: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A training scene of one drum: ``(audio, onset times, is_rebound)``.
 
     ``hits``: recorded single strokes, each with its onset at sample ``pre``; ``noise``: recorded
@@ -193,8 +234,12 @@ def drum_scene(hits: Sequence[np.ndarray], pre: int, noise: Sequence[np.ndarray]
     servo click (:func:`servo_click`) 3-15 ms before them or 100-200 ms after, 10-30 dB under the
     group's first stroke, and half that fraction of scenes that are clicks alone over the floor
     (peaks 0.01-0.5 of the loudest recorded stroke's), so that a fine-tune on one drum does not
-    unlearn that a click is no stroke (``docs/onsets.md``, "Self-calibration").  With
-    ``clicks=0`` the scene is drawn as before, from the same random numbers.
+    unlearn that a click is no stroke (``docs/onsets.md``, "Self-calibration").  ``swells``: the
+    fraction of placed strokes whose tail swells and ebbs in one part of the spectrum
+    (:func:`band_swells`, training recipe 5's), so that a fine-tune on the few recordings of one
+    drum learns that its tail's own rises are no strokes, not only the rises of the tails it
+    heard.  With ``clicks=0`` and ``swells=0`` the scene is drawn as before, from the same
+    random numbers.
     """
     n = int(duration * sr)
     y = np.zeros(n + sr, dtype=np.float32)
@@ -231,9 +276,10 @@ def drum_scene(hits: Sequence[np.ndarray], pre: int, noise: Sequence[np.ndarray]
                 if rng.random() < 0.5:
                     r = rng.uniform(0.97, 1.03)
                     h = np.interp(np.arange(0, len(h) - 1, r), np.arange(len(h)), h).astype(np.float32)
+            placed = band_swells(h, rng, sr) if swells and rng.random() < swells else h
             start = int(round(tt * sr)) - pre
-            m = min(len(h), len(y) - start)
-            y[start:start + m] += lv * h[:m]
+            m = min(len(placed), len(y) - start)
+            y[start:start + m] += lv * placed[:m]
             times.append(tt)
             rebound.append(k > 0)
         if clicks and rng.random() < clicks:  # a servo click just before the stroke, or in the gap
@@ -249,4 +295,4 @@ def drum_scene(hits: Sequence[np.ndarray], pre: int, noise: Sequence[np.ndarray]
 
 
 __all__ = ["WINDOW", "OFFSET_SCALE", "labels", "make_net", "fit", "net_weights", "model_weights", "fine_tune",
-           "room_ir", "servo_click", "drum_scene"]
+           "room_ir", "servo_click", "tail_swells", "swell_band", "band_swells", "drum_scene"]
