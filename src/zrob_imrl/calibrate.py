@@ -244,10 +244,11 @@ REVERB = 0.25
 #: the fraction of stroke groups with a servo click beside them (and half that of scenes of clicks
 #: alone) in the training scenes: without them a fine-tune unlearns that a click is no stroke
 CLICKS = 0.3
-#: the fraction of placed strokes in the training scenes whose tail swells in one band (training
-#: recipe 5's fraction): the recorded strokes are few, and a drum's other strokes buzz and ring
-#: otherwise than they did
-SWELLS = 0.5
+#: the fraction of placed strokes in the training scenes whose tail swells in one band
+#: (``onset_tuning.band_swells``): 0, the scenes as they were. Recipe 5's 0.5 was tried (the
+#: drum's other strokes buzz and ring otherwise than the few recorded ones) and measured no
+#: better on drums left out of training (docs/onsets.md; ``bench_onsets.py --calibration-swells``)
+SWELLS = 0.0
 
 
 @dataclass
