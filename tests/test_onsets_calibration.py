@@ -300,7 +300,7 @@ def test_the_soft_arms_real_bounce_is_left_out_and_its_single_strokes_kept(cfg):
     """On the stand-in, the soft arm's 8 soft strokes: the simulator's contacts say one
     bounced (a second contact 52 ms after the first at half its speed); the recording keeps
     the other seven."""
-    from zrob_imrl.calibrate import HIT_LEN, onset_calibration_plans, record_strokes
+    from zrob_imrl.calibrate import HIT_LEN, onset_calibration_plans, record_strokes, stroke_kinds
 
     rig = StandinRig(cfg, seed=0)
     contacts = []
@@ -313,7 +313,9 @@ def test_the_soft_arms_real_bounce_is_left_out_and_its_single_strokes_kept(cfg):
 
     rig._simulate = counting
     plans = onset_calibration_plans(cfg, "left", soft=8, loud=0)
-    hits, noise, missed, bad, bounced = record_strokes(rig, cfg, plans, kinds=["soft"] * 8)
+    assert stroke_kinds(cfg, plans) == ["soft"] * 8
+    assert stroke_kinds(cfg, onset_calibration_plans(cfg, "right")) == ["soft"] * 16 + ["loud"] * 4
+    hits, noise, missed, bad, bounced = record_strokes(rig, cfg, plans)
     truly = sum(any(0.025 < c - h[0] < HIT_LEN for c in h[1:]) for h in contacts)
     assert truly == 1 and missed == 0 and bad == 0
     assert bounced == truly and len(hits) == 8 - truly and noise

@@ -388,6 +388,17 @@ def bounced_strokes(segments: list[np.ndarray], seconds: list[np.ndarray], kinds
     return out
 
 
+def stroke_kinds(cfg, plans: list) -> list[str]:
+    """"loud" for a plan whose stroke's amplitude is in the upper half of its arm's A_range, else
+    "soft" (:func:`onset_calibration_plans` plays both): strokes of one kind sound alike."""
+    out = []
+    for plan in plans:
+        s = plan.strokes[0]
+        lo, hi = cfg.arm(s.arm).A_range
+        out.append("loud" if s.A > 0.5 * (lo + hi) else "soft")
+    return out
+
+
 def record_strokes(rig, cfg, plans: list, search: float = 0.1, progress=None, model=None,
                    kinds: list[str] | None = None):
     """Play ``plans`` and cut each take's stroke out of it, as heard by the shipped detector
@@ -395,13 +406,13 @@ def record_strokes(rig, cfg, plans: list, search: float = 0.1, progress=None, mo
     ``(hits, noise, missed, bad_takes, bounced)``.  A hit starts ``HIT_PRE`` before the strongest
     onset within ``search`` of the commanded lowest point and lasts ``HIT_LEN``; a stroke heard
     again within it (an onset of ``BOUNCE`` of its strength or more) that sounds louder there than
-    the other strokes of its kind (``kinds``, one per plan: soft, loud) do at that delay bounced
+    the other strokes of its kind (``kinds``, one per plan; default :func:`stroke_kinds`) do at that delay bounced
     and is left out (:func:`bounced_strokes`).  The take's audio before the stroke (more than
     50 ms before the onset) is its noise floor."""
     from .audio.onsets import detect_onsets
 
     p = dataclasses.replace(cfg.onsets, model="")
-    kinds = list(kinds) if kinds is not None else ["stroke"] * len(plans)
+    kinds = list(kinds) if kinds is not None else stroke_kinds(cfg, plans)
     segs, later, kind_of, floors, missed, bad = [], [], [], [], 0, 0
     pre, length = int(round(HIT_PRE * cfg.audio.sr)), int(round(HIT_LEN * cfg.audio.sr))
     for k, plan in enumerate(plans):
@@ -510,8 +521,7 @@ def calibrate_onsets(rig, cfg, arm: str | None = None, soft: int = 16, loud: int
     plans = onset_calibration_plans(cfg, arm, soft, loud, seed)
     say(f"playing {len(plans)} single strokes of arm {arm!r} ({soft} soft, {loud} loud)")
     base = default_model() if base is None else base
-    hits, noise, missed, bad, bounced = record_strokes(rig, cfg, plans, progress=say, model=base,
-                                                       kinds=["soft"] * soft + ["loud"] * loud)
+    hits, noise, missed, bad, bounced = record_strokes(rig, cfg, plans, progress=say, model=base)
     if len(hits) < 4 or not noise:
         hint = ("is the microphone on and the drum in reach (or, if they bounced, try the stiffer arm with --arm)?"
                 if bounced <= len(plans) // 2 else
