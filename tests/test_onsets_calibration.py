@@ -193,6 +193,19 @@ def test_the_base_model_is_what_hears_the_strokes(cfg):
         calibrate_onsets(StandinRig(cfg, seed=0), cfg, soft=4, loud=0, scenes=1, check_scenes=1, epochs=1, base=deaf)
 
 
+def test_a_detector_that_hears_every_tail_as_a_stroke_is_calibrated_and_told_so(cfg):
+    """A base model whose every candidate is a stroke hears a second onset in every stroke's
+    tail, the same in all of them: no bounce, so the strokes are kept (before the bounce
+    check compared strokes, this refused) and the progress says it heard the drum's tail."""
+    shipped = default_model()
+    eager = OnsetModel(dict(shipped.weights, f2_bias=np.array([60.0, 0.0], dtype=np.float32)))
+    said: list[str] = []
+    cal = calibrate_onsets(StandinRig(cfg, seed=0), cfg, soft=6, loud=0, scenes=2, check_scenes=1, epochs=1,
+                           base=eager, progress=said.append)
+    assert cal.heard == 6 and cal.bounced == 0
+    assert any("the drum's own tail" in line for line in said)
+
+
 def test_calibration_scenes_carry_clicks_that_are_no_strokes():
     """``drum_scene(clicks=...)``: servo clicks beside stroke groups and scenes of clicks alone,
     none of them labelled; ``clicks=0`` draws the scene exactly as without the argument.
@@ -315,10 +328,12 @@ def test_the_soft_arms_real_bounce_is_left_out_and_its_single_strokes_kept(cfg):
     plans = onset_calibration_plans(cfg, "left", soft=8, loud=0)
     assert stroke_kinds(cfg, plans) == ["soft"] * 8
     assert stroke_kinds(cfg, onset_calibration_plans(cfg, "right")) == ["soft"] * 16 + ["loud"] * 4
-    hits, noise, missed, bad, bounced = record_strokes(rig, cfg, plans)
+    said: list[str] = []
+    hits, noise, missed, bad, bounced = record_strokes(rig, cfg, plans, progress=said.append)
     truly = sum(any(0.025 < c - h[0] < HIT_LEN for c in h[1:]) for h in contacts)
     assert truly == 1 and missed == 0 and bad == 0
     assert bounced == truly and len(hits) == 8 - truly and noise
+    assert not any("tail" in line for line in said)   # the shipped model hears no tail as a stroke here
 
 
 def test_strokes_heard_twice_on_most_takes_are_named_in_the_refusal(cfg):

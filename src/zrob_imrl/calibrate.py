@@ -446,6 +446,10 @@ def record_strokes(rig, cfg, plans: list, search: float = 0.1, progress=None, mo
         if progress is not None and (k + 1) % 5 == 0:
             progress(f"stroke {k + 1}/{len(plans)} recorded ({len(segs)} heard)")
     flags = bounced_strokes(segs, later, kind_of, cfg.audio.sr, floors)
+    tails = sum(len(d) > 0 and not b for d, b in zip(later, flags))
+    if tails and progress is not None:
+        progress(f"{tails} strokes heard again where the others of their kind sound the same: the drum's own "
+                 "tail, not a bounce; kept, so that the calibration teaches the detector it is no stroke")
     hits = [seg for seg, b in zip(segs, flags) if not b]
     noise = [fl for fl, b in zip(floors, flags) if not b and fl is not None]
     return hits, noise, missed, bad, int(sum(flags))
