@@ -106,6 +106,9 @@ def main(argv: list[str] | None = None) -> int:
                          "stand-in rig, one recording) and score both on the drum's other recordings")
     ap.add_argument("--calibration-seed", type=int, default=0,
                     help="--calibrate: the calibration's seed (its plans, scenes and fine-tuning order)")
+    ap.add_argument("--fresh", action="store_true",
+                    help="instead of leaving one source out: the model trained on every source, tested on the "
+                         "drums no source holds (onset_scenes.FRESH), which no decision was made on")
     ap.add_argument("--calibration-swells", type=float, default=None, metavar="F",
                     help="--calibrate: the fraction of the calibration scenes' strokes with swelling tails "
                          "(calibrate.SWELLS; 0: the scenes as before the swells)")

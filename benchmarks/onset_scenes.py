@@ -370,18 +370,23 @@ SOURCES: dict[str, tuple[str, ...]] = {
 }
 # the sources that are a soundfont's snares, not a hydrogen kit's files
 SOURCE_FONTS = {"FluidR3": "FluidR3_GM.sf2"}
+#: drums that no source holds, trained on by nothing and used for no decision: the model of all
+#: the sources is tested on them (``bench_onsets.py --fresh``). Millo_MultiLayered3's "Snare
+#: Rock", seven velocity layers (its waveforms correlate 0.23-0.33 with any source's hit, 0.67-0.95
+#: with each other)
+FRESH: dict[str, tuple[str, ...]] = {"Millo3": ("Millo_MultiLayered3/sd_0*.flac",)}
 LOSO_CONDITIONS = ("clean", "noise20dB", "whine", "reverb", "clicks")
 NUISANCES = ("silence", "noise", "whine", "clicks", "clicks_noise")
 
 
 def source_samples(name: str, sr: int = 44100) -> tuple[Sample, ...]:
-    """The hits of one of ``SOURCES`` (empty if it is not installed)."""
+    """The hits of one of ``SOURCES`` or ``FRESH`` (empty if it is not installed)."""
     if name in SOURCE_FONTS:
         spec = next(s for s in SOUNDFONT_HITS if s[0] == SOURCE_FONTS[name])
         return font_samples(spec, sr)
     if not KITS.is_dir():
         return ()
-    return load_samples(sr, globs=SOURCES[name])
+    return load_samples(sr, globs=SOURCES[name] if name in SOURCES else FRESH[name])
 
 
 def kit_instruments(name: str) -> dict[str, str]:
@@ -390,7 +395,7 @@ def kit_instruments(name: str) -> dict[str, str]:
     of one drum, and which are other drums of the same kit."""
     import xml.etree.ElementTree as ET
 
-    globs = SOURCES.get(name, ())
+    globs = SOURCES.get(name) or FRESH.get(name, ())
     if not globs:
         return {}
     path = KITS / globs[0].split("/")[0] / "drumkit.xml"

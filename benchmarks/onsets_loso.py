@@ -306,6 +306,14 @@ def main(args) -> int:
         print("bench_onsets: no drum samples installed (apt-get install hydrogen-drumkits)")
         return 2
     left_out = names if not args.only else [n for n in names if n in args.only]
+    if getattr(args, "fresh", False):
+        # the drums no source holds: each "fold" trains on every source and leaves none out;
+        # their scenes' seeds come after every installed source's
+        left_out = [n for n in S.FRESH if S.source_samples(n, SR)]
+        if not left_out:
+            print("bench_onsets: --fresh: none of the drums of onset_scenes.FRESH is installed")
+            return 2
+        installed = installed + left_out
     calibrating = getattr(args, "calibrate", False)
     if calibrating and getattr(args, "ensemble", 1) > 1:
         print("bench_onsets: --calibrate fine-tunes one fold model; it cannot be used with --ensemble")

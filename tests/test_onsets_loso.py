@@ -291,3 +291,22 @@ def test_fold_models_kept_in_a_directory_are_read_back_and_give_the_same_report(
         assert run(1, str(tmp_path)) == first
     run(2, str(tmp_path))
     assert len(list(tmp_path.glob("Millo1-*.npz"))) == 2
+
+
+def test_the_fresh_drum_is_one_drum_of_seven_layers_held_apart_from_every_source():
+    """``onset_scenes.FRESH``: Millo_MultiLayered3's Snare Rock, seven velocity layers of one
+    instrument; ``--fresh`` calibrates on its middle layer and tests on the other six. No
+    source holds any of its files."""
+    onset_scenes = pytest.importorskip("onset_scenes")
+    require_system("hydrogen")
+    import onsets_loso as L
+
+    hits = onset_scenes.source_samples("Millo3", SR)
+    assert len(hits) == 7
+    assert set(onset_scenes.kit_instruments("Millo3")[h.name] for h in hits) == {"Snare Rock"}
+    chosen, rest = L.calibration_split(hits, onset_scenes.kit_instruments("Millo3"))
+    assert chosen.name == "sd_04.flac" and len(rest) == 6 and chosen not in rest
+    held = {p.resolve() for p in onset_scenes.sample_paths(tuple(g for gs in onset_scenes.SOURCES.values() for g in gs))}
+    fresh = {p.resolve() for p in onset_scenes.sample_paths(onset_scenes.FRESH["Millo3"])}
+    assert fresh and not fresh & held
+    assert "Millo3" not in onset_scenes.SOURCES
