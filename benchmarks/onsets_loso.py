@@ -347,7 +347,9 @@ def main(args) -> int:
         blocks()
     n_cand = f"{sum(len(b[2]) for b in made.values())} candidates" if made else f"the fold models read from {args.models}"
     also = f"; every fold also trains on {', '.join(f'{n} {len(S.drum_samples(n))}' for n in extra)} hits" if extra else ""
-    print(f"bench_onsets: leave one source out, {len(names)} sources ({', '.join(f'{n} {len(S.source_samples(n))}' for n in names)} hits{also}); "
+    mode = (f"the model of every source, tested on {', '.join(left_out)} (no source)" if getattr(args, "fresh", False)
+            else "leave one source out")
+    print(f"bench_onsets: {mode}, {len(names)} sources ({', '.join(f'{n} {len(S.source_samples(n))}' for n in names)} hits{also}); "
           f"training: {args.train_scenes} scenes per source (recipe {recipe}, {n_cand}, {time.time() - t0:.0f} s), "
           f"{args.epochs} epochs, features v{version}, network {args.hidden or T.tuning.HIDDEN} channels / "
           f"{args.units or T.tuning.UNITS} units{f' x {args.ensemble} seeds' if getattr(args, 'ensemble', 1) > 1 else ''}; test: {args.test_scenes} scenes x {args.duration:.0f} s per source and condition, "
