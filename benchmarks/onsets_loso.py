@@ -239,21 +239,25 @@ def cached_fold_model(blocks, name: str, args, version: int, seed: int, key: str
 
 
 def _fold(name: str, blocks, args, version: int, installed: list[str], calibrating: bool,
-          thresholds: tuple, keys: list[str] | None = None) -> dict:
+          thresholds: tuple, keys: list[str] | None = None, given: M.OnsetModel | None = None) -> dict:
     """One source left out: train its fold model (and calibrate it, ``--calibrate``), detect on
     the source's test scenes and clips; the tallies, as plain objects (what ``--save`` keeps).
     ``blocks``: every source's training candidates, or a function that makes them (called only
-    when a fold model is not in ``--models DIR``); ``keys``: the fold models' file names there."""
+    when a fold model is not in ``--models DIR``); ``keys``: the fold models' file names there;
+    ``given``: score this model instead of training one (``--fresh``: the shipped model)."""
     k = installed.index(name)  # the source's own test scenes, whichever others are left out too
     get = blocks if callable(blocks) else (lambda: blocks)
-    models = [cached_fold_model(get, name, args, version, j, keys[j] if keys else None)
-              for j in range(max(1, getattr(args, "ensemble", 1)))]
+    models = [given] if given is not None else [cached_fold_model(get, name, args, version, j, keys[j] if keys else None)
+                                                for j in range(max(1, getattr(args, "ensemble", 1)))]
     model = models[0] if len(models) == 1 else Ensemble(models)
     samples = S.source_samples(name, SR)
     out = {"name": name, "per": {}, "per_cal": {}, "cpu": [], "cpu_cal": [], "heard": "",
            "nuis": {kind: 0 for kind in S.NUISANCES}, "nuis_cal": {kind: 0 for kind in S.NUISANCES},
            "others": {q: ({}, 0) for q in thresholds}}
     cal = None
+    if given is not None and getattr(args, "calibrate", False):
+        # the same test scenes as the calibrated run's: the drum's other recordings
+        samples = calibration_split(samples, S.kit_instruments(name))[1]
     if calibrating:
         from types import SimpleNamespace
 
@@ -365,7 +369,17 @@ def main(args) -> int:
         with open(args.save, "wb") as f:
             pickle.dump({"results": results, "calibrating": calibrating, "thresholds": thresholds}, f)
         print(f"  the folds' tallies saved to {args.save} (bench_onsets.py --merge FILE ... reports several together)")
-    return summarize(results, [n for n in installed if n in results], calibrating, thresholds)
+    code = summarize(results, [n for n in installed if n in results], calibrating, thresholds)
+    if getattr(args, "fresh", False):
+        # what a user has today on such a drum: the shipped model has heard none of its files either
+        from zrob_imrl.audio.onset_model import default_model
+
+        shipped = {name: _fold(name, blocks, args, version, installed, False, (), None, given=default_model())
+                   for name in left_out}
+        print("\n  THE SHIPPED MODEL (the default detector; its training hits hold none of these files), "
+              "on the same scenes:")
+        summarize(shipped, left_out, False, ())
+    return code
 
 
 def merge(paths: list[str]) -> int:
