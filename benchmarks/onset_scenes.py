@@ -278,6 +278,39 @@ def _vary(a: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return b / np.abs(b).max()
 
 
+def _peak_rms(x: np.ndarray, frame: int) -> float:
+    """The loudest ``frame``-sample frame's RMS."""
+    n = -(-len(x) // frame) * frame
+    y = np.zeros(n, dtype=np.float64)
+    y[: len(x)] = x
+    return float(np.sqrt((y.reshape(-1, frame) ** 2).mean(axis=1)).max())
+
+
+def _wire_buzz(a: np.ndarray, pre: int, rng: np.random.Generator, sr: int = 44100) -> np.ndarray:
+    """The hit with a snare's wire buzz added to its tail (training recipe 6): noise of the
+    hit's own spectrum (its magnitudes, random phases), high-passed at 1-3 kHz half the time
+    (the wires are the high part), under an envelope that starts 2-8 ms after the onset,
+    builds with a time constant of 5-30 ms and decays with one of 80-300 ms, its loudest
+    5 ms frame 3-14 dB under the hit's.  Loose wires on a slack head buzz like this: a
+    noise that keeps within a few dB of its peak for tens of milliseconds and swings in
+    every band as noise does, with no attack of its own (docs/onsets.md, "Wire buzz").
+    The attack, up to the envelope's start, is untouched."""
+    n = len(a)
+    spec = np.fft.rfft(a.astype(np.float64))
+    noise = np.fft.irfft(np.abs(spec) * np.exp(2j * np.pi * rng.random(len(spec))), n)
+    if rng.random() < 0.5:
+        f = np.fft.rfftfreq(n, 1.0 / sr)
+        fc = rng.uniform(1000.0, 3000.0)
+        noise = np.fft.irfft(np.fft.rfft(noise) / (1.0 + (fc / np.maximum(f, 1e-9)) ** 4), n)
+    t = (np.arange(n) - pre) / sr - rng.uniform(0.002, 0.008)
+    rise, decay = rng.uniform(0.005, 0.030), rng.uniform(0.080, 0.300)
+    tp = np.maximum(t, 0.0)
+    buzz = noise * np.where(t > 0.0, (1.0 - np.exp(-tp / rise)) * np.exp(-tp / decay), 0.0)
+    frame = int(0.005 * sr)
+    gain = _peak_rms(a, frame) / max(_peak_rms(buzz, frame), 1e-12) * 10 ** (-rng.uniform(3.0, 14.0) / 20)
+    return (a + gain * buzz).astype(np.float32)
+
+
 def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, samples: tuple[Sample, ...] | None = None,
                         recipe: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """A scene for training the onset model: ``(audio, true onset times)``.
@@ -295,6 +328,8 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, sampl
     and half the strokes with swelling tails (:func:`_tail_swells`), so that a tail's own
     rises, on a drum whose tail rings or buzzes unlike the training kits', are no strokes.
     Recipe 5: the same swells in one part of the spectrum only (:func:`_band_swells`).
+    Recipe 6: and a third of the strokes (each rebound drawn on its own) with a wire buzz
+    in the tail (:func:`_wire_buzz`): a noise-like tail near its peak for tens of ms.
     """
     rng = np.random.default_rng(seed)
     samples = training_samples(sr) if samples is None else samples
@@ -326,6 +361,8 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, sampl
                     a = _vary(a, rng)
             if recipe >= 4 and rng.random() < 0.5:
                 a = _band_swells(a, rng, sr) if recipe >= 5 else _tail_swells(a, rng, sr)
+            if recipe >= 6 and rng.random() < 1 / 3:
+                a = _wire_buzz(a, pre, rng, sr)
             start = int(round(tt * sr)) - pre
             y[start: start + len(a)] += lv * a[: len(y) - start]
             times.append(tt)

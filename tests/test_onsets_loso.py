@@ -120,6 +120,50 @@ def test_band_swells_move_only_their_part_of_the_spectrum():
         assert np.abs(b - a).max() <= (10 ** (6 / 20) - 1) * np.abs(a).max() * 1.5
 
 
+def test_wire_buzz_leaves_the_attack_and_keeps_the_tail_near_its_peak():
+    """Training recipe 6's tails (onset_scenes._wire_buzz): nothing before the envelope
+    starts (2 ms after the onset at the earliest), a noise at its loudest 3-14 dB under the
+    hit that keeps a fast-decaying hit's tail far higher than it was at 35-50 ms, and a
+    different noise for every draw."""
+    onset_scenes = pytest.importorskip("onset_scenes")
+    rng = np.random.default_rng(5)
+    pre, n = int(0.01 * SR), int(0.4 * SR)
+    t = np.arange(n - pre) / SR
+    a = np.zeros(n, np.float32)
+    a[pre:] = (rng.standard_normal(n - pre) * np.exp(-t / 0.008)).astype(np.float32)  # 14 dB down in 30 ms
+    frame = int(0.005 * SR)
+
+    def level(x, ms):  # the 5 ms frame at ``ms`` after the onset, dB under the loudest
+        e = np.sqrt((x[pre:pre + 20 * frame].astype(np.float64).reshape(-1, frame) ** 2).mean(1))
+        return 20 * np.log10(e[ms // 5] / e.max())
+
+    outs = []
+    for seed in range(12):
+        b = onset_scenes._wire_buzz(a, pre, np.random.default_rng(seed), SR)
+        assert np.array_equal(b[:pre + int(0.002 * SR)], a[:pre + int(0.002 * SR)])
+        buzz = (b - a).astype(np.float64)
+        peak = onset_scenes._peak_rms(buzz, frame) / onset_scenes._peak_rms(a, frame)
+        assert -14.1 <= 20 * np.log10(peak) <= -2.9
+        assert level(b, 40) > level(a, 40) + 10.0
+        outs.append(buzz)
+    assert not np.allclose(outs[0], outs[1])
+
+
+def test_recipe_6_scenes_are_recipe_5_scenes_with_buzz_on_some_strokes():
+    """The same strokes at the same times as recipe 5 would not be drawn (the buzz takes
+    random numbers), but every recipe-6 scene keeps recipe 5's labels' kind: strokes and
+    rebounds, and each scene is reproducible from its seed."""
+    onset_scenes = pytest.importorskip("onset_scenes")
+    if not onset_scenes.available():
+        pytest.skip("hydrogen-drumkits not installed")
+    y1, t1 = onset_scenes.make_training_scene(7, SR, recipe=6)
+    y2, t2 = onset_scenes.make_training_scene(7, SR, recipe=6)
+    y5, _ = onset_scenes.make_training_scene(7, SR, recipe=5)
+    assert np.array_equal(y1, y2) and np.array_equal(t1, t2)
+    assert not np.array_equal(y1, y5)
+    assert len(t1) > 0 and np.all(np.diff(t1) > 0)
+
+
 def test_unmatched_detections_are_binned_by_their_delay_after_the_last_true_onset():
     """Where the extra onsets come from: a detection 40 ms after a stroke lands in 25-50 ms,
     one before every stroke in 'later or none', and the matched ones are not counted."""
