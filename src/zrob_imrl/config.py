@@ -431,7 +431,7 @@ class StandinConfig:
 
     seed: int = fld(0, 0, 2**32 - 1, "", "draws the hidden parameters (springs, damping, rest angles, drum, latency, gains)")
     spread: float = fld(1.0, 0.0, 2.0, "", "scale of the draws' ranges (1 = the documented plausible ranges, 0 = the defaults)")
-    sound: str = fld("", doc="drum sample (WAV/FLAC) the microphone hears; empty = a synthetic drum unlike the default's")
+    sound: str = fld("", doc="drum sample (WAV/FLAC) the microphone hears, or a drum's velocity layers as files separated by commas, softest first (a hit plays the layer of its speed); empty = a synthetic drum unlike the default's")
 
 
 @dataclass

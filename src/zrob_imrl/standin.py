@@ -82,7 +82,22 @@ SYNTH_DRUM = dict(head_freq=165.0, head_decay=0.08, snare_decay=0.05, snare_band
                   click_decay=0.0008, hum_freq=120.0, noise_level=0.003)
 
 
-@lru_cache(maxsize=4)
+def sound_files(sound: str) -> list[str]:
+    """The files of ``standin.sound``: one, or a drum's velocity layers separated by commas
+    (softest first); ``''``: none (the synthetic drum)."""
+    return [str(Path(f.strip()).expanduser()) for f in sound.split(",") if f.strip()]
+
+
+def layer_of(velocity, layers: int, v_ref: float) -> np.ndarray:
+    """Which of ``layers`` velocity layers a hit of tip speed ``velocity`` (m/s) plays: the
+    layers share the speeds from 0 to ``2 v_ref`` equally (as a sampler's layers share MIDI
+    velocities 0-127), faster hits the loudest layer. A drum struck harder sounds brighter,
+    not only louder: a stand-in that scales one recording has one timbre at every speed."""
+    v = np.maximum(np.asarray(velocity, dtype=float), 0.0)
+    return np.minimum((v / (2.0 * v_ref) * layers).astype(np.int64), layers - 1)
+
+
+@lru_cache(maxsize=16)
 def _sample_template(path: str, sr: int, length: float) -> np.ndarray:
     """A recorded drum hit as a (1, n) template: mono, at ``sr``, from its first sample
     above 1 % of its peak, peak 1."""
@@ -123,16 +138,22 @@ class StandinRig(SimRig):
         if not self.cfg.standin.sound:
             acoustics = dataclasses.replace(acoustics, **SYNTH_DRUM)
         self._acoustics: AcousticParams = dataclasses.replace(acoustics, latency=self._hidden.latency)
-        if self.cfg.standin.sound:
-            _sample_template(str(Path(self.cfg.standin.sound).expanduser()), self.cfg.audio.sr, acoustics.length)
+        for f in sound_files(self.cfg.standin.sound):  # every file read now: a bad one fails here
+            _sample_template(f, self.cfg.audio.sr, acoustics.length)
 
     def _templates(self) -> np.ndarray:
+        """The hit templates: the synthetic drum's variants, or the recorded sound's layers
+        (one row per file of ``standin.sound``, softest first)."""
         from .sim.acoustics import hit_templates
 
-        sound = self.cfg.standin.sound
-        if sound:
-            return _sample_template(str(Path(sound).expanduser()), self.cfg.audio.sr, self._acoustics.length)
-        return hit_templates(self._acoustics, self.cfg.audio.sr)
+        files = sound_files(self.cfg.standin.sound)
+        if not files:
+            return hit_templates(self._acoustics, self.cfg.audio.sr)
+        rows = [_sample_template(f, self.cfg.audio.sr, self._acoustics.length)[0] for f in files]
+        out = np.zeros((len(rows), max(len(r) for r in rows)), dtype=np.float32)
+        for i, r in enumerate(rows):
+            out[i, :len(r)] = r
+        return out
 
     def perform(self, plan: Plan) -> Take:
         """Play ``plan`` on the hidden rig; the take as a real rig's (no hits, no traces)."""
@@ -148,6 +169,8 @@ class StandinRig(SimRig):
                 [h.velocity for h in result.hits])
             templates = self._templates()
             which = rng.integers(templates.shape[0], size=times.size)
+            if self.cfg.standin.sound and templates.shape[0] > 1:  # velocity layers: by the hit's speed
+                which = layer_of([h.velocity for h in result.hits], templates.shape[0], p.v_ref)
             starts = np.round((times + p.latency - start) * a.sr).astype(np.int64)
             m, n = templates.shape[1], audio.size
             for s, amp, w in zip(starts, amps.astype(np.float32), which):
@@ -159,4 +182,4 @@ class StandinRig(SimRig):
         return Take(audio, a.sr, start - a.latency, hits=[], telemetry={"take": take_no})
 
 
-__all__ = ["RANGES", "Hidden", "StandinRig", "draw_hidden", "SYNTH_DRUM"]
+__all__ = ["RANGES", "Hidden", "StandinRig", "draw_hidden", "SYNTH_DRUM", "layer_of", "sound_files"]
