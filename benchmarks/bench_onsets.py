@@ -106,6 +106,10 @@ def main(argv: list[str] | None = None) -> int:
                          "stand-in rig, one recording) and score both on the drum's other recordings")
     ap.add_argument("--calibration-seed", type=int, default=0,
                     help="--calibrate: the calibration's seed (its plans, scenes and fine-tuning order)")
+    ap.add_argument("--calibration-layers", choices=("one", "all"), default=None,
+                    help="--calibrate: the stand-in plays the drum's odd velocity layers (all, softest first; "
+                         "or one: the middle of them) and both models are scored on its even ones "
+                         "(onsets_loso.layered_split); default: its middle head stroke, scored on the others")
     ap.add_argument("--fresh", action="store_true",
                     help="instead of leaving one source out: the model trained on every source, tested on the "
                          "drums no source holds (onset_scenes.FRESH), which no decision was made on")

@@ -449,6 +449,32 @@ def kit_instruments(name: str) -> dict[str, str]:
     return out
 
 
+def kit_velocities(name: str) -> dict[str, float]:
+    """File name -> the lowest velocity (0-1) of its layer in the kit's ``drumkit.xml``, for
+    one of ``SOURCES`` or ``FRESH`` that is a hydrogen kit (empty otherwise): the order of a
+    drum's velocity layers, softest first, which the file names do not always give
+    ("PearlSnare-Hard" sorts before "-Soft")."""
+    import xml.etree.ElementTree as ET
+
+    globs = SOURCES.get(name) or FRESH.get(name, ())
+    if not globs:
+        return {}
+    try:
+        root = ET.parse(KITS / globs[0].split("/")[0] / "drumkit.xml").getroot()
+    except (OSError, ET.ParseError):
+        return {}
+    ns = root.tag[: root.tag.index("}") + 1] if root.tag.startswith("{") else ""
+    out = {}
+    for layer in root.iter(ns + "layer"):
+        f, lo = layer.findtext(ns + "filename"), layer.findtext(ns + "min")
+        try:
+            if f:
+                out[Path(f).name] = float(lo)
+        except (TypeError, ValueError):
+            pass
+    return out
+
+
 def extra_drums(sr: int = 44100) -> list[str]:
     """The soundfonts of ``SOUNDFONT_HITS`` that are installed and not one of ``SOURCES``: drums
     a leave-one-source-out fold may train on in every fold (never tested), as ``sf:<font>``."""

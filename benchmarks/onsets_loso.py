@@ -117,6 +117,30 @@ def calibration_split(samples: tuple, instruments: dict[str, str] | None = None)
     return chosen, rest or (chosen,)
 
 
+def layered_split(samples: tuple, instruments: dict[str, str] | None = None,
+                  velocities: dict[str, float] | None = None, layers: str = "all") -> tuple:
+    """``--calibration-layers``: the recordings the stand-in plays as the drum's velocity
+    layers, and the recordings both fold models are scored on.
+
+    The drum is :func:`calibration_split`'s; its head strokes in the order of their layers'
+    lowest velocity in the kit's ``drumkit.xml`` (``velocities``; by name where it has none).
+    The stand-in plays the 1st, 3rd, 5th, ... (softest first: ``standin.sound`` with several
+    files, a hit plays the layer of its speed), or with ``layers="one"`` only the middle one of
+    those; the test is on the 2nd, 4th, ... either way, so the two calibrations are scored on
+    the same recordings, none of which either heard (nor one of them at another gain). A drum
+    recorded once is calibrated and tested on its one recording, as :func:`calibration_split`
+    does."""
+    chosen, rest = calibration_split(samples, instruments)
+    heads = sorted({s.name: s for s in (chosen, *rest)}.values(),
+                   key=lambda s: ((velocities or {}).get(s.name, float("inf")), s.name))
+    if len(heads) < 2:
+        return tuple(heads), tuple(heads)
+    played = tuple(heads[0::2])
+    # a test recording that is a played one at another gain (BJA Pacific's SN_02-04) would be heard
+    tested = tuple(t for t in heads[1::2] if not any(S._same_recording(t.audio, p.audio, SR) for p in played))
+    return (played if layers == "all" else (played[len(played) // 2],)), tested or tuple(heads[1::2])
+
+
 def calibrate_fold(model: M.OnsetModel, sample, seed: int = 0):
     """``zrob calibrate --onsets`` with its defaults on the stand-in rig (hidden seed 2, as
     ``bench_onsets_calibrate.py``) playing ``sample``, starting from the fold's ``model`` (which
@@ -129,10 +153,13 @@ def calibrate_fold(model: M.OnsetModel, sample, seed: int = 0):
     from zrob_imrl.config import load_config
     from zrob_imrl.standin import StandinRig
 
+    layers = sample if isinstance(sample, tuple) else (sample,)
     with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "hit.wav"
-        sf.write(path, sample.audio, SR, subtype="FLOAT")
-        cfg = load_config(ROOT / "configs" / "standin.yaml", ["standin.seed=2", f"standin.sound={path}"])
+        paths = [Path(tmp) / f"hit{i}.wav" for i in range(len(layers))]
+        for path, s in zip(paths, layers):
+            sf.write(path, s.audio, SR, subtype="FLOAT")
+        sound = ",".join(str(p) for p in paths)
+        cfg = load_config(ROOT / "configs" / "standin.yaml", ["standin.seed=2", f"standin.sound={sound}"])
         return C.calibrate_onsets(StandinRig(cfg, seed=0), cfg, seed=seed, base=model)
 
 
@@ -255,27 +282,36 @@ def _fold(name: str, blocks, args, version: int, installed: list[str], calibrati
            "nuis": {kind: 0 for kind in S.NUISANCES}, "nuis_cal": {kind: 0 for kind in S.NUISANCES},
            "others": {q: ({}, 0) for q in thresholds}}
     cal = None
+    layers = getattr(args, "calibration_layers", None)
+
+    def split(samples):
+        if layers:
+            return layered_split(samples, S.kit_instruments(name), S.kit_velocities(name), layers)
+        return calibration_split(samples, S.kit_instruments(name))
+
     if given is not None and getattr(args, "calibrate", False):
         # the same test scenes as the calibrated run's: the drum's other recordings
-        samples = calibration_split(samples, S.kit_instruments(name))[1]
+        samples = split(samples)[1]
     if calibrating:
         from types import SimpleNamespace
 
         from zrob_imrl.errors import ZRobError
 
-        chosen, samples = calibration_split(samples, S.kit_instruments(name))
+        chosen, samples = split(samples)
         if getattr(args, "calibration_swells", None) is not None:
             from zrob_imrl import calibrate as C
 
             C.SWELLS = float(args.calibration_swells)
         try:
             cal = calibrate_fold(model, chosen, seed=getattr(args, "calibration_seed", 0))
-            out["heard"] = (f"{name}: {chosen.name}, {cal.heard} of {cal.takes} strokes heard ({cal.bounced} "
+            what = ", ".join(c.name for c in chosen) if isinstance(chosen, tuple) else chosen.name
+            out["heard"] = (f"{name}: {what}, {cal.heard} of {cal.takes} strokes heard ({cal.bounced} "
                             f"bounced), check scenes F1 {cal.before.f1:.3f} -> {cal.after.f1:.3f}")
         except ZRobError as exc:
             # what a user gets: the one-line refusal, and the detector as it was
             cal = SimpleNamespace(model=model)
-            out["heard"] = f"{name}: {chosen.name}, REFUSED ({exc}); scored uncalibrated"
+            what = ", ".join(c.name for c in chosen) if isinstance(chosen, tuple) else chosen.name
+            out["heard"] = f"{name}: {what}, REFUSED ({exc}); scored uncalibrated"
     for cond in S.LOSO_CONDITIONS:
         tally = out["per"].setdefault((name, cond), Tally())
         for i in range(args.test_scenes):

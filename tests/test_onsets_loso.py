@@ -266,6 +266,32 @@ def test_calibration_is_on_one_recording_of_a_drum_and_scored_on_its_other_recor
     assert chosen.name == "Snare-0.wav" and [s.name for s in rest] == ["Other-0.wav"]   # rim shots not among them
 
 
+def test_the_layered_split_plays_every_other_layer_and_tests_on_the_rest():
+    """``--calibration-layers``: the drum's head strokes in the order of their layers' lowest
+    velocity (not their names), the 1st, 3rd, ... played and the 2nd, 4th, ... tested; "one"
+    plays the middle of the played ones and tests on the same; a tested recording that is a
+    played one at another gain is not tested; a drum recorded once is both."""
+    onset_scenes = pytest.importorskip("onset_scenes")
+    import onsets_loso as L
+
+    rng = np.random.default_rng(0)
+    noise = {n: rng.standard_normal(4410).astype(np.float32) for n in "ABCDE"}
+    names = {"Hard": "A", "Hardest": "B", "Med": "C", "Soft": "D", "Softest": "E"}
+    samples = tuple(onset_scenes.Sample(f"Sn-{n}.wav", noise[k], 0) for n, k in names.items())
+    kit = {s.name: "Snare" for s in samples}
+    vel = {"Sn-Softest.wav": 0.0, "Sn-Soft.wav": 0.2, "Sn-Med.wav": 0.4, "Sn-Hard.wav": 0.6, "Sn-Hardest.wav": 0.8}
+    played, tested = L.layered_split(samples, kit, vel, "all")
+    assert [s.name for s in played] == ["Sn-Softest.wav", "Sn-Med.wav", "Sn-Hardest.wav"]
+    assert [s.name for s in tested] == ["Sn-Soft.wav", "Sn-Hard.wav"]
+    one, tested_one = L.layered_split(samples, kit, vel, "one")
+    assert [s.name for s in one] == ["Sn-Med.wav"] and tested_one == tested
+    # "Soft" is "Med" at half the gain: it would be heard, so it is not tested
+    same = tuple(onset_scenes.Sample(s.name, 0.5 * noise["C"], 0) if s.name == "Sn-Soft.wav" else s for s in samples)
+    assert [s.name for s in L.layered_split(same, kit, vel, "all")[1]] == ["Sn-Hard.wav"]
+    once = samples[:1]
+    assert L.layered_split(once, {once[0].name: "Snare"}, vel, "all") == (once, once)
+
+
 def test_the_kits_instruments_group_their_layers():
     onset_scenes = pytest.importorskip("onset_scenes")
     require_system("hydrogen")
@@ -274,6 +300,11 @@ def test_the_kits_instruments_group_their_layers():
     kit = onset_scenes.kit_instruments("Forzee")
     assert kit["Snare-0.wav"] == kit["Snare-4.wav"] != kit["SnareRim-0.wav"]
     assert onset_scenes.kit_instruments("FluidR3") == {}
+    # the layers' order is the kit's velocities, not the names' ("Hard" sorts before "Soft")
+    vel = onset_scenes.kit_velocities("BlackPearl")
+    order = ["PearlSnare-Softest.wav", "PearlSnare-Soft.wav", "PearlSnare-Med.wav", "PearlSnare-Hard.wav"]
+    assert [vel[n] for n in order] == sorted(vel[n] for n in order)
+    assert onset_scenes.kit_velocities("FluidR3") == {}
 
 
 def test_folds_saved_by_two_runs_merge_into_the_one_runs_report(tmp_path):
