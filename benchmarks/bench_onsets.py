@@ -17,11 +17,14 @@ without strokes and the CPU time per second of audio, with the targets and PASS/
 ``--calibrate`` also runs ``zrob calibrate --onsets`` for each fold: the stand-in rig plays one
 recording of the drum left out, the fold's model (which has not heard it) is fine-tuned on
 it, and both models are scored on the same drum's other recordings
-(``onsets_loso.calibration_split``).  ``--only A B --save a.pkl`` beside ``--only C D --save
+(``onsets_loso.calibration_split``); with ``--calibration-layers all`` the stand-in plays
+the drum's odd velocity layers as a rig's drum sounds at each loudness (``one``: only the
+middle of them) and both are scored on its even layers (``onsets_loso.layered_split``).
+``--only A B --save a.pkl`` beside ``--only C D --save
 b.pkl`` runs the folds in two processes; ``--merge a.pkl b.pkl`` reports them as one run.
 ``--models DIR`` keeps each fold's trained model there and reads it back when the same fold
 is asked for again, so a rerun that changes only the calibration (``--calibration-seed``,
-``--calibration-swells``) or the scoring trains nothing.
+``--calibration-swells``, ``--calibration-layers``) or the scoring trains nothing.
 
 **Shipped model** (``--shipped``): scenes come from ``onset_scenes.py`` (Debian's ``hydrogen-drumkits`` samples placed as
 single, double and triple strokes).  For each condition it reports F1 at +-20 ms and
