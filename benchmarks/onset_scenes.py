@@ -426,21 +426,28 @@ def source_samples(name: str, sr: int = 44100) -> tuple[Sample, ...]:
     return load_samples(sr, globs=SOURCES[name] if name in SOURCES else FRESH[name])
 
 
-def kit_instruments(name: str) -> dict[str, str]:
-    """File name -> instrument of one of ``SOURCES`` that is a hydrogen kit, from its
-    ``drumkit.xml`` (empty for a soundfont or a kit without one): which recordings are layers
-    of one drum, and which are other drums of the same kit."""
+def _drumkit(name: str):
+    """The ``drumkit.xml`` root of one of ``SOURCES`` or ``FRESH`` that is a hydrogen kit and
+    its XML namespace prefix; ``(None, "")`` for a soundfont or a kit without one."""
     import xml.etree.ElementTree as ET
 
     globs = SOURCES.get(name) or FRESH.get(name, ())
     if not globs:
-        return {}
-    path = KITS / globs[0].split("/")[0] / "drumkit.xml"
+        return None, ""
     try:
-        root = ET.parse(path).getroot()
+        root = ET.parse(KITS / globs[0].split("/")[0] / "drumkit.xml").getroot()
     except (OSError, ET.ParseError):
+        return None, ""
+    return root, (root.tag[: root.tag.index("}") + 1] if root.tag.startswith("{") else "")
+
+
+def kit_instruments(name: str) -> dict[str, str]:
+    """File name -> instrument of one of ``SOURCES`` that is a hydrogen kit, from its
+    ``drumkit.xml`` (empty for a soundfont or a kit without one): which recordings are layers
+    of one drum, and which are other drums of the same kit."""
+    root, ns = _drumkit(name)
+    if root is None:
         return {}
-    ns = root.tag[: root.tag.index("}") + 1] if root.tag.startswith("{") else ""
     out = {}
     for ins in root.iter(ns + "instrument"):
         for f in ins.iter(ns + "filename"):
@@ -454,16 +461,9 @@ def kit_velocities(name: str) -> dict[str, float]:
     one of ``SOURCES`` or ``FRESH`` that is a hydrogen kit (empty otherwise): the order of a
     drum's velocity layers, softest first, which the file names do not always give
     ("PearlSnare-Hard" sorts before "-Soft")."""
-    import xml.etree.ElementTree as ET
-
-    globs = SOURCES.get(name) or FRESH.get(name, ())
-    if not globs:
+    root, ns = _drumkit(name)
+    if root is None:
         return {}
-    try:
-        root = ET.parse(KITS / globs[0].split("/")[0] / "drumkit.xml").getroot()
-    except (OSError, ET.ParseError):
-        return {}
-    ns = root.tag[: root.tag.index("}") + 1] if root.tag.startswith("{") else ""
     out = {}
     for layer in root.iter(ns + "layer"):
         f, lo = layer.findtext(ns + "filename"), layer.findtext(ns + "min")
