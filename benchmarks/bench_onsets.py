@@ -113,6 +113,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="--calibrate: the stand-in plays the drum's odd velocity layers (all, softest first; "
                          "or one: the middle of them) and both models are scored on its even ones "
                          "(onsets_loso.layered_split); default: its middle head stroke, scored on the others")
+    ap.add_argument("--calibration-by-level", action="store_true",
+                    help="--calibrate: each stroke of the calibration's scenes is a recording of about its "
+                         "loudness (calibrate.BY_LEVEL; onset_tuning.drum_scene's by_level)")
     ap.add_argument("--fresh", action="store_true",
                     help="instead of leaving one source out: the model trained on every source, tested on the "
                          "drums no source holds (onset_scenes.FRESH), which no decision was made on")

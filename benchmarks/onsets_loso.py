@@ -298,6 +298,10 @@ def _fold(name: str, blocks, args, version: int, installed: list[str], calibrati
         from zrob_imrl.errors import ZRobError
 
         chosen, samples = split(samples)
+        if getattr(args, "calibration_by_level", False):
+            from zrob_imrl import calibrate as C
+
+            C.BY_LEVEL = True
         if getattr(args, "calibration_swells", None) is not None:
             from zrob_imrl import calibrate as C
 

@@ -206,6 +206,42 @@ def test_a_detector_that_hears_every_tail_as_a_stroke_is_calibrated_and_told_so(
     assert any("the drum's own tail" in line for line in said)
 
 
+def test_calibration_scenes_by_level_place_each_recording_near_its_own_loudness():
+    """``drum_scene(by_level=True)``: three soft recordings (a 300 Hz knock, peaks 0.05-0.1) and
+    three loud ones (a 5 kHz crack, peaks 0.8-1): every placed stroke of the scenes is a soft
+    recording when it is placed soft and a loud one when placed loud. Without it, recordings
+    are placed at any level, so some loud strokes are knocks."""
+    from zrob_imrl.audio.onset_tuning import drum_scene
+
+    sr, pre = 44100, 88
+    t = np.arange(int(0.03 * sr)) / sr
+
+    def hit(freq, peak):
+        h = np.zeros(pre + len(t), np.float32)
+        h[pre:] = peak * np.sin(2 * np.pi * freq * t) * np.exp(-t / 0.003)
+        return h
+
+    hits = [hit(300.0, p) for p in (0.05, 0.07, 0.1)] + [hit(5000.0, p) for p in (0.8, 0.9, 1.0)]
+    noise = [np.zeros(sr, np.float32)]
+
+    def strokes(by_level):
+        out = []  # (placed peak, high-frequency share) per stroke
+        for seed in range(30):
+            y, times, _ = drum_scene(hits, pre, noise, np.random.default_rng(seed), sr, by_level=by_level)
+            for tt in times:
+                seg = y[int(round(tt * sr)): int(round(tt * sr)) + int(0.01 * sr)].astype(np.float64)
+                spec = np.abs(np.fft.rfft(seg)) ** 2
+                f = np.fft.rfftfreq(len(seg), 1.0 / sr)
+                out.append((np.abs(seg).max(), spec[f > 2000].sum() / spec.sum()))
+        return np.array(out)
+
+    on = strokes(True)
+    assert len(on) > 100
+    assert np.all(on[on[:, 0] > 0.5, 1] > 0.9) and np.all(on[on[:, 0] < 0.1, 1] < 0.1)
+    off = strokes(False)
+    assert np.any(off[off[:, 0] > 0.5, 1] < 0.1)  # a knock placed loud
+
+
 def test_calibration_scenes_carry_clicks_that_are_no_strokes():
     """``drum_scene(clicks=...)``: servo clicks beside stroke groups and scenes of clicks alone,
     none of them labelled; ``clicks=0`` draws the scene exactly as without the argument.

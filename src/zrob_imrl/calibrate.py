@@ -249,6 +249,9 @@ CLICKS = 0.3
 #: drum's other strokes buzz and ring otherwise than the few recorded ones) and measured no
 #: better on drums left out of training (docs/onsets.md; ``bench_onsets.py --calibration-swells``)
 SWELLS = 0.0
+#: whether each stroke of the training scenes is a recording of about its loudness
+#: (``onset_tuning.drum_scene``'s ``by_level``), not any recording at any level
+BY_LEVEL = False
 
 
 @dataclass
@@ -464,7 +467,8 @@ def drum_candidates(hits: list, noise: list, sr: int, p, version: int, scenes: i
     X, S, Y, D = [], [], [], []
     pre = int(round(HIT_PRE * sr))
     for _ in range(scenes):
-        y, truth, _ = drum_scene(hits, pre, noise, rng, sr, reverb=REVERB, clicks=CLICKS, swells=SWELLS)
+        y, truth, _ = drum_scene(hits, pre, noise, rng, sr, reverb=REVERB, clicks=CLICKS, swells=SWELLS,
+                                 by_level=BY_LEVEL)
         env, P, bg, n_fft, hop = onset_envelope(y, sr, p)
         idx, _, _, f = candidates(len(y), env, P, bg, n_fft, hop, p, version)
         if f is None:

@@ -220,7 +220,8 @@ def _add_at(y: np.ndarray, start: int, a: np.ndarray) -> None:
 
 def drum_scene(hits: Sequence[np.ndarray], pre: int, noise: Sequence[np.ndarray], rng: np.random.Generator,
                sr: int, duration: float = 3.0, reverb: float = 0.0,
-               clicks: float = 0.0, swells: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+               clicks: float = 0.0, swells: float = 0.0,
+               by_level: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A training scene of one drum: ``(audio, onset times, is_rebound)``.
 
     ``hits``: recorded single strokes, each with its onset at sample ``pre``; ``noise``: recorded
@@ -238,8 +239,11 @@ def drum_scene(hits: Sequence[np.ndarray], pre: int, noise: Sequence[np.ndarray]
     fraction of placed strokes whose tail swells and ebbs in one part of the spectrum
     (:func:`band_swells`, training recipe 5's), so that a fine-tune on the few recordings of one
     drum learns that its tail's own rises are no strokes, not only the rises of the tails it
-    heard.  With ``clicks=0`` and ``swells=0`` the scene is drawn as before, from the same
-    random numbers.
+    heard.  ``by_level``: each placed stroke (rebounds too) is one of the three recorded strokes
+    whose recorded peaks lie nearest its level, so a soft stroke sounds like a soft recording
+    and a loud one like a loud recording (a drum's timbre changes with how hard it is hit; by
+    default any recording is placed at any level).  With ``clicks=0``, ``swells=0`` and
+    ``by_level=False`` the scene is drawn as before, from the same random numbers.
     """
     n = int(duration * sr)
     y = np.zeros(n + sr, dtype=np.float32)
@@ -260,18 +264,31 @@ def drum_scene(hits: Sequence[np.ndarray], pre: int, noise: Sequence[np.ndarray]
             t += rng.uniform(0.15, 0.5)
         return np.clip(y[:n], -1.0, 1.0), np.zeros(0), np.zeros(0, dtype=bool)
     lo, hi = np.log(0.5 * peaks.min()), np.log(2.0 * peaks.max())
+
+    def nearest(peak: float) -> int:  # one of the three recordings nearest this peak, at random
+        near = np.argsort(np.abs(np.log(peaks) - np.log(peak)), kind="stable")[:3]
+        return int(near[rng.integers(len(near))])
+
     t = 0.15 + rng.uniform(0, 0.05)
     while t < duration - 0.35:
         size = int(rng.choice([1, 2, 3]))
-        i = int(rng.integers(len(hits)))
+        if by_level:
+            target = float(np.exp(rng.uniform(lo, hi)))
+            i = nearest(target)
+            level = target / peaks[i]
+        else:
+            i = int(rng.integers(len(hits)))
+            level = float(np.exp(rng.uniform(lo, hi))) / peaks[i]
         tt, h = t, hits[i]
-        level = float(np.exp(rng.uniform(lo, hi))) / peaks[i]
         for k in range(size):
             lv = level
             if k:
                 tt += rng.uniform(0.025, 0.090)
                 lv = level * rng.uniform(0.25, 0.70)
-                if rng.random() < 0.5:
+                if by_level:
+                    j = nearest(lv * peaks[i])
+                    h, lv = hits[j], lv * peaks[i] / peaks[j]
+                elif rng.random() < 0.5:
                     h = hits[int(rng.integers(len(hits)))]
                 if rng.random() < 0.5:
                     r = rng.uniform(0.97, 1.03)
