@@ -141,10 +141,11 @@ def layered_split(samples: tuple, instruments: dict[str, str] | None = None,
     return (played if layers == "all" else (played[len(played) // 2],)), tested or tuple(heads[1::2])
 
 
-def calibrate_fold(model: M.OnsetModel, sample, seed: int = 0):
+def calibrate_fold(model: M.OnsetModel, layers: tuple, seed: int = 0):
     """``zrob calibrate --onsets`` with its defaults on the stand-in rig (hidden seed 2, as
-    ``bench_onsets_calibrate.py``) playing ``sample``, starting from the fold's ``model`` (which
-    has not heard the drum); the calibration (``.model`` the fine-tuned model)."""
+    ``bench_onsets_calibrate.py``) playing the recordings ``layers`` (one, or a drum's velocity
+    layers, softest first), starting from the fold's ``model`` (which has not heard the drum);
+    the calibration (``.model`` the fine-tuned model)."""
     import tempfile
 
     import soundfile as sf
@@ -153,7 +154,6 @@ def calibrate_fold(model: M.OnsetModel, sample, seed: int = 0):
     from zrob_imrl.config import load_config
     from zrob_imrl.standin import StandinRig
 
-    layers = sample if isinstance(sample, tuple) else (sample,)
     with tempfile.TemporaryDirectory() as tmp:
         paths = [Path(tmp) / f"hit{i}.wav" for i in range(len(layers))]
         for path, s in zip(paths, layers):
@@ -284,10 +284,11 @@ def _fold(name: str, blocks, args, version: int, installed: list[str], calibrati
     cal = None
     layers = getattr(args, "calibration_layers", None)
 
-    def split(samples):
+    def split(samples) -> tuple[tuple, tuple]:  # (the recordings the stand-in plays, the tested ones)
         if layers:
             return layered_split(samples, S.kit_instruments(name), S.kit_velocities(name), layers)
-        return calibration_split(samples, S.kit_instruments(name))
+        chosen, rest = calibration_split(samples, S.kit_instruments(name))
+        return (chosen,), rest
 
     if given is not None and getattr(args, "calibrate", False):
         # the same test scenes as the calibrated run's: the drum's other recordings
@@ -297,24 +298,21 @@ def _fold(name: str, blocks, args, version: int, installed: list[str], calibrati
 
         from zrob_imrl.errors import ZRobError
 
+        from zrob_imrl import calibrate as C
+
         chosen, samples = split(samples)
         if getattr(args, "calibration_by_level", False):
-            from zrob_imrl import calibrate as C
-
             C.BY_LEVEL = True
         if getattr(args, "calibration_swells", None) is not None:
-            from zrob_imrl import calibrate as C
-
             C.SWELLS = float(args.calibration_swells)
+        what = ", ".join(c.name for c in chosen)
         try:
             cal = calibrate_fold(model, chosen, seed=getattr(args, "calibration_seed", 0))
-            what = ", ".join(c.name for c in chosen) if isinstance(chosen, tuple) else chosen.name
             out["heard"] = (f"{name}: {what}, {cal.heard} of {cal.takes} strokes heard ({cal.bounced} "
                             f"bounced), check scenes F1 {cal.before.f1:.3f} -> {cal.after.f1:.3f}")
         except ZRobError as exc:
             # what a user gets: the one-line refusal, and the detector as it was
             cal = SimpleNamespace(model=model)
-            what = ", ".join(c.name for c in chosen) if isinstance(chosen, tuple) else chosen.name
             out["heard"] = f"{name}: {what}, REFUSED ({exc}); scored uncalibrated"
     for cond in S.LOSO_CONDITIONS:
         tally = out["per"].setdefault((name, cond), Tally())
