@@ -7,6 +7,11 @@ timing jitter and parameter noise on), then times ``detect_onsets`` on each take
 give the same onsets bit for bit.
 
     taskset -c 1 python benchmarks/bench_detect.py [--takes 200] [--method learned|rules]
+    taskset -c 1 python benchmarks/bench_detect.py --models shipped:1 shipped:2
+
+``--models`` times the default path of several onset models (``onsets.model``: a shipped
+model's name or a file) on the same takes instead, alternately, and counts the takes on
+which they find the same onsets.
 
 Run against an older source tree (``PYTHONPATH=OLD/src``) whose ``detect_onsets`` has
 no ``plain`` argument, it times that tree's one path.  ``docs/performance.md`` quotes
@@ -51,6 +56,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--takes", type=int, default=200)
     ap.add_argument("--method", choices=("learned", "rules"), default="learned")
+    ap.add_argument("--models", nargs="+", metavar="MODEL",
+                    help="time these onset models (a shipped model's name or a file) against each other")
     args = ap.parse_args(argv)
 
     from zrob_imrl.audio.onsets import detect_onsets
@@ -59,24 +66,34 @@ def main(argv: list[str] | None = None) -> int:
     p = OnsetConfig(method=args.method)
     has_plain = "plain" in inspect.signature(detect_onsets).parameters
     takes = sim_takes(args.takes)
-    paths = {"fast": {}, "plain": {"plain": True}} if has_plain else {"this tree": {}}
+    if args.models:
+        paths = {m: (OnsetConfig(model=m), {}) for m in args.models}
+    else:
+        paths = {"fast": (p, {}), "plain": (p, {"plain": True})} if has_plain else {"this tree": (p, {})}
     for y, sr in takes[:5]:  # compile and warm up
-        for kw in paths.values():
-            detect_onsets(y, sr, p, **kw)
+        for q, kw in paths.values():
+            detect_onsets(y, sr, q, **kw)
     cpu: dict[str, list[float]] = {name: [] for name in paths}
     same = 0
     for y, sr in takes:
         got = []
-        for name, kw in paths.items():
+        for name, (q, kw) in paths.items():
             c = time.thread_time()
-            o = detect_onsets(y, sr, p, **kw)
+            o = detect_onsets(y, sr, q, **kw)
             cpu[name].append(time.thread_time() - c)
             got.append((o.times.tobytes(), o.strengths.tobytes()))
         same += all(g == got[0] for g in got)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"bench_detect: {len(takes)} simulated takes, method {args.method}, load average {load:.1f}")
+    width = max(10, *map(len, paths))
     for name, t in cpu.items():
-        print(f"  {name:10s} median {1e3 * np.median(t):6.2f} CPU ms/take, mean {1e3 * np.mean(t):6.2f}")
+        print(f"  {name:{width}s} median {1e3 * np.median(t):6.2f} CPU ms/take, mean {1e3 * np.mean(t):6.2f}")
+    first, *rest = paths
+    if args.models:
+        for name in rest:
+            print(f"  {name} / {first} (medians): {np.median(cpu[name]) / np.median(cpu[first]):.2f}")
+        print(f"  the same onsets on {same} of {len(takes)} takes")
+        return 0
     if has_plain:
         ratio = np.median(cpu["fast"]) / np.median(cpu["plain"])
         print(f"  fast / plain (medians): {ratio:.2f}; identical onsets on {same} of {len(takes)} takes")

@@ -88,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--shipped", action="store_true", help="the shipped model on the benchmark kits, against librosa")
     ap.add_argument("--scenes", type=int, default=20, help="--shipped: scenes per condition")
+    ap.add_argument("--model", default="", metavar="MODEL",
+                    help="--shipped: this onset model (onsets.model: a shipped model's name or a file) as learned")
     ap.add_argument("--duration", type=float, default=3.0)
     ap.add_argument("--train-scenes", type=int, default=60, help="training scenes per source")
     ap.add_argument("--epochs", type=int, default=4)
@@ -144,7 +146,16 @@ def main(argv: list[str] | None = None) -> int:
         print("bench_onsets: the hydrogen-drumkits samples are not installed "
               "(apt-get install hydrogen-drumkits)")
         return 2
-    methods = {"learned": default, "rules": rules, "plain": plain}
+    learned = default
+    if args.model:
+        from zrob_imrl.audio.onsets import detect_onsets
+        from zrob_imrl.config import OnsetConfig
+
+        chosen = OnsetConfig(model=args.model)
+
+        def learned(y: np.ndarray, sr: int) -> np.ndarray:
+            return detect_onsets(y, sr, chosen).times
+    methods = {"learned": learned, "rules": rules, "plain": plain}
     for f in methods.values():  # warm-up: imports, caches, numba
         f(make_scene(0, "clean", duration=1.0).audio, 44100)
     print(f"bench_onsets: {args.scenes} scenes x {args.duration:.0f} s per condition, 44.1 kHz; "

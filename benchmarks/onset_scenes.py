@@ -311,6 +311,23 @@ def _wire_buzz(a: np.ndarray, pre: int, rng: np.random.Generator, sr: int = 4410
     return (a + gain * buzz).astype(np.float32)
 
 
+#: what each training recipe adds to recipe 1's scenes (``make_training_scene``): ``wide``
+#: rebounds down to 15 % and 25-90 ms after the stroke, ``clicks`` servo clicks before
+#: strokes and in the gaps, ``reverb`` reverb in more scenes, ``alone`` 15 % of the scenes
+#: servo clicks alone, ``swells`` swelling tails on half the strokes (``band``: in one part
+#: of the spectrum), ``buzz`` a wire buzz on a third of them.  Recipes 2-6 each add to the
+#: one before; recipe 7 is recipe 1 with the clicks alone only.
+RECIPES: dict[int, frozenset[str]] = {
+    1: frozenset(),
+    2: frozenset({"wide", "clicks", "reverb"}),
+    3: frozenset({"wide", "clicks", "reverb", "alone"}),
+    4: frozenset({"wide", "clicks", "reverb", "alone", "swells"}),
+    5: frozenset({"wide", "clicks", "reverb", "alone", "swells", "band"}),
+    6: frozenset({"wide", "clicks", "reverb", "alone", "swells", "band", "buzz"}),
+    7: frozenset({"alone"}),
+}
+
+
 def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, samples: tuple[Sample, ...] | None = None,
                         recipe: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """A scene for training the onset model: ``(audio, true onset times)``.
@@ -330,10 +347,14 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, sampl
     Recipe 5: the same swells in one part of the spectrum only (:func:`_band_swells`).
     Recipe 6: and a third of the strokes (each rebound drawn on its own) with a wire buzz
     in the tail (:func:`_wire_buzz`): a noise-like tail near its peak for tens of ms.
+    Recipe 7: recipe 1 and the clicks alone of recipe 3, nothing else (``RECIPES``).
     """
+    if recipe not in RECIPES:
+        raise ValueError(f"no training recipe {recipe} (recipes: {', '.join(map(str, RECIPES))})")
+    has = RECIPES[recipe]
     rng = np.random.default_rng(seed)
     samples = training_samples(sr) if samples is None else samples
-    if recipe >= 3 and rng.random() < 0.15:  # servo clicks alone: loud transients that are not strokes
+    if "alone" in has and rng.random() < 0.15:  # servo clicks alone: loud transients that are not strokes
         y = make_nuisance(int(rng.integers(1 << 30)) + 10 ** 6, "clicks", sr, duration)
         if rng.random() < 0.5:
             y = y + rng.uniform(0.0005, 0.005) * rng.standard_normal(len(y)).astype(np.float32)
@@ -351,29 +372,29 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, sampl
         for k in range(size):
             a, pre = samples[i].audio, samples[i].pre
             if k:
-                tt += rng.uniform(0.030, 0.085) if recipe == 1 else rng.uniform(0.025, 0.090)
-                lv = level * (rng.uniform(0.30, 0.70) if recipe == 1 else rng.uniform(0.15, 0.70))
+                tt += rng.uniform(0.025, 0.090) if "wide" in has else rng.uniform(0.030, 0.085)
+                lv = level * (rng.uniform(0.15, 0.70) if "wide" in has else rng.uniform(0.30, 0.70))
                 u = rng.random()
                 if u < 0.4:
                     other = same[int(rng.integers(len(same)))]
                     a, pre = other.audio, other.pre
                 elif u < 0.8:
                     a = _vary(a, rng)
-            if recipe >= 4 and rng.random() < 0.5:
-                a = _band_swells(a, rng, sr) if recipe >= 5 else _tail_swells(a, rng, sr)
-            if recipe >= 6 and rng.random() < 1 / 3:
+            if "swells" in has and rng.random() < 0.5:
+                a = _band_swells(a, rng, sr) if "band" in has else _tail_swells(a, rng, sr)
+            if "buzz" in has and rng.random() < 1 / 3:
                 a = _wire_buzz(a, pre, rng, sr)
             start = int(round(tt * sr)) - pre
             y[start: start + len(a)] += lv * a[: len(y) - start]
             times.append(tt)
-        if recipe > 1 and rng.random() < 0.3:  # a servo click just before the stroke, or in the gap
+        if "clicks" in has and rng.random() < 0.3:  # a servo click just before the stroke, or in the gap
             tc = t - rng.uniform(0.003, 0.015) if rng.random() < 0.6 else tt + rng.uniform(0.1, 0.2)
             _add(y, int(round(tc * sr)), level * 10 ** (-rng.uniform(10, 30) / 20) * servo_click(rng, sr))
         t = tt + rng.uniform(0.15, 0.45)
     y = y[: int(duration * sr)]
     rms = float(np.sqrt(np.mean(y ** 2)))
     n = np.arange(len(y)) / sr
-    conds = ["clean", "noise", "whine", "reverb", "mix"] + (["reverb"] if recipe > 1 else [])
+    conds = ["clean", "noise", "whine", "reverb", "mix"] + (["reverb"] if "reverb" in has else [])
     cond = rng.choice(conds)
     if cond in ("noise", "mix"):
         y = y + rng.standard_normal(len(y)).astype(np.float32) * rms / 10 ** (rng.uniform(12, 35) / 20)

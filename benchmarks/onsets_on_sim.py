@@ -6,7 +6,7 @@ take's loudest), in pattern time (the take's ``t0`` removes ``audio.latency``), 
 one to one within +-20 ms,
 and breaks the misses down by the gap to the previous contact.
 
-    python benchmarks/onsets_on_sim.py [--takes 12] [--min-velocity 0.2]
+    python benchmarks/onsets_on_sim.py [--takes 12] [--min-velocity 0.2] [--set onsets.model=shipped:1]
 """
 
 from __future__ import annotations
@@ -31,8 +31,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--takes", type=int, default=12, help="random actions per pattern")
     ap.add_argument("--min-velocity", type=float, default=0.2, help="contacts this fraction of the loudest count")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="config override, e.g. onsets.model=shipped:1 (another detector)")
     args = ap.parse_args(argv)
-    cfg = load_config()
+    cfg = load_config(overrides=args.set)
     rng = np.random.default_rng(args.seed)
     n_ref = n_est = 0
     missed_gaps: list[float] = []
