@@ -14,8 +14,10 @@ trained with binary cross-entropy plus a smooth-L1 offset loss, Adam, cosine sch
 
     apt-get install hydrogen-drumkits fluidsynth fluid-soundfont-gm timgm6mb-soundfont avldrums.lv2-soundfont
     python scripts/train_onset_model.py [--scenes 3200] [--epochs 15] [--out FILE]
+    OMP_NUM_THREADS=1 python scripts/train_onset_model.py --workers 1     # the shipped model
 
-About 6 minutes on 2 cores.  Deterministic for a given seed and thread count.
+About 6 minutes on 2 cores.  Deterministic for a given seed and thread count: the shipped
+model is the second command's (recipe 7, feature version 1, seed 0, one thread).
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ from zrob_imrl.audio import onsets as O  # noqa: E402
 from zrob_imrl.config import OnsetConfig  # noqa: E402
 
 SR = 44100
-RECIPE = 1  # onset_scenes.make_training_scene's recipe
+RECIPE = 7  # onset_scenes.make_training_scene's recipe (the shipped model's since 2026-12-23)
 FEATURES = 1  # the feature version the model reads (onset_model.LAYOUTS)
 
 

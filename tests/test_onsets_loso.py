@@ -65,6 +65,9 @@ def test_a_fold_model_trains_on_the_other_sources_and_detects(tmp_path):
     require_system("hydrogen")
     import onsets_loso as L
 
+    from zrob_imrl.audio.onset_model import default_model
+
+    shipped = default_model()
     blocks = dict(L.source_block((name, range(k * 10, k * 10 + 2), 3)) for k, name in enumerate(["Millo1", "VariBreaks"]))
     sc = L.S.make_source_scene(1, L.S.source_samples("Millo1", SR), "clean", SR, 1.0)
     for version in (1, 2):
@@ -78,9 +81,7 @@ def test_a_fold_model_trains_on_the_other_sources_and_detects(tmp_path):
     times, _ = L.detect_with(model, sc.audio)
     assert np.all(np.diff(times) > 0)
     # the shipped model is back afterwards
-    from zrob_imrl.audio.onset_model import default_model
-
-    assert default_model().version == 1
+    assert default_model() is shipped
     assert len(detect_onsets(sc.audio, SR)) >= 1
 
 
@@ -162,6 +163,34 @@ def test_recipe_6_scenes_are_recipe_5_scenes_with_buzz_on_some_strokes():
     assert np.array_equal(y1, y2) and np.array_equal(t1, t2)
     assert not np.array_equal(y1, y5)
     assert len(t1) > 0 and np.all(np.diff(t1) > 0)
+
+
+def test_recipe_7_is_recipe_1_with_servo_clicks_alone():
+    """Recipe 7 (the shipped model's) adds only recipe 3's scenes of servo clicks alone to
+    recipe 1: some scenes are clicks and no stroke, which recipe 1 never makes, and every
+    other keeps recipe 1's rebounds, 30-85 ms after the stroke before (recipe 2's reach
+    25-90 ms), with groups 150 ms or more apart."""
+    onset_scenes = pytest.importorskip("onset_scenes")
+    if not onset_scenes.available():
+        pytest.skip("hydrogen-drumkits not installed")
+    R = onset_scenes.RECIPES
+    assert R[7] == {"alone"} and R[3] == R[2] | {"alone"} and R[1] == frozenset()
+    hits = onset_scenes.training_samples(SR)
+    alone = {1: 0, 7: 0}
+    gaps = []
+    for seed in range(40):
+        for recipe in (1, 7):
+            y, t = onset_scenes.make_training_scene(seed, SR, samples=hits, recipe=recipe)
+            if len(t) == 0:
+                alone[recipe] += 1
+                assert np.max(np.abs(y)) > 0.001                  # clicks, not silence
+            elif recipe == 7:
+                gaps += list(np.diff(t))
+    assert alone[1] == 0 and 2 <= alone[7] <= 12
+    g = np.array(gaps)
+    assert np.all(((g >= 0.030) & (g <= 0.085)) | (g >= 0.15)) and np.sum(g <= 0.085) > 50
+    with pytest.raises(ValueError, match="no training recipe 8"):
+        onset_scenes.make_training_scene(0, SR, samples=hits, recipe=8)
 
 
 def test_unmatched_detections_are_binned_by_their_delay_after_the_last_true_onset():

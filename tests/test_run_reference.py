@@ -73,9 +73,14 @@ def run_case(name: str, midi: str, seed: int, episodes: int, steps: int, overrid
     from zrob_imrl.agent import load_state
     from zrob_imrl.train import train
 
+    from zrob_imrl.audio import onset_model
+
+    # the plain path's code shipped one onset model, which the package keeps by this name
+    # since the shipped one changed (onset_model.SHIPPED): the same detector on both sides
+    detector = ["onsets.model=shipped:1"] if hasattr(onset_model, "SHIPPED") else []
     with tempfile.TemporaryDirectory() as tmp:
         run = train(midi=ROOT / "midi" / midi, intrinsic=True, episodes=episodes, steps=steps, seed=seed,
-                    quiet=True, overrides=[f"train.runs_dir={tmp}", "train.record=false", *overrides])
+                    quiet=True, overrides=[f"train.runs_dir={tmp}", "train.record=false", *detector, *overrides])
         lines = (run.path / "metrics.jsonl").read_text().splitlines()
         state = load_state(run.path / "checkpoint.pt", "zrob-run")
     agent = {k: v for k, v in state["agent"].items() if k in (

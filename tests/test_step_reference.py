@@ -44,13 +44,16 @@ CASES = [
     ("waltz_3_4.mid", ["sim.param_noise=0.05", "acoustics.noise_level=0.01"], 2),
 ]
 ACTIONS = [[0.0, 0.0, 0.0, 0.0], [0.9, -0.8, 0.3, 0.7], [-1.0, 1.0, -0.6, -0.2], [0.4, 0.4, -0.9, 1.0]]
+#: the reference was made with the onset model shipped then, kept by this name since the
+#: shipped one changed (``onset_model.SHIPPED``); the tests below run the newest
+DETECTOR = "onsets.model=shipped:1"
 
 
 def steps() -> list[dict]:
     """What the current code makes of the reference takes (same layout as the file)."""
     out = []
     for midi, overrides, seed in CASES:
-        cfg = load_config(overrides=[*overrides, f"seed={seed}"])
+        cfg = load_config(overrides=[DETECTOR, *overrides, f"seed={seed}"])
         env = DrumEnv(cfg, midi=ROOT / "midi" / midi)
         env.reset()
         for a in ACTIONS:

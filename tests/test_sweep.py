@@ -430,13 +430,30 @@ def test_the_shipped_experiment_grids_are_the_protocols(name, seeds, tmp_path):
     assert all(s.intrinsic == ("train.intrinsic=false" not in s.sets) for s in grid.settings)
     assert sorted(p.name for p in grid.patterns) == sorted(p.name for p in (ROOT / "midi").glob("*.mid"))
     assert (grid.episodes, grid.steps, grid.takes) == (200, 25, 10)
-    assert set(grid.sets) == {"train.record=false", "sim.jitter=0.002", "sim.param_noise=0.02",
-                              "agent.warmup_steps=25", "agent.start_offset=0.9"}
+    assert set(grid.sets) == {"train.record=false", "onsets.model=shipped:1", "sim.jitter=0.002",
+                              "sim.param_noise=0.02", "agent.warmup_steps=25", "agent.start_offset=0.9"}
     base = baselines([s.name for s in grid.settings], {s.name: s.baseline for s in grid.settings})
     assert base == {**{s: "ext" for s in table if s != "ext"}, "paper-progress": "paper-ext",
                     "merged-progress": "merged-ext"}
     specs = plan(grid, tmp_path / "sweep")     # every setting's overrides load as a config
     assert len(specs) == 5 * 12 * 10 and not (tmp_path / "sweep").exists()
+
+
+def test_the_kept_experiment_is_still_the_grids_under_the_newer_detector():
+    """The 600 kept runs of results/intrinsic-fresh were made with the detector shipped then
+    (their config says ``onsets.model: ""``, their run.json its SHA-256). The grid pins that
+    model by name, and the runs read as made with it: the README's command to make the table
+    again plans them as finished runs of this grid instead of refusing them."""
+    from zrob_imrl.audio.onset_model import model_digest
+    from zrob_imrl.sweep import load_grid, plan, run_state
+    from zrob_imrl.train import Run
+
+    out = ROOT / "results" / "intrinsic-fresh"
+    specs = plan(load_grid(ROOT / "configs" / "sweeps" / "intrinsic-fresh.yaml"), out)
+    assert len(specs) == 600 and all(run_state(s.path) == "done" for s in specs)
+    run = Run(specs[0].path)
+    assert run.info["onset_model"] == {"file": "", "sha256": model_digest("shipped:1")}
+    assert run.cfg.onsets.model == "shipped:1" and model_digest("") != model_digest("shipped:1")
 
 
 def test_runs_start_seed_by_seed_so_a_partial_sweep_holds_whole_pairs(tmp_path):

@@ -362,3 +362,36 @@ def test_a_run_records_its_onset_model_and_resume_refuses_another(tmp_path, caps
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "another detector" in err and "rig.onsets.npz" in err
     assert {str(p): p.read_bytes() for p in run.path.rglob("*") if p.is_file()} == before
+
+
+def test_a_run_made_with_an_older_shipped_model_resumes_with_it(tmp_path):
+    """A run made before the shipped model changed says ``onsets.model: ""`` in its config and
+    records the older model's SHA-256 in run.json (as the kept runs of results/intrinsic-fresh
+    do).  It is read as that model by its name (``shipped:1``), so it resumes, and its resumed
+    episodes are exactly those of a run trained straight through with that model."""
+    import json
+
+    import yaml
+
+    from zrob_imrl.audio.onset_model import model_digest
+
+    assert model_digest("shipped:1") != model_digest("")      # the newest is another model
+    pinned = ["onsets.model=shipped:1"]
+    straight = train(midi=MIDI, intrinsic=True, quiet=True, episodes=2, steps=3, seed=3,
+                     overrides=[f"train.runs_dir={tmp_path / 's'}", *pinned])
+    run = train(midi=MIDI, intrinsic=True, quiet=True, episodes=1, steps=3, seed=3,
+                overrides=[f"train.runs_dir={tmp_path / 'r'}", *pinned])
+    # what such a run held before the change: "" for the shipped model, the older one's digest
+    cfg = yaml.safe_load((run.path / "config.yaml").read_text())
+    cfg["onsets"]["model"] = ""
+    (run.path / "config.yaml").write_text(yaml.safe_dump(cfg))
+    info = json.loads((run.path / "run.json").read_text())
+    info["onset_model"] = {"file": "", "sha256": model_digest("shipped:1")}
+    (run.path / "run.json").write_text(json.dumps(info))
+    assert Run(run.path).cfg.onsets.model == "shipped:1"
+    resumed = train(resume=run.path, episodes=2, quiet=True)
+    assert resumed.metrics() == straight.metrics()
+    # a run made with the newest model keeps reading "" as the newest
+    new = train(midi=MIDI, intrinsic=True, quiet=True, episodes=1, steps=2,
+                overrides=[f"train.runs_dir={tmp_path / 'n'}"])
+    assert new.cfg.onsets.model == "" and new.info["onset_model"]["sha256"] == model_digest("")

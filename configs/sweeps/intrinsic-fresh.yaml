@@ -22,8 +22,12 @@ steps: 25
 evaluate: {takes: 10}
 # Common to every setting: no take dataset (a run's takes are replayed exactly from its
 # seed), the simulator's realism on, exploration that covers the action space.
+# The onset detector is pinned to the model the experiment was registered and run with
+# (shipped:1, recipe 1, feature version 1): the default detector changed after it ran
+# (docs/onsets.md), and a run's rewards come from its detector.
 set:
   - train.record=false
+  - onsets.model=shipped:1
   - sim.jitter=0.002
   - sim.param_noise=0.02
   - agent.warmup_steps=25

@@ -264,7 +264,7 @@ class OnsetConfig:
     candidate_threshold: float = fld(0.4, 0.0, 60.0, "dB", "learned: envelope peaks the model looks at")
     min_prob: float = fld(0.5, 0.0, 1.0, "", "learned: probability a peak belongs to a stroke that keeps it")
     screen: bool = fld(True, doc="learned: the model judges only the peaks that pass min_snr (the rest are dropped either way); false: the model judges every peak, as before the screen (the same onsets but for a rounding at min_prob, docs/performance.md)")
-    model: str = fld("", doc="learned: onset model file calibrated on this drum by zrob calibrate --onsets (relative to the config file); empty = the shipped model")
+    model: str = fld("", doc="learned: onset model file calibrated on this drum by zrob calibrate --onsets (relative to the config file); empty = the shipped model; shipped:1 = the one shipped until 2026-12-23 (docs/onsets.md)")
 
     frame: float = fld(0.0232, 0.002, 0.1, "s", "analysis window (rounded to a power of two in samples)")
     hop: float = fld(0.0029, 0.0005, 0.05, "s", "hop between frames")
@@ -746,7 +746,8 @@ def _beside(data: dict, path: Path) -> dict:
     ``zrob calibrate --onsets`` stores it): made absolute, so a run's saved config finds it."""
     onsets = data.get("onsets")
     model = onsets.get("model") if isinstance(onsets, dict) else None
-    if isinstance(model, str) and model and not Path(model).expanduser().is_absolute():
+    if (isinstance(model, str) and model and not model.startswith("shipped:")
+            and not Path(model).expanduser().is_absolute()):
         data = dict(data, onsets=dict(onsets, model=str((path.parent / model).absolute())))
     return data
 

@@ -51,7 +51,7 @@ import threading
 import time
 import types
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import datetime
 from pathlib import Path
 from typing import Any, Iterable, Iterator
@@ -163,7 +163,7 @@ class Run:
             data = yaml.safe_load(read_text(path))
         except yaml.YAMLError:
             raise RunError(f"{str(path)!r} is not valid YAML") from None
-        return config_from_dict(data)
+        return _recorded_detector(config_from_dict(data), self.path / "run.json")
 
     @property
     def info(self) -> dict:
@@ -219,6 +219,27 @@ class Run:
         if missing:
             raise RunError(f"{str(p)!r} is not a zrob run directory (missing {', '.join(missing)})")
         return cls(p)
+
+
+def _recorded_detector(cfg: Config, info_path: Path) -> Config:
+    """``cfg`` with ``onsets.model: ""`` (the shipped model) read as the shipped model the run
+    recorded (``run.json``'s SHA-256), if that is an older one the package still ships
+    (``onset_model.SHIPPED``): a run keeps the detector its rewards came from when it is
+    resumed, evaluated or kept in a sweep, after the newest shipped model has changed."""
+    if cfg.onsets.method != "learned" or cfg.onsets.model != "":
+        return cfg
+    try:
+        had = json.loads(read_text(info_path)).get("onset_model")
+    except (OSError, ValueError, ZRobError, AttributeError):
+        return cfg
+    if not isinstance(had, dict) or had.get("file") != "" or not isinstance(had.get("sha256"), str):
+        return cfg
+    from .audio.onset_model import model_digest, shipped_name
+
+    if had["sha256"] == model_digest(""):
+        return cfg
+    name = shipped_name(had["sha256"])
+    return cfg if name is None else replace(cfg, onsets=replace(cfg.onsets, model=name))
 
 
 def _read_json(path: Path) -> Any:

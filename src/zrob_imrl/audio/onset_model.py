@@ -12,7 +12,8 @@ keeps its own.
 
 The weights (``onset_model.npz``, 26 946 numbers) were trained by
 ``scripts/train_onset_model.py`` on scenes made from recorded snare hits that the
-benchmark does not use; ``docs/onsets.md`` gives the training set and the figures.
+benchmark does not use; ``docs/onsets.md`` gives the training set and the figures.  The
+model shipped before it stays in the package as ``onset_model_1.npz`` (``SHIPPED``).
 Inference is numpy (the convolutions' operands laid out by the compiled copies of
 ``kernels.py``): no torch at import or run time.
 """
@@ -46,6 +47,12 @@ MIN_FIT = 3
 # votes for onset times closer than this are one onset
 GROUP = 0.008
 MODEL_FILE = "onset_model.npz"
+#: the models shipped with the package, by the name ``onsets.model`` gives them (``""`` is the
+#: newest, ``MODEL_FILE``).  An older one stays so that a run made with it resumes and is
+#: evaluated with the detector that gave its rewards (``train.Run.cfg``): 1 is training recipe 1
+#: (shipped until 2026-12-23), 2 recipe 7, which has also heard servo clicks alone; both read
+#: feature version 1 (docs/onsets.md, "The shipped model since 2026-12-23").
+SHIPPED: dict[str, str] = {"shipped:1": "onset_model_1.npz", "shipped:2": MODEL_FILE}
 
 
 class Features(NamedTuple):
@@ -217,9 +224,11 @@ class OnsetModel:
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> "OnsetModel":
+        """The model in the file ``path``, or the shipped one of that name (``SHIPPED``; None: the newest)."""
+        name = _shipped_file(path)
         try:
-            if path is None:
-                with resources.files(__package__).joinpath(MODEL_FILE).open("rb") as f:
+            if name is not None:
+                with resources.files(__package__).joinpath(name).open("rb") as f:
                     data = dict(np.load(f))
             else:
                 data = dict(np.load(path))
@@ -273,12 +282,44 @@ def default_model() -> OnsetModel:
     return OnsetModel.load()
 
 
+def _shipped_file(path: str | Path | None) -> str | None:
+    """The package's file of a shipped model's name (``SHIPPED``; ``None`` or ``""``: the
+    newest), None for any other path; a name like one that is not one is refused."""
+    if path is None or path == "":
+        return MODEL_FILE
+    if isinstance(path, str) and path.startswith("shipped:"):
+        if path not in SHIPPED:
+            raise AudioError(f"onsets.model {path!r} is not a shipped onset model ({', '.join(SHIPPED)}, "
+                             "or '' for the newest)")
+        return SHIPPED[path]
+    return None
+
+
+def is_shipped(path: str) -> bool:
+    """Whether ``onsets.model`` = ``path`` names a model of the package (not a file)."""
+    return path == "" or path.startswith("shipped:")
+
+
 def model_for(path: str) -> OnsetModel:
-    """The model of ``onsets.model``: the shipped one for ``""``, else the file ``path`` (one
-    calibrated on a drum by ``zrob calibrate --onsets``), read once per version of the file."""
-    if not path:
+    """The model of ``onsets.model``: the shipped one for ``""`` (or a shipped one by its name,
+    ``SHIPPED``), else the file ``path`` (one calibrated on a drum by ``zrob calibrate
+    --onsets``), read once per version of the file."""
+    name = _shipped_file(path)
+    if name == MODEL_FILE:
         return default_model()
+    if name is not None:
+        return _shipped_model(name)
     return _model_file(*_file_version(path))
+
+
+@lru_cache(maxsize=len(SHIPPED))
+def _shipped_model(name: str) -> OnsetModel:
+    return OnsetModel.load(next(k for k, v in SHIPPED.items() if v == name))
+
+
+def shipped_name(digest: str) -> str | None:
+    """The ``SHIPPED`` name of the shipped model whose file has this SHA-256, or None."""
+    return next((k for k, v in SHIPPED.items() if _shipped_digest(v) == digest), None)
 
 
 def _file_version(path: str) -> tuple[str, int, int]:
@@ -303,16 +344,17 @@ def model_digest(path: str = "") -> str:
 
     A run records it (``run.json``, ``onset_model``): its rewards come from that detector, so
     resuming it or keeping it in a sweep with another one would mix two detectors' rewards."""
-    if not path:
-        return _shipped_digest()
+    name = _shipped_file(path)
+    if name is not None:
+        return _shipped_digest(name)
     return _file_digest(*_file_version(path))
 
 
-@lru_cache(maxsize=1)
-def _shipped_digest() -> str:
+@lru_cache(maxsize=len(SHIPPED))
+def _shipped_digest(name: str = MODEL_FILE) -> str:
     import hashlib
 
-    return hashlib.sha256(resources.files(__package__).joinpath(MODEL_FILE).read_bytes()).hexdigest()
+    return hashlib.sha256(resources.files(__package__).joinpath(name).read_bytes()).hexdigest()
 
 
 @lru_cache(maxsize=4)
