@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 import yaml
 
-from zrob_imrl.audio.onset_model import OnsetModel, default_model
+from zrob_imrl.audio.onset_model import OnsetModel, default_model, model_for
 from zrob_imrl.audio.onsets import detect_onsets
-from zrob_imrl.calibrate import calibrate_onsets, calibration_plan, save_onset_model
+from zrob_imrl.calibrate import calibrate_onsets, calibration_base, calibration_plan, save_onset_model
 from zrob_imrl.cli import main
 from zrob_imrl.config import load_config
 from zrob_imrl.errors import ZRobError
@@ -191,6 +191,31 @@ def test_the_base_model_is_what_hears_the_strokes(cfg):
     deaf = OnsetModel(dict(shipped.weights, f2_bias=np.array([-60.0, 0.0], dtype=np.float32)))
     with pytest.raises(ZRobError, match="heard 0 single strokes"):
         calibrate_onsets(StandinRig(cfg, seed=0), cfg, soft=4, loud=0, scenes=1, check_scenes=1, epochs=1, base=deaf)
+
+
+def test_a_config_that_names_an_older_shipped_model_is_calibrated_from_it(cfg, tmp_path):
+    """``onsets.model: shipped:1`` (the model a rig's runs were made with) is the model the
+    calibration starts from and hears the strokes with; ``""`` and a file calibrated before
+    start from the newest shipped model."""
+    import dataclasses
+
+    import torch
+
+    torch.set_num_threads(1)
+    older = dataclasses.replace(cfg, onsets=dataclasses.replace(cfg.onsets, model="shipped:1"))
+    assert calibration_base(older) is model_for("shipped:1")
+    assert calibration_base(cfg) is default_model()
+    (tmp_path / "drum.npz").write_bytes(b"")
+    on_file = dataclasses.replace(cfg, onsets=dataclasses.replace(cfg.onsets, model=str(tmp_path / "drum.npz")))
+    assert calibration_base(on_file) is default_model()
+
+    tiny = dict(soft=6, loud=0, scenes=4, check_scenes=2, epochs=1)
+    named = calibrate_onsets(StandinRig(older, seed=0), older, **tiny)
+    given = calibrate_onsets(StandinRig(cfg, seed=0), cfg, base=model_for("shipped:1"), **tiny)
+    newest = calibrate_onsets(StandinRig(cfg, seed=0), cfg, **tiny)
+    assert named.before == given.before and named.after == given.after
+    assert all(np.array_equal(named.model.weights[k], given.model.weights[k]) for k in given.model.weights)
+    assert not all(np.array_equal(named.model.weights[k], newest.model.weights[k]) for k in newest.model.weights)
 
 
 def test_a_detector_that_hears_every_tail_as_a_stroke_is_calibrated_and_told_so(cfg):

@@ -498,6 +498,17 @@ def drum_figures(scenes: list, sr: int, p, model) -> DrumFigures:
     return fig
 
 
+def calibration_base(cfg):
+    """The onset model ``calibrate --onsets`` starts from: the shipped one the config names
+    (``onsets.model: shipped:1`` calibrates the model a rig's runs were made with), else the
+    newest shipped one; a file calibrated before is not fine-tuned again (its drum's strokes
+    would count twice), the calibration starts afresh from the newest."""
+    from .audio.onset_model import default_model, is_shipped, model_for
+
+    model = cfg.onsets.model
+    return model_for(model) if is_shipped(model) else default_model()
+
+
 def calibrate_onsets(rig, cfg, arm: str | None = None, soft: int = 16, loud: int = 4, scenes: int = 160,
                      check_scenes: int = 24, epochs: int = 6, lr: float = 3e-4, seed: int = 0,
                      progress=None, base=None) -> OnsetCalibration:
@@ -512,11 +523,11 @@ def calibrate_onsets(rig, cfg, arm: str | None = None, soft: int = 16, loud: int
     further for ``epochs`` (``onset_tuning.fine_tune``).  The figures before and after are on
     ``check_scenes`` scenes of the strokes kept for checking.
 
-    ``base``: the onset model to start from and to hear the strokes with (default the shipped
-    one); the leave-one-source-out benchmark calibrates each fold's model, which has not heard
-    the drum, where the shipped model may have (``bench_onsets.py --calibrate``).
+    ``base``: the onset model to start from and to hear the strokes with (default
+    :func:`calibration_base`); the leave-one-source-out benchmark calibrates each fold's model,
+    which has not heard the drum, where the shipped model may have (``bench_onsets.py
+    --calibrate``).
     """
-    from .audio.onset_model import default_model
     from .audio.onset_tuning import drum_scene, fine_tune
 
     arm = arm or stiff_arm(cfg)
@@ -528,7 +539,7 @@ def calibrate_onsets(rig, cfg, arm: str | None = None, soft: int = 16, loud: int
     say = progress or (lambda line: None)
     plans = onset_calibration_plans(cfg, arm, soft, loud, seed)
     say(f"playing {len(plans)} single strokes of arm {arm!r} ({soft} soft, {loud} loud)")
-    base = default_model() if base is None else base
+    base = calibration_base(cfg) if base is None else base
     hits, noise, missed, bad, bounced = record_strokes(rig, cfg, plans, progress=say, model=base)
     if len(hits) < 4 or not noise:
         hint = ("is the microphone on and the drum in reach (or, if they bounced, try the stiffer arm with --arm)?"
