@@ -414,3 +414,43 @@ def test_the_fresh_drum_is_one_drum_of_seven_layers_held_apart_from_every_source
     fresh = {p.resolve() for p in onset_scenes.sample_paths(onset_scenes.FRESH["Millo3"])}
     assert fresh and not fresh & held
     assert "Millo3" not in onset_scenes.SOURCES
+
+
+def _primaries_found(scenes, model) -> float:
+    from zrob_imrl.reward import match_times
+
+    found = total = 0
+    for sc in scenes:
+        est = detect_onsets(sc.audio, SR, model=model).times
+        hit = np.zeros(len(sc.onsets), dtype=bool)
+        for i, _ in match_times(sc.onsets, est, 0.02).pairs:
+            hit[i] = True
+        found += int(hit[~sc.rebound].sum())
+        total += int((~sc.rebound).sum())
+    return found / total
+
+
+def _electronic_scenes(condition: str):
+    onset_scenes = pytest.importorskip("onset_scenes")
+    require_system("hydrogen")
+    samples = onset_scenes.source_samples("ElectricEmpire", SR)
+    return [onset_scenes.make_source_scene(seed, samples, condition, SR) for seed in range(3)]
+
+
+def test_the_electronic_snare_is_heard_over_a_noise_floor_and_by_the_model_before_in_silence():
+    """The shipped model (recipe 7) finds every primary stroke of the electronic snare over a
+    noise floor, and the model shipped before finds them in digital silence too: what the
+    strict xfail below pins is the newest model in digital silence, not the scenes."""
+    from zrob_imrl.audio.onset_model import model_for
+
+    assert _primaries_found(_electronic_scenes("noise20dB"), model_for("")) == 1.0
+    assert _primaries_found(_electronic_scenes("clean"), model_for("shipped:1")) == 1.0
+
+
+@pytest.mark.xfail(strict=True, reason="the shipped model (recipe 7) dismisses most of the electronic snare's "
+                   "primaries in digital silence (4 of 19 found here), none over a noise floor; the model "
+                   "before finds them all (docs/onsets.md, 'Digital silence')")
+def test_the_electronic_snare_is_heard_in_digital_silence():
+    from zrob_imrl.audio.onset_model import model_for
+
+    assert _primaries_found(_electronic_scenes("clean"), model_for("")) >= 0.9
