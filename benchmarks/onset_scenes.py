@@ -325,6 +325,7 @@ RECIPES: dict[int, frozenset[str]] = {
     5: frozenset({"wide", "clicks", "reverb", "alone", "swells", "band"}),
     6: frozenset({"wide", "clicks", "reverb", "alone", "swells", "band", "buzz"}),
     7: frozenset({"alone"}),
+    8: frozenset({"alone", "floored"}),
 }
 
 
@@ -347,7 +348,10 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, sampl
     Recipe 5: the same swells in one part of the spectrum only (:func:`_band_swells`).
     Recipe 6: and a third of the strokes (each rebound drawn on its own) with a wire buzz
     in the tail (:func:`_wire_buzz`): a noise-like tail near its peak for tens of ms.
-    Recipe 7: recipe 1 and the clicks alone of recipe 3, nothing else (``RECIPES``).
+    Recipe 7: recipe 1 and the clicks alone of recipe 3, nothing else (``RECIPES``).  Recipe 8:
+    recipe 7 with every scene of clicks alone over a noise floor (recipe 7 leaves half of them in
+    digital silence, where it learned to call a sharp attack a click; docs/onsets.md, "Digital
+    silence"); a microphone's clicks always come with one.
     """
     if recipe not in RECIPES:
         raise ValueError(f"no training recipe {recipe} (recipes: {', '.join(map(str, RECIPES))})")
@@ -356,7 +360,7 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, sampl
     samples = training_samples(sr) if samples is None else samples
     if "alone" in has and rng.random() < 0.15:  # servo clicks alone: loud transients that are not strokes
         y = make_nuisance(int(rng.integers(1 << 30)) + 10 ** 6, "clicks", sr, duration)
-        if rng.random() < 0.5:
+        if rng.random() < 0.5 or "floored" in has:
             y = y + rng.uniform(0.0005, 0.005) * rng.standard_normal(len(y)).astype(np.float32)
         return y.astype(np.float32), np.zeros(0)
     kits = [_kit(s) for s in samples]

@@ -189,8 +189,39 @@ def test_recipe_7_is_recipe_1_with_servo_clicks_alone():
     assert alone[1] == 0 and 2 <= alone[7] <= 12
     g = np.array(gaps)
     assert np.all(((g >= 0.030) & (g <= 0.085)) | (g >= 0.15)) and np.sum(g <= 0.085) > 50
-    with pytest.raises(ValueError, match="no training recipe 8"):
-        onset_scenes.make_training_scene(0, SR, samples=hits, recipe=8)
+    with pytest.raises(ValueError, match="no training recipe 9"):
+        onset_scenes.make_training_scene(0, SR, samples=hits, recipe=9)
+
+
+def _zero_run(y: np.ndarray) -> int:
+    """The longest run of exact zeros in ``y`` (digital silence)."""
+    z = np.concatenate([[0], (y == 0).astype(np.int8), [0]])
+    edges = np.flatnonzero(np.diff(z))
+    return int((edges[1::2] - edges[::2]).max()) if len(edges) else 0
+
+
+def test_recipe_8_is_recipe_7_with_every_click_scene_over_a_noise_floor():
+    """Recipe 8 changes only recipe 7's scenes of clicks alone: none is in digital silence
+    (half of recipe 7's are, docs/onsets.md "Digital silence"); every scene with strokes is
+    recipe 7's, sample for sample."""
+    onset_scenes = pytest.importorskip("onset_scenes")
+    if not onset_scenes.available():
+        pytest.skip("hydrogen-drumkits not installed")
+    assert onset_scenes.RECIPES[8] == onset_scenes.RECIPES[7] | {"floored"}
+    hits = onset_scenes.training_samples(SR)
+    silent = {7: 0, 8: 0}
+    alone = 0
+    for seed in range(40):
+        (y7, t7), (y8, t8) = (onset_scenes.make_training_scene(seed, SR, samples=hits, recipe=r) for r in (7, 8))
+        if len(t7):
+            np.testing.assert_array_equal(y7, y8)
+            np.testing.assert_array_equal(t7, t8)
+            continue
+        alone += 1
+        assert len(t8) == 0
+        silent[7] += _zero_run(y7) >= 441
+        silent[8] += _zero_run(y8) >= 441
+    assert alone >= 2 and silent[7] >= 1 and silent[8] == 0
 
 
 def test_unmatched_detections_are_binned_by_their_delay_after_the_last_true_onset():
