@@ -229,9 +229,10 @@ def _recorded_detector(cfg: Config, info_path: Path) -> Config:
     if cfg.onsets.method != "learned" or cfg.onsets.model != "":
         return cfg
     try:
-        had = json.loads(read_text(info_path)).get("onset_model")
-    except (OSError, ValueError, ZRobError, AttributeError):
+        info = _read_json(info_path)
+    except ZRobError:
         return cfg
+    had = info.get("onset_model") if isinstance(info, dict) else None
     if not isinstance(had, dict) or had.get("file") != "" or not isinstance(had.get("sha256"), str):
         return cfg
     from .audio.onset_model import model_digest, shipped_name

@@ -308,13 +308,14 @@ def model_for(path: str) -> OnsetModel:
     if name == MODEL_FILE:
         return default_model()
     if name is not None:
-        return _shipped_model(name)
+        return _shipped_model(path)
     return _model_file(*_file_version(path))
 
 
 @lru_cache(maxsize=len(SHIPPED))
 def _shipped_model(name: str) -> OnsetModel:
-    return OnsetModel.load(next(k for k, v in SHIPPED.items() if v == name))
+    """An older shipped model by its ``SHIPPED`` name, read once."""
+    return OnsetModel.load(name)
 
 
 def shipped_name(digest: str) -> str | None:
