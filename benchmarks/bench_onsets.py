@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--shipped", action="store_true", help="the shipped model on the benchmark kits, against librosa")
     ap.add_argument("--scenes", type=int, default=20, help="--shipped: scenes per condition")
     ap.add_argument("--model", default="", metavar="MODEL",
-                    help="--shipped: this onset model (onsets.model: a shipped model's name or a file) as learned")
+                    help="--shipped or --fresh: score this onset model (onsets.model: a shipped model's name or a file), train none")
     ap.add_argument("--duration", type=float, default=3.0)
     ap.add_argument("--train-scenes", type=int, default=60, help="training scenes per source")
     ap.add_argument("--epochs", type=int, default=4)

@@ -339,6 +339,32 @@ def _fold(name: str, blocks, args, version: int, installed: list[str], calibrati
     return out
 
 
+def _refuse(why: str) -> int:
+    print(f"bench_onsets: {why}")
+    return 2
+
+
+def _score_given(args, left_out: list[str], installed: list[str]) -> int:
+    """``--fresh --model M``: M (a shipped model's name or a file) on the drums no source holds,
+    the scenes and clips ``--fresh`` scores its own model and the shipped one on; trains nothing."""
+    from zrob_imrl.audio.onset_model import model_for
+    from zrob_imrl.errors import ZRobError
+
+    if getattr(args, "calibrate", False) or getattr(args, "ensemble", 1) > 1 or args.min_prob:
+        return _refuse("--fresh --model scores the model as given; leave out --calibrate, --ensemble and --min-prob")
+    try:
+        given = model_for(args.model)
+    except ZRobError as exc:
+        return _refuse(str(exc))
+    print(f"bench_onsets: the model {args.model}, tested on {', '.join(left_out)} (no source); test: "
+          f"{args.test_scenes} scenes x {args.duration:.0f} s per condition, {len(S.NUISANCES)} clips without "
+          "strokes; F1 at +-20 ms", flush=True)
+    # the feature version is the given model's own (``_fold`` reads it only to train one)
+    results = {name: _fold(name, None, args, T.FEATURES, installed, False, (), None, given=given)
+               for name in left_out}
+    return summarize(results, left_out, False, ())
+
+
 def main(args) -> int:
     # a source left out of everything (--exclude) keeps the others' seeds: they come from
     # the source's place among all installed ones
@@ -357,6 +383,9 @@ def main(args) -> int:
             return 2
         installed = installed + left_out
     calibrating = getattr(args, "calibrate", False)
+    if getattr(args, "model", ""):
+        return _score_given(args, left_out, installed) if getattr(args, "fresh", False) else _refuse(
+            "--model scores a given model with --shipped or --fresh; leaving a source out trains its own")
     if calibrating and getattr(args, "ensemble", 1) > 1:
         print("bench_onsets: --calibrate fine-tunes one fold model; it cannot be used with --ensemble")
         return 2

@@ -48,7 +48,9 @@ FEATURES = 1  # the feature version the model reads (onset_model.LAYOUTS)
 
 def candidates(y: np.ndarray, p: OnsetConfig, version: int = max(M.LAYOUTS)):
     """The candidate frames of one take and their features (of ``version``: the newest, of which
-    ``select`` takes an older version's), exactly as ``detect_onsets`` makes them."""
+    ``select`` takes an older version's), exactly as ``detect_onsets`` makes them, except that a
+    scene in digital silence is read as it is: every shipped model was trained so, and the
+    detector hears such a take over a noise floor (``onsets.with_noise_floor``)."""
     env, P, bg, n_fft, hop = O.onset_envelope(y, SR, p)
     idx, _, _, f = O.candidates(len(y), env, P, bg, n_fft, hop, p, version)
     return idx, hop, f

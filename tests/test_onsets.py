@@ -232,6 +232,46 @@ def test_every_shipped_model_is_named_and_an_unknown_name_is_refused(tmp_path, c
     assert not any((tmp_path / "runs").glob("*/*"))                 # no run was made
 
 
+def test_digital_silence_is_heard_over_a_noise_floor():
+    """A take holding 10 ms or more at or under one 24-bit step is heard by the learned detector
+    over a fixed white floor 50 dB under its peak sample (docs/onsets.md, "Digital silence");
+    9 ms, or a floor of its own, leaves the take as it is, the very array; so does silence alone."""
+    from zrob_imrl.audio.onsets import NOISE_FLOOR_DB, has_digital_silence, with_noise_floor
+
+    sr = 44100
+    rng = np.random.default_rng(5)
+    y = np.zeros(sr, np.float32)
+    y[1000:2000] = 0.4 * rng.standard_normal(1000)
+    assert has_digital_silence(y, sr)
+    floored = with_noise_floor(y, sr)
+    added = floored - y
+    assert np.isclose(20 * np.log10(np.std(added) / np.abs(y).max()), -NOISE_FLOOR_DB, atol=0.2)
+    assert np.array_equal(floored, with_noise_floor(y.copy(), sr))           # the same take, the same floor
+    gapped = 1e-3 * rng.standard_normal(sr).astype(np.float32)
+    gapped[5000:5000 + int(0.009 * sr)] = 0.0                               # 9 ms of zeros: not yet
+    assert not has_digital_silence(gapped, sr) and with_noise_floor(gapped, sr) is gapped
+    gapped[5000:5000 + int(0.010 * sr)] = 2.0 ** -24                         # 10 ms under one step
+    assert has_digital_silence(gapped, sr)
+    silence = np.zeros(sr, np.float32)
+    assert with_noise_floor(silence, sr) is silence and len(detect_onsets(silence, sr)) == 0
+
+
+def test_the_simulated_rig_never_gives_digital_silence():
+    """Its takes carry room noise, so the floor never applies: rewards are what they were."""
+    from zrob_imrl.audio.onsets import has_digital_silence
+    from zrob_imrl.latent import plan_from_action
+    from zrob_imrl.rig import SimRig
+    from zrob_imrl.score import load_midi
+
+    cfg = load_config()
+    rng = np.random.default_rng(0)
+    for midi in sorted((Path(__file__).resolve().parents[1] / "midi").glob("*.mid")):
+        rig = SimRig(cfg)
+        for _ in range(3):
+            take = rig.perform(plan_from_action(load_midi(midi, cfg), rng.uniform(-1, 1, 4), cfg))
+            assert not has_digital_silence(take.audio, take.sr)
+
+
 def test_same_recording_tells_a_copy_from_another_hit():
     """The training script's guard against benchmark hits coming back through a soundfont."""
     onset_scenes = pytest.importorskip("onset_scenes")

@@ -468,20 +468,57 @@ def _electronic_scenes(condition: str):
     return [onset_scenes.make_source_scene(seed, samples, condition, SR) for seed in range(3)]
 
 
-def test_the_electronic_snare_is_heard_over_a_noise_floor_and_by_the_model_before_in_silence():
-    """The shipped model (recipe 7) finds every primary stroke of the electronic snare over a
-    noise floor, and the model shipped before finds them in digital silence too: what the
-    strict xfail below pins is the newest model in digital silence, not the scenes."""
+def test_the_electronic_snare_is_heard_in_digital_silence_and_over_a_noise_floor():
+    """The shipped model (recipe 7) finds every primary stroke of the electronic snare in
+    digital silence, as over a noise floor, and so does the model shipped before."""
     from zrob_imrl.audio.onset_model import model_for
 
-    assert _primaries_found(_electronic_scenes("noise20dB"), model_for("")) == 1.0
-    assert _primaries_found(_electronic_scenes("clean"), model_for("shipped:1")) == 1.0
+    for model in (model_for(""), model_for("shipped:1")):
+        assert _primaries_found(_electronic_scenes("clean"), model) == 1.0
+        assert _primaries_found(_electronic_scenes("noise20dB"), model) == 1.0
 
 
-@pytest.mark.xfail(strict=True, reason="the shipped model (recipe 7) dismisses most of the electronic snare's "
-                   "primaries in digital silence (4 of 19 found here), none over a noise floor; the model "
-                   "before finds them all (docs/onsets.md, 'Digital silence')")
-def test_the_electronic_snare_is_heard_in_digital_silence():
+def test_without_the_noise_floor_the_shipped_model_dismisses_strokes_in_digital_silence(monkeypatch):
+    """What the floor fixes (docs/onsets.md, "Digital silence"): between exact zeros, recipe 7
+    takes most of the electronic snare's sharp attacks for servo clicks (4 of its 19 primaries
+    found here)."""
+    from zrob_imrl.audio import onsets
     from zrob_imrl.audio.onset_model import model_for
 
-    assert _primaries_found(_electronic_scenes("clean"), model_for("")) >= 0.9
+    monkeypatch.setattr(onsets, "with_noise_floor", lambda y, sr: y)
+    assert _primaries_found(_electronic_scenes("clean"), model_for("")) < 0.5
+
+
+def test_servo_clicks_alone_in_digital_silence_are_no_strokes():
+    """Recipe 7 heard clicks alone in digital silence in training; over the floor it still calls
+    none a stroke (the model before it, which never heard a click alone, calls most)."""
+    onset_scenes = pytest.importorskip("onset_scenes")
+    from zrob_imrl.audio.onset_model import model_for
+
+    clips = [onset_scenes.make_nuisance(seed, "clicks", SR) for seed in range(4)]
+    assert all(_zero_run(y) > SR // 100 for y in clips)              # digital silence between the clicks
+    assert sum(len(detect_onsets(y, SR, model=model_for(""))) for y in clips) == 0
+    assert sum(len(detect_onsets(y, SR, model=model_for("shipped:1"))) for y in clips) > 10
+
+
+def test_a_given_model_is_scored_on_the_fresh_drum_and_nothing_is_trained(capsys):
+    """``bench_onsets.py --fresh --model M``: M alone on the scenes ``--fresh`` scores, no fold
+    trained; ``--model`` without ``--shipped`` or ``--fresh``, or a model that is none, is one
+    line and exit 2."""
+    pytest.importorskip("onset_scenes")
+    require_system("hydrogen")
+    from unittest import mock
+
+    import bench_onsets
+    import onsets_loso as L
+
+    small = ["--test-scenes", "1", "--duration", "1", "--exclude", "FluidR3"]
+    with mock.patch.object(L, "source_block", side_effect=AssertionError("trained")):
+        code = bench_onsets.main(["--fresh", "--model", "shipped:1", *small])
+    out = capsys.readouterr().out
+    assert code in (0, 1) and "the model shipped:1, tested on Millo3" in out
+    assert any(line.strip().startswith("Millo3") for line in out.splitlines())
+    for argv in (["--model", "shipped:1", *small], ["--fresh", "--model", "shipped:9", *small]):
+        assert bench_onsets.main(argv) == 2
+        out = capsys.readouterr().out
+        assert out.count("\n") == 1 and out.startswith("bench_onsets: ")

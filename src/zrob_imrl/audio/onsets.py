@@ -20,7 +20,8 @@ wait) merge or miss rebound strokes 35-80 ms apart and quantise time to 23 ms, s
    next to loud hits are ignored).  Or, with ``method: learned``, every peak over
    ``candidate_threshold`` goes to the onset model (``onset_model.py``), which keeps
    the strokes' peaks and predicts each stroke's onset; the peaks' votes within 8 ms
-   are one onset.
+   are one onset.  A take in digital silence is heard by it over a noise floor
+   (:func:`with_noise_floor`).
 5. **Timing**: each peak is placed within its frame by a fine flux (the same measure
    on half-frame windows every millisecond), then, where the attack is visible in the
    waveform, at the sample where the high-passed envelope first climbs past 20 % of
@@ -87,6 +88,49 @@ def to_mono(y: np.ndarray) -> np.ndarray:
     if not np.all(np.isfinite(out)):
         raise AudioError("audio contains NaN or infinite samples")
     return out
+
+
+#: Digital silence (docs/onsets.md, "Digital silence"): a run of at least ``DIGITAL_SILENCE``
+#: seconds at or under one step of 24-bit audio.  No microphone gives it (its own and the
+#: room's noise are always there); a rendered, trimmed or gated file does.  Between exact
+#: zeros the learned model's features (dB against the level before a peak) sit at the
+#: absolute floor, where a model can take a sharp stroke for a servo click or a click for a
+#: stroke (both have been shipped: recipe 7 and recipe 8); over a noise floor every model
+#: shipped tells them apart.  So the learned detector hears such a take over a white noise
+#: floor ``NOISE_FLOOR_DB`` under its peak sample (fixed seed: the same take, the same
+#: onsets), and a take without digital silence exactly as it is.
+DIGITAL_SILENCE = 0.010
+SILENT_LEVEL = 2.0 ** -23
+NOISE_FLOOR_DB = 50.0
+_FLOOR_SEED = 0x5111E
+
+
+def has_digital_silence(y: np.ndarray, sr: int) -> bool:
+    """Whether mono ``y`` holds ``DIGITAL_SILENCE`` seconds in a row at or under ``SILENT_LEVEL``."""
+    return _silent_run(np.abs(y), sr)
+
+
+def _silent_run(magnitude: np.ndarray, sr: int) -> bool:
+    n = max(1, int(round(DIGITAL_SILENCE * sr)))
+    quiet = magnitude <= SILENT_LEVEL
+    if np.count_nonzero(quiet) < n:   # a take with a floor of its own: one pass, no more
+        return False
+    loud = np.flatnonzero(~quiet)
+    gaps = np.diff(np.concatenate(([-1], loud, [len(magnitude)]))) - 1   # quiet samples between loud ones
+    return bool(gaps.max() >= n)
+
+
+def with_noise_floor(y: np.ndarray, sr: int) -> np.ndarray:
+    """Mono float32 ``y`` as the learned detector hears it: over a white noise floor
+    ``NOISE_FLOOR_DB`` under its peak sample if it holds digital silence, else ``y`` itself."""
+    if len(y) == 0:
+        return y
+    magnitude = np.abs(y)
+    peak = float(magnitude.max())
+    if peak <= SILENT_LEVEL or not _silent_run(magnitude, sr):
+        return y
+    noise = np.random.default_rng(_FLOOR_SEED).standard_normal(len(y), dtype=np.float32)
+    return y + noise * np.float32(peak * 10.0 ** (-NOISE_FLOOR_DB / 20.0))
 
 
 @lru_cache(maxsize=16)
@@ -475,6 +519,8 @@ def detect_onsets(y: np.ndarray, sr: int, cfg=None, *, plain: bool = False, mode
     y = to_mono(y)
     if len(y) == 0:
         return EMPTY
+    if p.method == "learned":
+        y = with_noise_floor(y, int(sr))
     env, P, background, n_fft, hop = onset_envelope(y, int(sr), p, plain)
     if p.method == "learned":
         samples, strengths = _learned(y, int(sr), env, P, background, n_fft, hop, p, plain, model)
