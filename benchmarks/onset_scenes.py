@@ -316,7 +316,9 @@ def _wire_buzz(a: np.ndarray, pre: int, rng: np.random.Generator, sr: int = 4410
 #: strokes and in the gaps, ``reverb`` reverb in more scenes, ``alone`` 15 % of the scenes
 #: servo clicks alone, ``swells`` swelling tails on half the strokes (``band``: in one part
 #: of the spectrum), ``buzz`` a wire buzz on a third of them.  Recipes 2-6 each add to the
-#: one before; recipe 7 is recipe 1 with the clicks alone only.
+#: one before; recipe 7 is recipe 1 with the clicks alone only; ``floored``: every scene of
+#: clicks alone over a noise floor (recipe 8); ``heard``: every scene as the detector hears it,
+#: a scene in digital silence over its noise floor (``onsets.with_noise_floor``; recipe 9).
 RECIPES: dict[int, frozenset[str]] = {
     1: frozenset(),
     2: frozenset({"wide", "clicks", "reverb"}),
@@ -326,6 +328,7 @@ RECIPES: dict[int, frozenset[str]] = {
     6: frozenset({"wide", "clicks", "reverb", "alone", "swells", "band", "buzz"}),
     7: frozenset({"alone"}),
     8: frozenset({"alone", "floored"}),
+    9: frozenset({"alone", "heard"}),
 }
 
 
@@ -351,7 +354,9 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, sampl
     Recipe 7: recipe 1 and the clicks alone of recipe 3, nothing else (``RECIPES``).  Recipe 8:
     recipe 7 with every scene of clicks alone over a noise floor (recipe 7 leaves half of them in
     digital silence, where it learned to call a sharp attack a click; docs/onsets.md, "Digital
-    silence"); a microphone's clicks always come with one.
+    silence"); a microphone's clicks always come with one.  Recipe 9: recipe 7 with every scene
+    as the learned detector hears it, a scene in digital silence over the detector's noise floor
+    (``onsets.with_noise_floor``), so that training sees what detection does.
     """
     if recipe not in RECIPES:
         raise ValueError(f"no training recipe {recipe} (recipes: {', '.join(map(str, RECIPES))})")
@@ -362,7 +367,7 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, sampl
         y = make_nuisance(int(rng.integers(1 << 30)) + 10 ** 6, "clicks", sr, duration)
         if rng.random() < 0.5 or "floored" in has:
             y = y + rng.uniform(0.0005, 0.005) * rng.standard_normal(len(y)).astype(np.float32)
-        return y.astype(np.float32), np.zeros(0)
+        return _heard(y.astype(np.float32), sr, has), np.zeros(0)
     kits = [_kit(s) for s in samples]
     y = np.zeros(int(duration * sr) + sr, dtype=np.float32)
     times = []
@@ -411,7 +416,14 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, sampl
     if cond in ("reverb", "mix") and rng.random() < 0.8:
         y = _fftconv(y, _room_ir(sr, rng, rt60=rng.uniform(0.2, 0.9)))
     y *= rng.uniform(0.1, 1.0)
-    return y.astype(np.float32), np.array(times)
+    return _heard(y.astype(np.float32), sr, has), np.array(times)
+
+
+def _heard(y: np.ndarray, sr: int, has: frozenset) -> np.ndarray:
+    """A training scene as the learned detector hears it (``heard``: over its floor in digital silence)."""
+    from zrob_imrl.audio.onsets import with_noise_floor
+
+    return with_noise_floor(y, sr) if "heard" in has else y
 
 
 # --- leave-one-source-out (benchmarks/bench_onsets.py --loso) -------------------------------

@@ -204,6 +204,27 @@ def test_onsets_of_silence_say_n_a_not_nan(root, tmp_path, capsys):
     assert doc["timing_error_ms"] is None and doc["onsets"] == []
 
 
+def test_onsets_say_when_a_file_in_digital_silence_is_heard_over_a_noise_floor(root, tmp_path, capsys):
+    """A rendered snare between exact zeros is heard over the detector's floor, and the output
+    says so (docs/onsets.md, "Digital silence"); a simulated take, with its room noise, is not."""
+    import soundfile as sf
+
+    from zrob_imrl import cli
+
+    wav = tmp_path / "take.wav"
+    assert cli.main(["sim", "--midi", str(root / "midi" / "triplets.mid"), "--audio", str(wav)]) == 0
+    capsys.readouterr()
+    assert _onsets_json(capsys, str(wav))["noise_floor"] is False
+    y, sr = sf.read(wav, dtype="float32")
+    y[np.abs(y) < 0.05] = 0.0                                             # gated: exact zeros between the strokes
+    sf.write(tmp_path / "gated.wav", y, sr, subtype="FLOAT")
+    doc = _onsets_json(capsys, str(tmp_path / "gated.wav"))
+    assert doc["noise_floor"] is True and len(doc["onsets"]) > 0
+    assert cli.main(["onsets", str(tmp_path / "gated.wav")]) == 0
+    assert "digital silence: heard over a noise floor 50 dB under its peak" in capsys.readouterr().out
+    assert _onsets_json(capsys, str(tmp_path / "gated.wav"), "--set", "onsets.method=rules")["noise_floor"] is False
+
+
 def test_onsets_print_strengths_with_their_unit(root, tmp_path, capsys):
     from zrob_imrl import cli
 

@@ -189,8 +189,9 @@ def test_recipe_7_is_recipe_1_with_servo_clicks_alone():
     assert alone[1] == 0 and 2 <= alone[7] <= 12
     g = np.array(gaps)
     assert np.all(((g >= 0.030) & (g <= 0.085)) | (g >= 0.15)) and np.sum(g <= 0.085) > 50
-    with pytest.raises(ValueError, match="no training recipe 9"):
-        onset_scenes.make_training_scene(0, SR, samples=hits, recipe=9)
+    unknown = max(R) + 1
+    with pytest.raises(ValueError, match=f"no training recipe {unknown}"):
+        onset_scenes.make_training_scene(0, SR, samples=hits, recipe=unknown)
 
 
 def _zero_run(y: np.ndarray) -> int:
@@ -222,6 +223,26 @@ def test_recipe_8_is_recipe_7_with_every_click_scene_over_a_noise_floor():
         silent[7] += _zero_run(y7) >= 441
         silent[8] += _zero_run(y8) >= 441
     assert alone >= 2 and silent[7] >= 1 and silent[8] == 0
+
+
+def test_recipe_9_is_recipe_7_as_the_detector_hears_it():
+    """Recipe 9: recipe 7's scenes, those in digital silence over the detector's noise floor
+    (``onsets.with_noise_floor``), the others sample for sample; the true onsets the same."""
+    onset_scenes = pytest.importorskip("onset_scenes")
+    if not onset_scenes.available():
+        pytest.skip("hydrogen-drumkits not installed")
+    from zrob_imrl.audio.onsets import with_noise_floor
+
+    assert onset_scenes.RECIPES[9] == onset_scenes.RECIPES[7] | {"heard"}
+    hits = onset_scenes.training_samples(SR)
+    floored = 0
+    for seed in range(20):
+        (y7, t7), (y9, t9) = (onset_scenes.make_training_scene(seed, SR, samples=hits, recipe=r) for r in (7, 9))
+        np.testing.assert_array_equal(t7, t9)
+        np.testing.assert_array_equal(y9, with_noise_floor(y7, SR))
+        floored += _zero_run(y7) >= 441
+        assert _zero_run(y9) < 441
+    assert floored >= 2
 
 
 def test_unmatched_detections_are_binned_by_their_delay_after_the_last_true_onset():
