@@ -291,7 +291,7 @@ def _onsets_offset(args: argparse.Namespace) -> tuple[float, str]:
 
 def cmd_onsets(args: argparse.Namespace) -> int:
     """Detect onsets in a recording; with --midi, compare them with the pattern."""
-    from .audio.onsets import NOISE_FLOOR_DB, detect_onsets, needs_noise_floor, onset_envelope, to_mono, with_noise_floor
+    from .audio.onsets import NOISE_FLOOR_DB, detect_onsets, onset_envelope, to_mono, with_noise_floor
     from .reward import match_onsets, matched_reward, paper_reward
     from .score import load_midi
 
@@ -300,8 +300,10 @@ def cmd_onsets(args: argparse.Namespace) -> int:
     pattern = load_midi(args.midi, cfg) if args.midi else None
     offset, source = _onsets_offset(args)
     onsets = detect_onsets(audio, sr, cfg).shifted(offset)
-    # a rendered or edited file's digital silence: the learned detector heard it over a floor
-    floored = cfg.onsets.method == "learned" and needs_noise_floor(to_mono(audio), sr)
+    # what it heard: a rendered or edited file's digital silence, the learned detector over a floor
+    mono = to_mono(audio)
+    heard = with_noise_floor(mono, sr) if cfg.onsets.method == "learned" else mono
+    floored = heard is not mono
     doc: dict = {"sr": sr, "duration": len(audio) / sr, "offset": offset, "offset_source": source,
                  "strength_unit": STRENGTH_UNIT, "noise_floor": floored, "onsets": onsets.to_list()}
     if pattern is not None:
@@ -316,8 +318,7 @@ def cmd_onsets(args: argparse.Namespace) -> int:
     if args.plot:
         from .plots import plot_onsets
 
-        mono = to_mono(audio)
-        e = onset_envelope(with_noise_floor(mono, sr) if floored else mono, sr, cfg.onsets)   # what was heard
+        e = onset_envelope(heard, sr, cfg.onsets)
         plot_onsets(args.plot, mono, sr, onsets.times, e.env, e.hop,
                     pattern.times if pattern else None, offset=offset, title=args.audio,
                     onset_strengths=onsets.strengths, strength_unit=STRENGTH_UNIT)

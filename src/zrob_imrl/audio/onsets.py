@@ -120,21 +120,16 @@ def _silent_run(magnitude: np.ndarray, sr: int) -> bool:
     return bool(gaps.max() >= n)
 
 
-def needs_noise_floor(y: np.ndarray, sr: int) -> bool:
-    """Whether the learned detector hears mono ``y`` over its noise floor: it holds digital
-    silence and something louder (silence alone stays silence)."""
-    if len(y) == 0:
-        return False
-    magnitude = np.abs(y)
-    return float(magnitude.max()) > SILENT_LEVEL and _silent_run(magnitude, sr)
-
-
 def with_noise_floor(y: np.ndarray, sr: int) -> np.ndarray:
     """Mono float32 ``y`` as the learned detector hears it: over a white noise floor
-    ``NOISE_FLOOR_DB`` under its peak sample if it holds digital silence, else ``y`` itself."""
-    if not needs_noise_floor(y, sr):
+    ``NOISE_FLOOR_DB`` under its peak sample if it holds digital silence (and something louder:
+    silence alone stays silence), else ``y`` itself, the very array."""
+    if len(y) == 0:
         return y
-    peak = float(np.max(np.abs(y)))
+    magnitude = np.abs(y)
+    peak = float(magnitude.max())
+    if peak <= SILENT_LEVEL or not _silent_run(magnitude, sr):
+        return y
     noise = np.random.default_rng(_FLOOR_SEED).standard_normal(len(y), dtype=np.float32)
     return y + noise * np.float32(peak * 10.0 ** (-NOISE_FLOOR_DB / 20.0))
 
