@@ -12,7 +12,9 @@ wall time there grows with the other processes' load, CPU time hardly does.
 Printed: the per-take breakdown now, the same figures before issue 19's work (recorded
 below in ``BEFORE``, measured the same way) and their ratio; the CPU seconds of one
 paper-scale run on one core (with fewer episodes than 200 the per-take and
-per-episode costs are scaled to 5000 takes and 200 checkpoints, and the line says so);
+per-episode costs are scaled to 5000 takes and 200 checkpoints, and the line says so;
+each stage's first call, which loads what a process loads once, is kept out of its
+per-call figure and counted once with the start-up);
 and paper-scale runs per hour on the whole machine (2 cores, one run per core, so
 twice the one-core rate, assuming nothing else runs).  ``docs/performance.md`` has the
 figures and what changed.  To compare two versions fairly on a shared machine, run
@@ -48,6 +50,9 @@ ROOT = Path(__file__).resolve().parent.parent
 WALL: dict[str, float] = defaultdict(float)
 CPU: dict[str, float] = defaultdict(float)
 CALLS: dict[str, int] = defaultdict(int)
+#: label -> CPU s of its first call: what a process pays once (imports behind it, compiled
+#: kernels read from their cache, the mel filter bank), kept out of the per-call figures
+FIRST: dict[str, float] = {}
 PAPER_EPISODES, PAPER_STEPS = 200, 25
 
 #: label -> CPU ms per call before issue 19 (commit 3470d91; taskset -c 1, N = 200, load
@@ -79,9 +84,12 @@ def timed(owner, name: str, label: str) -> None:
         try:
             return fn(*args, **kwargs)
         finally:
-            WALL[label] += time.perf_counter() - t
-            CPU[label] += time.thread_time() - c
-            CALLS[label] += 1
+            if label in FIRST:
+                WALL[label] += time.perf_counter() - t
+                CPU[label] += time.thread_time() - c
+                CALLS[label] += 1
+            else:  # the first call: once per process, not per take (see FIRST)
+                FIRST[label] = time.thread_time() - c
 
     setattr(owner, name, wrapper)
 
@@ -158,12 +166,16 @@ def main(argv: list[str] | None = None) -> int:
     per_take = CPU["step total"] / max(CALLS["step total"], 1)
     per_ckpt = CPU["checkpoints"] / episodes
     threads = cpu - cpu_main  # the take recorder's feeder thread and writer process (Parquet, FLAC)
-    rest = cpu_main - CPU["step total"] - CPU["checkpoints"]  # start-up, run files, progress
+    # start-up, the first take and checkpoint (imports, kernels read from their cache: once per
+    # process, so not scaled with the takes), run files, progress
+    rest = cpu_main - CPU["step total"] - CPU["checkpoints"]
+    first = FIRST.get("step total", 0.0) + FIRST.get("checkpoints", 0.0)
     per_take_threads = threads / max(CALLS["step total"], 1)
     paper = PAPER_EPISODES * PAPER_STEPS * (per_take + per_take_threads) + (PAPER_EPISODES + 1) * per_ckpt + rest
     scaled = (args.episodes, args.steps) != (PAPER_EPISODES, PAPER_STEPS)
     print(f"  other threads and processes (take recording): {1e3 * per_take_threads:.2f} CPU ms/take; "
-          f"start-up and the rest: {rest:.2f} CPU s")
+          f"start-up and the rest: {rest:.2f} CPU s, once per process (of it the first take and "
+          f"checkpoint: {first:.2f}; first onset detection {FIRST.get('onset detection', 0.0):.2f})")
     how = (f"scaled from this run's {n} takes and {episodes} checkpoints to 5000 and 201"
            if scaled else "measured")
     print(f"  paper-scale run (N = 200, T = 25) on one core: {paper:6.1f} CPU s ({how}); "
