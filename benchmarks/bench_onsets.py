@@ -104,8 +104,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--units", type=int, default=None, help="the network's dense units (default: the training script's)")
     ap.add_argument("--extra-drums", action="store_true",
                     help="every fold also trains on the installed soundfonts' snares that are not a source (never tested)")
+    ap.add_argument("--seed", type=int, default=0, metavar="S",
+                    help="the fold models' training seed (their initial weights and batch order; the scenes stay)")
     ap.add_argument("--ensemble", type=int, default=1, metavar="K",
-                    help="each fold's detector: K models of training seeds 0..K-1, probabilities averaged")
+                    help="each fold's detector: K models of training seeds S..S+K-1, probabilities averaged")
     ap.add_argument("--calibrate", action="store_true",
                     help="also calibrate each fold's model on the drum left out (zrob calibrate --onsets on the "
                          "stand-in rig, one recording) and score both on the drum's other recordings")

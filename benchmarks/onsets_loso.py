@@ -243,6 +243,12 @@ def _r(a: list[int] | np.ndarray) -> float:
     return a[0] / a[1] if a[1] else float("nan")
 
 
+def fold_seeds(args) -> range:
+    """The training seeds of a fold's models: ``--seed S`` and, with ``--ensemble K``, the K from it."""
+    first = getattr(args, "seed", 0) or 0
+    return range(first, first + max(1, getattr(args, "ensemble", 1)))
+
+
 def model_key(left_out: str, drums: list[str], args, recipe: int, version: int, seed: int) -> str:
     """A fold model's file name in ``--models DIR``: what it was trained on and how, hashed
     (the training is deterministic for these, so a file of this name is that model)."""
@@ -274,8 +280,8 @@ def _fold(name: str, blocks, args, version: int, installed: list[str], calibrati
     ``given``: score this model instead of training one (``--fresh``: the shipped model)."""
     k = installed.index(name)  # the source's own test scenes, whichever others are left out too
     get = blocks if callable(blocks) else (lambda: blocks)
-    models = [given] if given is not None else [cached_fold_model(get, name, args, version, j, keys[j] if keys else None)
-                                                for j in range(max(1, getattr(args, "ensemble", 1)))]
+    models = [given] if given is not None else [cached_fold_model(get, name, args, version, j, keys[i] if keys else None)
+                                                for i, j in enumerate(fold_seeds(args))]
     model = models[0] if len(models) == 1 else Ensemble(models)
     samples = S.source_samples(name, SR)
     out = {"name": name, "per": {}, "per_cal": {}, "cpu": [], "cpu_cal": [], "heard": "",
@@ -401,8 +407,7 @@ def main(args) -> int:
     drums = names + extra
     seed0 = {n: installed.index(n) for n in names} | {n: len(S.SOURCES) + j for j, n in enumerate(extra)}
     jobs = [(n, range(seed0[n] * 10000, seed0[n] * 10000 + args.train_scenes), recipe) for n in drums]
-    seeds = range(max(1, getattr(args, "ensemble", 1)))
-    keys = {n: [model_key(n, drums, args, recipe, version, j) for j in seeds] for n in left_out}
+    keys = {n: [model_key(n, drums, args, recipe, version, j) for j in fold_seeds(args)] for n in left_out}
     made: dict = {}
 
     def blocks() -> dict:
@@ -423,7 +428,7 @@ def main(args) -> int:
     print(f"bench_onsets: {mode}, {len(names)} sources ({', '.join(f'{n} {len(S.source_samples(n))}' for n in names)} hits{also}); "
           f"training: {args.train_scenes} scenes per source (recipe {recipe}, {n_cand}, {time.time() - t0:.0f} s), "
           f"{args.epochs} epochs, features v{version}, network {args.hidden or T.tuning.HIDDEN} channels / "
-          f"{args.units or T.tuning.UNITS} units{f' x {args.ensemble} seeds' if getattr(args, 'ensemble', 1) > 1 else ''}; test: {args.test_scenes} scenes x {args.duration:.0f} s per source and condition, "
+          f"{args.units or T.tuning.UNITS} units{f' x {args.ensemble} seeds' if getattr(args, 'ensemble', 1) > 1 else ''}{f', training seed {args.seed}' if getattr(args, 'seed', 0) else ''}; test: {args.test_scenes} scenes x {args.duration:.0f} s per source and condition, "
           f"{len(S.NUISANCES)} clips without strokes per source; F1 at +-20 ms", flush=True)
     thresholds = tuple(args.min_prob or [])
     results: dict[str, dict] = {}
