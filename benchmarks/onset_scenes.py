@@ -27,6 +27,7 @@ import numpy as np
 
 from zrob_imrl.audio.onset_tuning import servo_click  # noqa: F401 - the scenes' clicks are the package's
 # recipes 4 and 5's swelling tails are the package's too (the calibration's scenes use them)
+from zrob_imrl.audio.onset_tuning import as_drum, new_drum
 from zrob_imrl.audio.onset_tuning import band_swells as _band_swells
 from zrob_imrl.audio.onset_tuning import swell_band as _swell_band  # noqa: F401 - pinned by the tests
 from zrob_imrl.audio.onset_tuning import tail_swells as _tail_swells
@@ -329,6 +330,7 @@ RECIPES: dict[int, frozenset[str]] = {
     7: frozenset({"alone"}),
     8: frozenset({"alone", "floored"}),
     9: frozenset({"alone", "heard"}),
+    10: frozenset({"alone", "drums"}),
 }
 
 
@@ -356,7 +358,9 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, sampl
     digital silence, where it learned to call a sharp attack a click; docs/onsets.md, "Digital
     silence"); a microphone's clicks always come with one.  Recipe 9: recipe 7 with every scene
     as the learned detector hears it, a scene in digital silence over the detector's noise floor
-    (``onsets.with_noise_floor``), so that training sees what detection does.
+    (``onsets.with_noise_floor``), so that training sees what detection does.  Recipe 10: recipe 7
+    with two thirds of the stroke groups played on a drum no kit has (``onset_tuning.as_drum``:
+    resampled, the tail's decay changed, a body resonance), every stroke of a group on the same one.
     """
     if recipe not in RECIPES:
         raise ValueError(f"no training recipe {recipe} (recipes: {', '.join(map(str, RECIPES))})")
@@ -378,6 +382,8 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, sampl
         size = int(rng.choice([1, 2, 3]))
         level = rng.uniform(0.2, 1.0)
         tt, lv = t, level
+        # recipe 10: two thirds of the groups played on a drum no kit has, all its strokes alike
+        drum = new_drum(rng) if "drums" in has and rng.random() < 2 / 3 else None
         for k in range(size):
             a, pre = samples[i].audio, samples[i].pre
             if k:
@@ -393,6 +399,8 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, sampl
                 a = _band_swells(a, rng, sr) if "band" in has else _tail_swells(a, rng, sr)
             if "buzz" in has and rng.random() < 1 / 3:
                 a = _wire_buzz(a, pre, rng, sr)
+            if drum is not None:
+                a, pre = as_drum(a, pre, drum, sr)
             start = int(round(tt * sr)) - pre
             y[start: start + len(a)] += lv * a[: len(y) - start]
             times.append(tt)

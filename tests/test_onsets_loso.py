@@ -194,6 +194,65 @@ def test_recipe_7_is_recipe_1_with_servo_clicks_alone():
         onset_scenes.make_training_scene(0, SR, samples=hits, recipe=unknown)
 
 
+def test_a_drum_no_kit_has_changes_the_size_the_tails_decay_and_the_body():
+    """Recipe 10's drums (onset_tuning.as_drum): the hit itself at speed 1 and no change; the
+    onset moved with the speed; the tail's level d dB per 100 ms up or down from 8 ms after the
+    onset, lifted by 12 dB at most; a body resonance that lifts its band by its gain."""
+    from zrob_imrl.audio.onset_tuning import DRUM_TAIL_MAX_DB, Drum, as_drum
+
+    rng = np.random.default_rng(0)
+    n, pre = SR // 2, 200
+    t = np.arange(n) / SR
+    a = (rng.standard_normal(n) * np.exp(-np.maximum(t - pre / SR, 0) / 0.08) * (np.arange(n) >= pre)).astype(np.float32)
+
+    def level(x, p, at):  # dB of 10 ms from ``at`` s after the onset
+        i = p + int(at * SR)
+        return 10 * np.log10(np.mean(x[i: i + 441].astype(np.float64) ** 2))
+
+    same, p = as_drum(a, pre, Drum(1.0, 0.0, 0.0, 0.0, 1.0), SR)
+    assert p == pre
+    np.testing.assert_allclose(same, a[:-1] / np.abs(a).max(), rtol=1e-6, atol=1e-7)
+    for d in (-6.0, 6.0):
+        b, p = as_drum(a, pre, Drum(1.0, d, 0.0, 0.0, 1.0), SR)
+        change = (level(b, p, 0.108) - level(b, p, 0.008)) - (level(a, pre, 0.108) - level(a, pre, 0.008))
+        assert change == pytest.approx(d, abs=0.2)
+    b, p = as_drum(a, pre, Drum(1.0, 8.0, 0.0, 0.0, 1.0), SR)
+    lifted = (level(b, p, 0.4) - level(b, p, 0.0)) - (level(a, pre, 0.4) - level(a, pre, 0.0))
+    assert lifted == pytest.approx(DRUM_TAIL_MAX_DB, abs=0.3)         # not the 31 dB of 8 dB / 100 ms
+    b, p = as_drum(a, pre, Drum(0.8, 0.0, 0.0, 0.0, 1.0), SR)
+    assert p == round(pre / 0.8) and len(b) == pytest.approx(n / 0.8, abs=2)
+    noise = rng.standard_normal(SR).astype(np.float32)
+    b, _ = as_drum(noise, 0, Drum(1.0, 0.0, 500.0, 8.0, 3.0), SR)
+    f = np.fft.rfftfreq(len(b), 1 / SR)
+
+    def band(x, lo, hi):
+        X = np.abs(np.fft.rfft(x.astype(np.float64))) ** 2
+        return 10 * np.log10(X[(f >= lo) & (f < hi)].mean())
+
+    lift = (band(b, 480, 520) - band(b, 4000, 6000)) - (band(noise[:-1], 480, 520) - band(noise[:-1], 4000, 6000))
+    assert lift == pytest.approx(8.0, abs=1.0)
+
+
+def test_recipe_10_is_recipe_7_with_groups_played_on_drums_no_kit_has():
+    """Recipe 10 scenes: reproducible from their seed, strokes and rebounds as recipe 7's (30-85
+    ms apart, groups 150 ms or more apart), other audio than recipe 7's scene of the seed."""
+    onset_scenes = pytest.importorskip("onset_scenes")
+    if not onset_scenes.available():
+        pytest.skip("hydrogen-drumkits not installed")
+    assert onset_scenes.RECIPES[10] == onset_scenes.RECIPES[7] | {"drums"}
+    hits = onset_scenes.training_samples(SR)
+    gaps, differ = [], 0
+    for seed in range(12):
+        y, t = onset_scenes.make_training_scene(seed, SR, samples=hits, recipe=10)
+        y2, t2 = onset_scenes.make_training_scene(seed, SR, samples=hits, recipe=10)
+        assert np.array_equal(y, y2) and np.array_equal(t, t2)
+        y7, _ = onset_scenes.make_training_scene(seed, SR, samples=hits, recipe=7)
+        differ += len(t) > 0 and not np.array_equal(y, y7)
+        gaps += list(np.diff(t))
+    g = np.array(gaps)
+    assert differ >= 8 and np.all(((g >= 0.030) & (g <= 0.085)) | (g >= 0.15))
+
+
 def _zero_run(y: np.ndarray) -> int:
     """The longest run of exact zeros in ``y`` (digital silence)."""
     z = np.concatenate([[0], (y == 0).astype(np.int8), [0]])
@@ -431,10 +490,10 @@ def test_fold_models_kept_in_a_directory_are_read_back_and_give_the_same_report(
 
     import onsets_loso as L
 
-    def run(epochs, models):
+    def run(epochs, models, seed=0):
         args = argparse.Namespace(only=["Millo1"], exclude=None, recipe=5, features=1, train_scenes=2, epochs=epochs,
                                   test_scenes=1, duration=1.0, hidden=None, units=None, min_prob=None,
-                                  workers=1, ensemble=1, extra_drums=False, calibrate=False, models=models)
+                                  workers=1, ensemble=1, extra_drums=False, calibrate=False, models=models, seed=seed)
         buf = io.StringIO()
         with contextlib.redirect_stdout(buf):
             code = L.main(args)  # 1: a tiny fold misses the targets
@@ -447,6 +506,14 @@ def test_fold_models_kept_in_a_directory_are_read_back_and_give_the_same_report(
         assert run(1, str(tmp_path)) == first
     run(2, str(tmp_path))
     assert len(list(tmp_path.glob("Millo1-*.npz"))) == 2
+    # --seed S: another training seed is another model (other weights), the ensemble's from S on
+    run(1, str(tmp_path), seed=1)
+    files = sorted(tmp_path.glob("Millo1-*.npz"), key=lambda f: f.stat().st_mtime)
+    assert len(files) == 3
+    a, b = (np.load(f) for f in (files[0], files[2]))
+    assert not np.array_equal(a["c1_weight"], b["c1_weight"])
+    assert list(L.fold_seeds(argparse.Namespace(seed=2, ensemble=3))) == [2, 3, 4]
+    assert list(L.fold_seeds(argparse.Namespace(ensemble=1))) == [0]
 
 
 def test_the_fresh_drum_is_one_drum_of_seven_layers_held_apart_from_every_source():

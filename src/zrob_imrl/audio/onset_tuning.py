@@ -11,7 +11,7 @@ torch is imported only here, inside the functions (inference stays numpy).
 
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from typing import Callable, NamedTuple, Sequence
 
 import numpy as np
 
@@ -207,6 +207,59 @@ def band_swells(a: np.ndarray, rng: np.random.Generator, sr: int = 44100) -> np.
     fc = float(np.exp(rng.uniform(np.log(1500.0), np.log(6000.0)) if high
                       else rng.uniform(np.log(400.0), np.log(1500.0))))
     return swell_band(a, rng, sr, fc, high)
+
+
+class Drum(NamedTuple):
+    """A drum no kit has, made from a recorded hit by :func:`as_drum` (training recipe 10)."""
+
+    speed: float     # playback rate: < 1 a larger, lower drum, > 1 a smaller one
+    decay_db: float  # the tail's level change per 100 ms from ``DRUM_TAIL_FROM`` on (dB)
+    body_hz: float   # a body resonance's frequency (0: none)
+    body_db: float   # its gain (dB)
+    body_q: float
+
+
+# where the decay change begins after the onset (s), and the most it may lift the tail (dB)
+DRUM_TAIL_FROM = 0.008
+DRUM_TAIL_MAX_DB = 12.0
+
+
+def new_drum(rng: np.random.Generator) -> Drum:
+    """A random :class:`Drum`: speed 0.8-1.25 (log-uniform), decay changed by -8..+8 dB per
+    100 ms, and on half of them a body resonance at 120-1200 Hz, -8..+8 dB, Q 1.5-6."""
+    speed = float(np.exp(rng.uniform(np.log(0.8), np.log(1.25))))
+    decay = float(rng.uniform(-8.0, 8.0))
+    if rng.random() < 0.5:
+        return Drum(speed, decay, float(np.exp(rng.uniform(np.log(120.0), np.log(1200.0)))),
+                    float(rng.uniform(-8.0, 8.0)), float(rng.uniform(1.5, 6.0)))
+    return Drum(speed, decay, 0.0, 0.0, 1.0)
+
+
+def as_drum(a: np.ndarray, pre: int, drum: Drum, sr: int = 44100) -> tuple[np.ndarray, int]:
+    """The hit ``a`` (its onset at sample ``pre``) as played on ``drum``: ``(audio, pre)``.
+
+    Resampled by ``drum.speed`` (linear interpolation, as ``onset_scenes._vary``), so that the
+    head's modes and the tail's own swings move in frequency and time together; then from
+    ``DRUM_TAIL_FROM`` after the onset a gain falling or rising linearly in dB
+    (``decay_db`` per 100 ms, at most ``DRUM_TAIL_MAX_DB``): a drum that rings longer or is
+    damped; then the body resonance (an RBJ peaking filter). Peak normalised to 1. A rebound
+    on a drum whose tail rings longer than every training kit's stands under a tail no kit gave
+    (docs/onsets.md, "Drums no kit has")."""
+    import scipy.signal as ss
+
+    x = np.asarray(a, dtype=np.float64)
+    b = np.interp(np.arange(0.0, len(x) - 1, drum.speed), np.arange(len(x)), x)
+    pre = int(round(pre / drum.speed))
+    t = (np.arange(len(b)) - pre) / sr - DRUM_TAIL_FROM
+    b = b * 10.0 ** (np.minimum(drum.decay_db * np.maximum(t, 0.0) / 0.1, DRUM_TAIL_MAX_DB) / 20.0)
+    if drum.body_hz > 0:
+        w = 2 * np.pi * drum.body_hz / sr
+        g = 10.0 ** (drum.body_db / 40.0)
+        alpha = np.sin(w) / (2 * drum.body_q)
+        num = np.array([1 + alpha * g, -2 * np.cos(w), 1 - alpha * g])
+        den = np.array([1 + alpha / g, -2 * np.cos(w), 1 - alpha / g])
+        b = ss.lfilter(num / den[0], den / den[0], b)
+    return (b / np.abs(b).max()).astype(np.float32), pre
 
 
 def _add_at(y: np.ndarray, start: int, a: np.ndarray) -> None:
