@@ -362,3 +362,52 @@ def test_band_medians_are_numpys_median_bit_for_bit(dtype):
             got = _band_medians(case)
             assert got.dtype == want.dtype and got.shape == want.shape
             assert got.tobytes() == want.tobytes(), (n, case[:, :4])
+
+
+def test_the_mel_bank_is_librosas_bit_for_bit():
+    """``melbank.mel_filters`` (the detector's, without importing librosa) against
+    ``librosa.filters.mel(norm=None)``: every float32 bit, over sample rates, FFT sizes, band
+    counts and edges on both sides of the Slaney scale's 1 kHz knee (a band edge exactly there
+    included); and on the detector's own setting."""
+    import itertools
+    import warnings
+
+    import librosa
+
+    from zrob_imrl.audio.melbank import mel_filters
+
+    cases = 0
+    for sr, n_fft, n_mels, fmin, fmax in itertools.product(
+            (16000, 22050, 44100, 48000, 96000), (64, 1024, 4096), (8, 64, 256), (0.0, 40.0, 1000.0, 1500.0),
+            (1000.0, 16000.0)):
+        fmax = min(fmax, sr / 2.0)
+        if fmax <= fmin:
+            continue
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # librosa's warning on empty bands
+            want = librosa.filters.mel(sr=sr, n_fft=n_fft, n_mels=n_mels, fmin=fmin, fmax=fmax, norm=None)
+        got = mel_filters(sr, n_fft, n_mels, fmin, fmax)
+        assert got.dtype == want.dtype == np.float32 and got.shape == want.shape
+        assert np.array_equal(got.view(np.uint32), want.view(np.uint32)), (sr, n_fft, n_mels, fmin, fmax)
+        cases += 1
+    assert cases == 270
+    cfg = OnsetConfig()
+    want = librosa.filters.mel(sr=44100, n_fft=1024, n_mels=cfg.n_mels, fmin=cfg.fmin, fmax=cfg.fmax, norm=None)
+    assert np.array_equal(mel_filters(44100, 1024, cfg.n_mels, cfg.fmin, cfg.fmax).view(np.uint32), want.view(np.uint32))
+
+
+def test_onset_detection_does_not_import_librosa():
+    """Both detection methods run without loading librosa's modules (about 1.1 s of CPU a
+    process, half of a ``zrob onsets FILE``): a fresh interpreter, after detecting, holds none."""
+    import subprocess
+
+    code = ("import sys, numpy as np\n"
+            "from zrob_imrl import detect_onsets\n"
+            "from zrob_imrl.config import OnsetConfig\n"
+            "from zrob_imrl.sim.acoustics import render\n"
+            "y = render([(0.1, 1.0), (0.5, 1.5)], 1.0, 44100, seed=1)\n"
+            "n = [len(detect_onsets(y, 44100, OnsetConfig(method=m))) for m in ('learned', 'rules')]\n"
+            "print(n, sorted(k for k in sys.modules if k.split('.')[0] == 'librosa'))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[2, 2] []"

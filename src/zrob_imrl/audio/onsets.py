@@ -136,12 +136,11 @@ def with_noise_floor(y: np.ndarray, sr: int) -> np.ndarray:
 
 @lru_cache(maxsize=16)
 def _frame_setup(sr: int, frame: float, hop: float, n_mels: int, fmin: float, fmax: float):
-    import librosa
+    from .melbank import mel_filters  # librosa's bank, bit for bit, without importing librosa
 
     n_fft = 1 << max(6, int(round(math.log2(sr * frame))))
     hop_length = max(1, int(round(sr * hop)))
-    fb = librosa.filters.mel(sr=sr, n_fft=n_fft, n_mels=n_mels, fmin=fmin,
-                             fmax=min(fmax, sr / 2.0), norm=None).astype(np.float32)
+    fb = mel_filters(sr, n_fft, n_mels, fmin, min(fmax, sr / 2.0))
     window = np.hanning(n_fft + 1)[:-1].astype(np.float32)
     import scipy.sparse
 
