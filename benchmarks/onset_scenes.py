@@ -331,6 +331,7 @@ RECIPES: dict[int, frozenset[str]] = {
     8: frozenset({"alone", "floored"}),
     9: frozenset({"alone", "heard"}),
     10: frozenset({"alone", "drums"}),
+    11: frozenset({"alone", "drums", "recorded decay"}),
 }
 
 
@@ -361,6 +362,7 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, sampl
     (``onsets.with_noise_floor``), so that training sees what detection does.  Recipe 10: recipe 7
     with two thirds of the stroke groups played on a drum no kit has (``onset_tuning.as_drum``:
     resampled, the tail's decay changed, a body resonance), every stroke of a group on the same one.
+    Recipe 11: recipe 10's drums with their tails' decay as recorded (the same scenes otherwise).
     """
     if recipe not in RECIPES:
         raise ValueError(f"no training recipe {recipe} (recipes: {', '.join(map(str, RECIPES))})")
@@ -383,7 +385,8 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, sampl
         level = rng.uniform(0.2, 1.0)
         tt, lv = t, level
         # recipe 10: two thirds of the groups played on a drum no kit has, all its strokes alike
-        drum = new_drum(rng) if "drums" in has and rng.random() < 2 / 3 else None
+        drum = (new_drum(rng, decay="recorded decay" not in has) if "drums" in has and rng.random() < 2 / 3
+                else None)
         for k in range(size):
             a, pre = samples[i].audio, samples[i].pre
             if k:

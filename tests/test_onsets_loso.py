@@ -253,6 +253,25 @@ def test_recipe_10_is_recipe_7_with_groups_played_on_drums_no_kit_has():
     assert differ >= 8 and np.all(((g >= 0.030) & (g <= 0.085)) | (g >= 0.15))
 
 
+def test_recipe_11_is_recipe_10_with_the_tails_decay_as_recorded():
+    """Recipe 11 draws recipe 10's drums but leaves every tail's decay as recorded: the same
+    strokes at the same times, other audio; its drums are recipe 10's with ``decay_db`` 0."""
+    onset_scenes = pytest.importorskip("onset_scenes")
+    if not onset_scenes.available():
+        pytest.skip("hydrogen-drumkits not installed")
+    from zrob_imrl.audio.onset_tuning import new_drum
+
+    assert onset_scenes.RECIPES[11] == onset_scenes.RECIPES[10] | {"recorded decay"}
+    for seed in range(20):
+        a, b = new_drum(np.random.default_rng(seed)), new_drum(np.random.default_rng(seed), decay=False)
+        assert b.decay_db == 0.0 and a.decay_db != 0.0 and a._replace(decay_db=0.0) == b
+    hits = onset_scenes.training_samples(SR)
+    for seed in range(4):
+        (y10, t10), (y11, t11) = (onset_scenes.make_training_scene(seed, SR, samples=hits, recipe=r) for r in (10, 11))
+        np.testing.assert_array_equal(t10, t11)
+        assert len(t10) == 0 or not np.array_equal(y10, y11)
+
+
 def _zero_run(y: np.ndarray) -> int:
     """The longest run of exact zeros in ``y`` (digital silence)."""
     z = np.concatenate([[0], (y == 0).astype(np.int8), [0]])

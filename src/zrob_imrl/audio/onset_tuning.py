@@ -224,15 +224,16 @@ DRUM_TAIL_FROM = 0.008
 DRUM_TAIL_MAX_DB = 12.0
 
 
-def new_drum(rng: np.random.Generator) -> Drum:
+def new_drum(rng: np.random.Generator, decay: bool = True) -> Drum:
     """A random :class:`Drum`: speed 0.8-1.25 (log-uniform), decay changed by -8..+8 dB per
-    100 ms, and on half of them a body resonance at 120-1200 Hz, -8..+8 dB, Q 1.5-6."""
+    100 ms, and on half of them a body resonance at 120-1200 Hz, -8..+8 dB, Q 1.5-6.
+    ``decay=False``: the same draws with the decay left as recorded (recipe 11)."""
     speed = float(np.exp(rng.uniform(np.log(0.8), np.log(1.25))))
-    decay = float(rng.uniform(-8.0, 8.0))
+    decay_db = float(rng.uniform(-8.0, 8.0)) if decay else (rng.uniform(-8.0, 8.0), 0.0)[1]
     if rng.random() < 0.5:
-        return Drum(speed, decay, float(np.exp(rng.uniform(np.log(120.0), np.log(1200.0)))),
+        return Drum(speed, decay_db, float(np.exp(rng.uniform(np.log(120.0), np.log(1200.0)))),
                     float(rng.uniform(-8.0, 8.0)), float(rng.uniform(1.5, 6.0)))
-    return Drum(speed, decay, 0.0, 0.0, 1.0)
+    return Drum(speed, decay_db, 0.0, 0.0, 1.0)
 
 
 def as_drum(a: np.ndarray, pre: int, drum: Drum, sr: int = 44100) -> tuple[np.ndarray, int]:
