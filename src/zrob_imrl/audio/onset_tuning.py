@@ -229,7 +229,8 @@ def new_drum(rng: np.random.Generator, decay: bool = True) -> Drum:
     100 ms, and on half of them a body resonance at 120-1200 Hz, -8..+8 dB, Q 1.5-6.
     ``decay=False``: the same draws with the decay left as recorded (recipe 11)."""
     speed = float(np.exp(rng.uniform(np.log(0.8), np.log(1.25))))
-    decay_db = float(rng.uniform(-8.0, 8.0)) if decay else (rng.uniform(-8.0, 8.0), 0.0)[1]
+    drawn = float(rng.uniform(-8.0, 8.0))  # drawn either way: recipe 11 keeps recipe 10's draws
+    decay_db = drawn if decay else 0.0
     if rng.random() < 0.5:
         return Drum(speed, decay_db, float(np.exp(rng.uniform(np.log(120.0), np.log(1200.0)))),
                     float(rng.uniform(-8.0, 8.0)), float(rng.uniform(1.5, 6.0)))
