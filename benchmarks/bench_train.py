@@ -170,8 +170,12 @@ def main(argv: list[str] | None = None) -> int:
     # process, so not scaled with the takes), run files, progress
     rest = cpu_main - CPU["step total"] - CPU["checkpoints"]
     first = FIRST.get("step total", 0.0) + FIRST.get("checkpoints", 0.0)
-    per_take_threads = threads / max(CALLS["step total"], 1)
-    paper = PAPER_EPISODES * PAPER_STEPS * (per_take + per_take_threads) + (PAPER_EPISODES + 1) * per_ckpt + rest
+    per_take_threads = threads / max(CALLS["step total"] + ("step total" in FIRST), 1)  # over every take
+    # the first take and checkpoint are in ``rest``: the others are scaled (a whole run's figure
+    # is then its measured CPU to the last digit)
+    takes = PAPER_EPISODES * PAPER_STEPS - ("step total" in FIRST)
+    paper = (takes * per_take + PAPER_EPISODES * PAPER_STEPS * per_take_threads
+             + (PAPER_EPISODES + 1 - ("checkpoints" in FIRST)) * per_ckpt + rest)
     scaled = (args.episodes, args.steps) != (PAPER_EPISODES, PAPER_STEPS)
     print(f"  other threads and processes (take recording): {1e3 * per_take_threads:.2f} CPU ms/take; "
           f"start-up and the rest: {rest:.2f} CPU s, once per process (of it the first take and "
