@@ -346,6 +346,7 @@ def _fold(name: str, blocks, args, version: int, installed: list[str], calibrati
 
 
 def _refuse(why: str) -> int:
+    """The benchmark's one line for a request it cannot do, and its exit status 2."""
     print(f"bench_onsets: {why}")
     return 2
 
@@ -377,27 +378,23 @@ def main(args) -> int:
     installed = S.sources(SR)
     names = [n for n in installed if n not in (getattr(args, "exclude", None) or [])]
     if not names:
-        print("bench_onsets: no drum samples installed (apt-get install hydrogen-drumkits)")
-        return 2
+        return _refuse("no drum samples installed (apt-get install hydrogen-drumkits)")
     left_out = names if not args.only else [n for n in names if n in args.only]
     if getattr(args, "fresh", False):
         # the drums no source holds: each "fold" trains on every source and leaves none out;
         # their scenes' seeds come after every installed source's
         left_out = [n for n in S.FRESH if S.source_samples(n, SR)]
         if not left_out:
-            print("bench_onsets: --fresh: none of the drums of onset_scenes.FRESH is installed")
-            return 2
+            return _refuse("--fresh: none of the drums of onset_scenes.FRESH is installed")
         installed = installed + left_out
     calibrating = getattr(args, "calibrate", False)
     if getattr(args, "model", ""):
         return _score_given(args, left_out, installed) if getattr(args, "fresh", False) else _refuse(
             "--model scores a given model with --shipped or --fresh; leaving a source out trains its own")
     if calibrating and getattr(args, "ensemble", 1) > 1:
-        print("bench_onsets: --calibrate fine-tunes one fold model; it cannot be used with --ensemble")
-        return 2
+        return _refuse("--calibrate fine-tunes one fold model; it cannot be used with --ensemble")
     if calibrating and args.min_prob:
-        print("bench_onsets: --calibrate scores the default threshold only; leave out --min-prob")
-        return 2
+        return _refuse("--calibrate scores the default threshold only; leave out --min-prob")
     recipe = args.recipe if args.recipe is not None else T.RECIPE
     version = args.features if args.features is not None else T.FEATURES
     t0 = time.time()
@@ -468,11 +465,9 @@ def merge(paths: list[str]) -> int:
             results.update(saved["results"])
             kinds.add((saved["calibrating"], saved["thresholds"]))
         except (OSError, pickle.UnpicklingError, EOFError, KeyError, TypeError) as exc:
-            print(f"bench_onsets: --merge: {path} is not a file that --save wrote ({type(exc).__name__}: {exc})")
-            return 2
+            return _refuse(f"--merge: {path} is not a file that --save wrote ({type(exc).__name__}: {exc})")
     if len(kinds) != 1:
-        print("bench_onsets: --merge needs runs made alike (all with --calibrate or none, the same --min-prob)")
-        return 2
+        return _refuse("--merge needs runs made alike (all with --calibrate or none, the same --min-prob)")
     calibrating, thresholds = kinds.pop()
     order = [n for n in S.SOURCES if n in results] + sorted(n for n in results if n not in S.SOURCES)
     print(f"bench_onsets: {len(order)} folds merged from {len(paths)} runs")
