@@ -34,15 +34,16 @@ BIN_NAMES = ("< -5 dB", "-5..0", "0..+5", "+5..+10", "> +10 dB")
 TARGETS = {"f1": 0.95, "rebound": 0.9, "reverb": 0.9, "nuisance": 0, "ms_per_s": 10.0, "median_ms": 1.0}
 
 
-def source_block(job: tuple[str, range, int]):
-    """Training candidates (patch, scalars, labels, offsets) of ``seeds`` scenes of one source."""
-    name, seeds, recipe = job
+def source_block(job: tuple[str, range, int, int]):
+    """Training candidates (patch, scalars, labels, offsets; features of ``version``) of ``seeds``
+    scenes of one source."""
+    name, seeds, recipe, version = job
     samples = S.drum_samples(name, SR)
     p = OnsetConfig()
     X, Sc, Y, D = [], [], [], []
     for seed in seeds:
         y, truth = S.make_training_scene(seed, SR, samples=samples, recipe=recipe)
-        idx, hop, f = T.candidates(y, p)
+        idx, hop, f = T.candidates(y, p, version)
         if f is None:
             continue
         lab, off = T.labels(idx * hop / SR, truth)
@@ -403,7 +404,7 @@ def main(args) -> int:
     extra = S.extra_drums(SR) if getattr(args, "extra_drums", False) else []
     drums = names + extra
     seed0 = {n: installed.index(n) for n in names} | {n: len(S.SOURCES) + j for j, n in enumerate(extra)}
-    jobs = [(n, range(seed0[n] * 10000, seed0[n] * 10000 + args.train_scenes), recipe) for n in drums]
+    jobs = [(n, range(seed0[n] * 10000, seed0[n] * 10000 + args.train_scenes), recipe, version) for n in drums]
     keys = {n: [model_key(n, drums, args, recipe, version, j) for j in fold_seeds(args)] for n in left_out}
     made: dict = {}
 

@@ -46,9 +46,9 @@ RECIPE = 7  # onset_scenes.make_training_scene's recipe (the shipped model's sin
 FEATURES = 1  # the feature version the model reads (onset_model.LAYOUTS)
 
 
-def candidates(y: np.ndarray, p: OnsetConfig, version: int = max(M.LAYOUTS)):
-    """The candidate frames of one take and their features (of ``version``: the newest, of which
-    ``select`` takes an older version's), exactly as ``detect_onsets`` makes them, except that a
+def candidates(y: np.ndarray, p: OnsetConfig, version: int = FEATURES):
+    """The candidate frames of one take and their features (of ``version``), exactly as
+    ``detect_onsets`` makes them, except that a
     scene in digital silence is read as it is: every shipped model was trained so, and the
     detector hears such a take over a noise floor (``onsets.with_noise_floor``)."""
     env, P, bg, n_fft, hop = O.onset_envelope(y, SR, p)
@@ -56,13 +56,13 @@ def candidates(y: np.ndarray, p: OnsetConfig, version: int = max(M.LAYOUTS)):
     return idx, hop, f
 
 
-def scene_block(job: tuple[range, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    seeds, recipe = job
+def scene_block(job: tuple[range, int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    seeds, recipe, version = job
     p = OnsetConfig()
     X, S, Y, D = [], [], [], []
     for seed in seeds:
         y, truth = onset_scenes.make_training_scene(seed, SR, recipe=recipe)
-        idx, hop, f = candidates(y, p)
+        idx, hop, f = candidates(y, p, version)
         if f is None:
             continue
         lab, off = labels(idx * hop / SR, truth)
@@ -70,8 +70,8 @@ def scene_block(job: tuple[range, int]) -> tuple[np.ndarray, np.ndarray, np.ndar
     return np.concatenate(X), np.concatenate(S), np.concatenate(Y), np.concatenate(D)
 
 
-def build(n: int, workers: int, recipe: int = RECIPE):
-    blocks = [(range(a, min(n, a + 100)), recipe) for a in range(0, n, 100)]
+def build(n: int, workers: int, recipe: int = RECIPE, version: int = FEATURES):
+    blocks = [(range(a, min(n, a + 100)), recipe, version) for a in range(0, n, 100)]
     if workers <= 1:
         parts = [scene_block(b) for b in blocks]
     else:
@@ -81,8 +81,12 @@ def build(n: int, workers: int, recipe: int = RECIPE):
 
 
 def select(X: np.ndarray, S: np.ndarray, version: int) -> tuple[np.ndarray, np.ndarray]:
-    """The patch channels and scalars a model of feature ``version`` reads (the leading ones)."""
+    """The patch channels and scalars a model of feature ``version`` reads (the leading ones: of
+    features of that version, or of version 1's for any version)."""
     channels, n_scalars = M.LAYOUTS[version]
+    if X.shape[1] < channels or S.shape[1] < n_scalars:
+        raise ValueError(f"features of {X.shape[1]} channels and {S.shape[1]} scalars hold no version-{version} "
+                         f"features ({channels} and {n_scalars}): make them with that version")
     return np.ascontiguousarray(X[:, :channels]), np.ascontiguousarray(S[:, :n_scalars])
 
 
@@ -128,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.time()
     print(f"train_onset_model: {args.scenes} scenes of 3 s from {len(hits)} hits "
           f"(none of the benchmark's {len(bench)}), {args.workers} workers", flush=True)
-    X, S, Y, D = build(args.scenes, args.workers, args.recipe)
+    X, S, Y, D = build(args.scenes, args.workers, args.recipe, args.features)
     X, S = select(X, S, args.features)
     print(f"  {len(Y)} candidates, {int(Y.sum())} of them strokes' ({time.time() - t0:.0f} s)", flush=True)
     weights, patch_scale, s_mean, s_std = train(X, S, Y, D, args.epochs, args.seed, args.hidden, args.units)

@@ -411,3 +411,52 @@ def test_onset_detection_does_not_import_librosa():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[2, 2] []"
+
+
+def _take_of_strokes(peaks, bands: int = 16, frames: int = 420, extra=()):
+    """Band levels (dB) of strokes that all ring alike: a peak at 0 dB, then a tail that decays
+    and swings by +-3 dB (a head's beats); ``extra``: (frame, dB) rebounds, each with the same
+    tail from its own peak.  Power-summed over a -80 dB floor."""
+    d = np.arange(frames, dtype=np.float64)
+    power = np.full((bands, frames), 1e-8)
+    band = np.arange(bands)[:, None]
+    for f0, db in [(p, 0.0) for p in peaks] + list(extra):
+        k = d - f0
+        tail = np.where(k >= 0, db - (0.4 + 0.02 * band) * k + 3.0 * np.sin(k / 2.5 + band), -200.0)
+        power += 10 ** (tail / 10)
+    return (10 * np.log10(power)).astype(np.float32)
+
+
+def test_version_3_reads_a_candidate_against_the_takes_other_strokes_tails():
+    """A tail's own swing, which every stroke of the drum has at the same time after its peak,
+    leaves no residual; a rebound 8 dB under the primary's peak leaves its energy above the
+    tail; the rebound's own primary is left out of the median it is read against."""
+    from zrob_imrl.audio import onset_model as M
+
+    peaks = [30, 110, 190, 270, 350]
+    level = _take_of_strokes(peaks, extra=[(200, -8.0)])
+    swing = 110 + 8                      # a rise of the tail of a stroke without a rebound
+    idx = np.array(sorted(peaks + [swing, 200]), dtype=np.int64)
+    rel = np.where(np.isin(idx, peaks), 0.0, -12.0)
+    R, S = M.template_residual(level, idx, rel)
+    assert R.shape == (len(idx), M.BANDS, M.BEFORE + M.AFTER + 1) and S.shape == (len(idx), 3)
+    assert list(M.anchors(idx, rel)) == [k for k, i in enumerate(idx) if i in peaks]
+    at = M.BEFORE                         # the candidate's own frame in the patch
+    s, r = list(idx).index(swing), list(idx).index(200)
+    assert np.abs(R[s]).max() < 0.05                       # the same tail as the others': nothing above it
+    band = np.arange(M.BANDS)
+    tail = -(0.4 + 0.02 * band) * 10 + 3.0 * np.sin(10 / 2.5 + band)       # the primary's tail 10 frames on
+    rebound = -8.0 + 3.0 * np.sin(band)                                     # the rebound at its own peak
+    above = 10 * np.log10(1 + 10 ** ((rebound - tail) / 10))               # what it adds to the tail
+    assert np.allclose(R[r, :, at], above, atol=0.05) and above.mean() > 2.0
+    assert S[r, 0] == np.float32(10 / M.TAIL) and S[r, 1] == 4 and S[r, 2] == -12.0
+    first = list(idx).index(30)                             # no stroke before: no residual
+    assert not R[first].any() and tuple(S[first]) == (1.0, 0.0, 0.0)
+    # the primary's own tail (which holds the rebound) is not in the median: with it, the
+    # rebound would be read against itself on a take of two strokes
+    two = np.array([110, 190, 200], dtype=np.int64)
+    R2, S2 = M.template_residual(_take_of_strokes([110, 190], extra=[(200, -8.0)]), two, np.array([0.0, 0.0, -12.0]))
+    assert S2[2, 1] == 1 and np.allclose(R2[2, :, at], above, atol=0.05)
+    # one stroke alone gives nothing to read against
+    R1, S1 = M.template_residual(level, idx[:1], rel[:1])
+    assert not R1.any() and S1[0, 1] == 0

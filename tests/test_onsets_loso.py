@@ -68,15 +68,17 @@ def test_a_fold_model_trains_on_the_other_sources_and_detects(tmp_path):
     from zrob_imrl.audio.onset_model import default_model
 
     shipped = default_model()
-    blocks = dict(L.source_block((name, range(k * 10, k * 10 + 2), 3)) for k, name in enumerate(["Millo1", "VariBreaks"]))
     sc = L.S.make_source_scene(1, L.S.source_samples("Millo1", SR), "clean", SR, 1.0)
-    for version in (1, 2):
+    for version in sorted(L.M.LAYOUTS):
+        blocks = dict(L.source_block((name, range(k * 10, k * 10 + 2), 3, version))
+                      for k, name in enumerate(["Millo1", "VariBreaks"]))
+        assert all(b[0].shape[1] == L.M.LAYOUTS[version][0] for b in blocks.values())
         model = L.fold_model(blocks, "Millo1", 1, version)
         assert model.version == version
         times, cpu = L.detect_with(model, sc.audio)
         assert cpu >= 0.0 and np.all(np.diff(times) > 0)
     # another network size (--hidden, --units): the numpy model runs it from its weights' shapes
-    model = L.fold_model(blocks, "Millo1", 1, 2, hidden=8, units=12)
+    model = L.fold_model(blocks, "Millo1", 1, max(L.M.LAYOUTS), hidden=8, units=12)
     assert model.w["c1_weight"].shape[0] == 8 and model.w["f1_weight"].shape[0] == 12
     times, _ = L.detect_with(model, sc.audio)
     assert np.all(np.diff(times) > 0)

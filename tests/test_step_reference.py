@@ -261,7 +261,7 @@ def _features_agree(y: np.ndarray, sr: int, p: OnsetConfig, rng: np.random.Gener
     half = rng.permutation(len(idx))[:len(idx) // 2]
     compared = 0
     for sel in (slice(None), slice(0, 1), half, slice(0, 0)):
-        for version in (1, 2):
+        for version in sorted(M.LAYOUTS):
             args = (e.env, e.power, e.background, e.n_fft, idx[sel], strengths[sel], snr[sel], p.lag, version)
             fast, plain = M.features(*args), M.features(*args, plain=True)
             channels, scalars = M.LAYOUTS[version]

@@ -34,16 +34,27 @@ from ..errors import AudioError
 BANDS = 16     # groups of mel bands
 BEFORE = 24    # frames before the candidate peak in the patch (70 ms at a 2.9 ms hop)
 AFTER = 12     # frames after it (35 ms)
-# per feature version: (patch channels, scalars) a model of that version reads; a version's
-# features begin with the previous version's.  1: band levels, envelope; scalar context (the
-# shipped model).  2: and each band's level above the decay of the tail before the candidate
-# (``tail_residual``), and that decay's slope (docs/onsets.md, "Rebounds under a ringing tail").
-LAYOUTS = {1: (BANDS + 1, BANDS + 6), 2: (2 * BANDS + 1, 2 * BANDS + 6)}
+# per feature version: (patch channels, scalars) a model of that version reads; every version's
+# features begin with version 1's.  1: band levels, envelope; scalar context (the shipped model).
+# 2: and each band's level above the decay of the tail before the candidate (``tail_residual``),
+# and that decay's slope (docs/onsets.md, "Rebounds under a ringing tail").  3: version 1's and
+# each band's level above the take's own tail (``template_residual``: what the drum's other
+# strokes rang like at the same time after their peak), the time since that stroke, how many
+# strokes the tail was read from and the candidate's strength against the stroke's.
+LAYOUTS = {1: (BANDS + 1, BANDS + 6), 2: (2 * BANDS + 1, 2 * BANDS + 6), 3: (2 * BANDS + 1, BANDS + 9)}
 FEATURE_VERSION = 1  # the shipped model's
 N_SCALARS = LAYOUTS[FEATURE_VERSION][1]
 # the tail's decay is fitted from its band's highest level in the patch up to the reference
 # frame, over at least this many frames (9 ms); over fewer the tail is taken as flat
 MIN_FIT = 3
+# version 3's take tail: the frames after a stroke's peak that it covers (140 ms), which
+# candidates are strokes it is read from (within this many dB of the take's strongest, the
+# strongest within ANCHOR_GAP frames), and how far after such a stroke a candidate may be
+# (frames) to be read against it
+TAIL = 48
+ANCHOR_DB = -10.0
+ANCHOR_GAP = 6
+MIN_AFTER = 2
 # votes for onset times closer than this are one onset
 GROUP = 0.008
 MODEL_FILE = "onset_model.npz"
@@ -108,10 +119,14 @@ def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: 
     rel = 20.0 * np.log10(strengths / max(strongest, 1e-30) + 1e-9)
     S = np.column_stack([(floor_p[:, c] - ref).T, height, np.full(len(idx), med), np.full(len(idx), mad),
                          rel, snr, (height - med) / (mad + 0.05)])
-    if version >= 2:
+    if version == 2:
         R, slope = tail_residual(level_p[:, c[:, None] + win[None, :]], BEFORE - lag)
         X = np.concatenate([X, np.transpose(R, (1, 0, 2))], axis=1)
         S = np.column_stack([S, slope.T])
+    if version == 3:
+        R, S3 = template_residual(level, np.asarray(idx, dtype=np.int64), rel)
+        X = np.concatenate([X, R], axis=1)
+        S = np.column_stack([S, S3])
     return Features(X.astype(np.float32), S.astype(np.float32))
 
 
@@ -133,16 +148,80 @@ def _features_compiled(env: np.ndarray, power: np.ndarray, background: np.ndarra
     level = 10.0 * np.log10(Pg + Bg + eps)
     floor = 10.0 * np.log10(Bg + eps)
     idx = np.asarray(idx, dtype=np.int64)
-    X, F, W = feature_patches(level, floor, env, idx, lag, BEFORE, AFTER, version >= 2)
+    X, F, W = feature_patches(level, floor, env, idx, lag, BEFORE, AFTER, version == 2)
     med = row_median(env[None, :])[0, 0]
     mad = 1.4826 * float(row_median(np.abs(env - med)[None, :])[0, 0])
     rel = 20.0 * np.log10(strengths / max(strongest, 1e-30) + 1e-9)
     S = feature_scalars(F, env[idx], med, np.float32(mad), np.float32(mad + 0.05), rel, snr)
-    if version >= 2:
+    if version == 2:
         R, slope = tail_residual(W, BEFORE - lag)
         X = np.concatenate([X, np.transpose(R, (1, 0, 2)).astype(np.float32)], axis=1)
         S = np.concatenate([S, slope.T.astype(np.float32)], axis=1)
+    if version == 3:
+        R, S3 = template_residual(level, idx, rel)
+        X = np.concatenate([X, R], axis=1)
+        S = np.concatenate([S, S3], axis=1)
     return Features(X, S)
+
+
+def anchors(idx: np.ndarray, rel: np.ndarray) -> np.ndarray:
+    """Which candidates (indices into ``idx``, in time order) are strokes version 3 reads the
+    take's tail from: within ``ANCHOR_DB`` of the take's strongest (``rel``, dB), and the
+    strongest within ``ANCHOR_GAP`` frames (the earlier of equals), so one a stroke."""
+    strong = np.flatnonzero(rel >= ANCHOR_DB)
+    keep = []
+    for k in strong:
+        near = strong[np.abs(idx[strong] - idx[k]) <= ANCHOR_GAP]
+        if all(rel[j] < rel[k] or (rel[j] == rel[k] and j >= k) for j in near):
+            keep.append(k)
+    return np.array(keep, dtype=np.int64)
+
+
+def template_residual(level: np.ndarray, idx: np.ndarray, rel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each band's level above what the drum's other strokes in the take rang like (version 3).
+
+    A rebound under a ringing tail adds energy above the primary's tail; the tail's own
+    rises (a buzz that builds, a head's beats, a room's decay) come back after every stroke
+    of the same drum at about the same time.  So the take is its own model of the tail: the
+    strokes (:func:`anchors`) give each band's level ``d`` frames after their peak, relative
+    to the peak, for ``d < TAIL``.  A candidate at least ``MIN_AFTER`` frames after a stroke
+    and within ``TAIL`` of it is read against that stroke: the expected level on the patch's
+    frames is the stroke's peak level plus the median of the *other* strokes' tails (its own
+    tail holds the candidate, if that is a rebound), the residual the level above it (0 on
+    frames before the stroke or past the tail).  ``level``: (bands, frames) dB.
+
+    Returns the residual (n, bands, BEFORE + AFTER + 1) and three scalars a candidate: the
+    time since the stroke as a fraction of ``TAIL`` (1 with no stroke before it), how many
+    strokes the median is of (0: none, the residual 0), and the candidate's strength against
+    the stroke's (dB).  float32, numpy only (both feature paths run it).
+    """
+    bands, n = level.shape
+    count = len(idx)
+    width = BEFORE + AFTER + 1
+    R = np.zeros((count, bands, width), dtype=np.float32)
+    S = np.zeros((count, 3), dtype=np.float32)
+    S[:, 0] = 1.0
+    a = anchors(idx, rel)
+    if len(a) < 2:
+        return R, S
+    peaks = idx[a]
+    pos = np.clip(peaks[:, None] + np.arange(TAIL)[None, :], 0, n - 1)
+    tails = level[:, pos] - level[:, peaks][:, :, None]                 # (bands, strokes, TAIL)
+    prev = np.searchsorted(peaks, idx - MIN_AFTER, side="right") - 1   # the last stroke that far before
+    win = np.arange(-BEFORE, AFTER + 1)
+    medians: dict[int, np.ndarray] = {}
+    for i in range(count):
+        j = int(prev[i])
+        if j < 0 or idx[i] - peaks[j] >= TAIL:
+            continue
+        if j not in medians:
+            medians[j] = np.median(np.delete(tails, j, axis=1), axis=1)  # (bands, TAIL)
+        d = idx[i] + win - peaks[j]
+        ok = (d >= 0) & (d < TAIL)
+        frames = np.clip(idx[i] + win[ok], 0, n - 1)
+        R[i][:, ok] = level[:, frames] - (level[:, peaks[j]][:, None] + medians[j][:, d[ok]])
+        S[i] = ((idx[i] - peaks[j]) / TAIL, len(a) - 1, rel[i] - rel[a[j]])
+    return R, S
 
 
 def tail_residual(W: np.ndarray, ref: int) -> tuple[np.ndarray, np.ndarray]:
