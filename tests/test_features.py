@@ -27,4 +27,3 @@ def test_bin_width_from_config_and_inverse():
     back = vector_to_onsets(v, cfg)
     assert back.times == pytest.approx([0.125]) and back.strengths == pytest.approx([0.5])
     assert not onset_vector(Onsets(np.zeros(0), np.zeros(0)), cfg).any()
-

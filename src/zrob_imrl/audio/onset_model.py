@@ -86,7 +86,9 @@ def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: 
     strength relative to the take's strongest candidate (dB; ``strongest``, or the largest of
     ``strengths``), its SNR and its height in
     robust deviations.  Version 2 adds, per group, ``tail_residual``'s level above the
-    tail's fitted decay on the same frames, and the decay's slope (dB per frame).
+    tail's fitted decay on the same frames, and the decay's slope (dB per frame).  Version 3
+    adds instead, per group, ``template_residual``'s level above the take's other strokes'
+    tails, and its three scalars.
 
     ``plain=True`` computes it with numpy alone (the reference form); the default does the
     sums, gathers and the scalars' arithmetic in compiled loops (:func:`_features_compiled`),
