@@ -457,6 +457,10 @@ def test_version_3_reads_a_candidate_against_the_takes_other_strokes_tails():
     two = np.array([110, 190, 200], dtype=np.int64)
     R2, S2 = M.template_residual(_take_of_strokes([110, 190], extra=[(200, -8.0)]), two, np.array([0.0, 0.0, -12.0]))
     assert S2[2, 1] == 1 and np.allclose(R2[2, :, at], above, atol=0.05)
+    # the candidates in another order: each its same features
+    order = np.random.default_rng(1).permutation(len(idx))
+    Ro, So = M.template_residual(level, idx[order], rel[order])
+    assert np.array_equal(Ro, R[order]) and np.array_equal(So, S[order])
     # one stroke alone gives nothing to read against
     R1, S1 = M.template_residual(level, idx[:1], rel[:1])
     assert not R1.any() and S1[0, 1] == 0

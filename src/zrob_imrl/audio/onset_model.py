@@ -167,7 +167,7 @@ def _features_compiled(env: np.ndarray, power: np.ndarray, background: np.ndarra
 
 
 def anchors(idx: np.ndarray, rel: np.ndarray) -> np.ndarray:
-    """Which candidates (indices into ``idx``, in time order) are strokes version 3 reads the
+    """Which candidates (indices into ``idx``) are strokes version 3 reads the
     take's tail from: within ``ANCHOR_DB`` of the take's strongest (``rel``, dB), and the
     strongest within ``ANCHOR_GAP`` frames (the earlier of equals), so one a stroke."""
     strong = np.flatnonzero(rel >= ANCHOR_DB)
@@ -206,6 +206,7 @@ def template_residual(level: np.ndarray, idx: np.ndarray, rel: np.ndarray) -> tu
     a = anchors(idx, rel)
     if len(a) < 2:
         return R, S
+    a = a[np.argsort(idx[a], kind="stable")]   # in time order whatever the candidates' order
     peaks = idx[a]
     pos = np.clip(peaks[:, None] + np.arange(TAIL)[None, :], 0, n - 1)
     tails = level[:, pos] - level[:, peaks][:, :, None]                 # (bands, strokes, TAIL)
