@@ -164,13 +164,38 @@ def calibrate_fold(model: M.OnsetModel, layers: tuple, seed: int = 0):
         return C.calibrate_onsets(StandinRig(cfg, seed=0), cfg, seed=seed, base=model)
 
 
+#: ``--click-gate DB``: drop detections whose waveform is a click's (:func:`not_clicks`), or None
+CLICK_GATE: float | None = None
+
+
 def detect_with(model: M.OnsetModel, y: np.ndarray, p: OnsetConfig | None = None) -> tuple[np.ndarray, float]:
     """Onset times by ``detect_onsets`` (default config, or ``p``) with ``model`` in place of the
-    shipped one, and the CPU time it took (s, this thread)."""
+    shipped one (and the click gate, ``CLICK_GATE``), and the CPU time it took (s, this thread)."""
     with mock.patch.object(M, "default_model", lambda: model):
         t = time.thread_time()
         times = detect_onsets(y, SR, p).times
+        if CLICK_GATE is not None:
+            times = times[not_clicks(y, times, CLICK_GATE)]
         return times, time.thread_time() - t
+
+
+def not_clicks(y: np.ndarray, times: np.ndarray, below_db: float) -> np.ndarray:
+    """Which detections are not a click's: a servo click rings out in under a millisecond
+    (``servo_click``), a stroke rings for tens.  A detection is a click when the RMS of the
+    signal 6-26 ms after it is more than ``-below_db`` dB under the highest 1 ms RMS from 2 ms
+    before to 3 ms after it (strokes measured: -12 dB at the lowest, a click alone: silence)."""
+    ms = SR // 1000
+    keep = np.ones(len(times), dtype=bool)
+    for k, t in enumerate(times):
+        s = int(round(t * SR))
+        attack = y[max(0, s - 2 * ms): s + 3 * ms].astype(np.float64)
+        tail = y[s + 6 * ms: s + 26 * ms].astype(np.float64)
+        if len(attack) < ms or len(tail) == 0:
+            continue
+        peak = float(np.sqrt(np.convolve(attack ** 2, np.ones(ms) / ms, "valid").max()))
+        rest = float(np.sqrt(np.mean(tail ** 2)))
+        keep[k] = 20.0 * np.log10((rest + 1e-12) / (peak + 1e-12)) >= below_db
+    return keep
 
 
 # an unmatched detection's delay after the last true onset before it (s): the bins' upper
@@ -374,6 +399,8 @@ def _score_given(args, left_out: list[str], installed: list[str]) -> int:
 
 
 def main(args) -> int:
+    global CLICK_GATE
+    CLICK_GATE = getattr(args, "click_gate", None)
     # a source left out of everything (--exclude) keeps the others' seeds: they come from
     # the source's place among all installed ones
     installed = S.sources(SR)
@@ -427,7 +454,8 @@ def main(args) -> int:
           f"training: {args.train_scenes} scenes per source (recipe {recipe}, {n_cand}, {time.time() - t0:.0f} s), "
           f"{args.epochs} epochs, features v{version}, network {args.hidden or T.tuning.HIDDEN} channels / "
           f"{args.units or T.tuning.UNITS} units{f' x {args.ensemble} seeds' if getattr(args, 'ensemble', 1) > 1 else ''}{f', training seed {args.seed}' if getattr(args, 'seed', 0) else ''}; test: {args.test_scenes} scenes x {args.duration:.0f} s per source and condition, "
-          f"{len(S.NUISANCES)} clips without strokes per source; F1 at +-20 ms", flush=True)
+          f"{len(S.NUISANCES)} clips without strokes per source; F1 at +-20 ms"
+          f"{f'; click gate at {CLICK_GATE:g} dB' if CLICK_GATE is not None else ''}", flush=True)
     thresholds = tuple(args.min_prob or [])
     results: dict[str, dict] = {}
     for n_done, name in enumerate(left_out):

@@ -631,3 +631,37 @@ def test_a_given_model_is_scored_on_the_fresh_drum_and_nothing_is_trained(capsys
         assert bench_onsets.main(argv) == 2
         out = capsys.readouterr().out
         assert out.count("\n") == 1 and out.startswith("bench_onsets: ")
+
+
+def test_the_click_gate_drops_a_click_and_keeps_every_recorded_stroke():
+    """``--click-gate``: a servo click alone (in silence or over a floor 60 dB under it) rings
+    out in under a millisecond and is dropped; every recorded hit of every source rings on and
+    is kept, also with a click 3-15 ms before it; the gate runs inside ``detect_with``."""
+    pytest.importorskip("onset_scenes")
+    require_system("hydrogen")
+    from unittest import mock
+
+    import onsets_loso as L
+    from zrob_imrl.audio.onset_tuning import servo_click
+
+    rng = np.random.default_rng(4)
+    for floor in (0.0, 1e-3):
+        y = floor * rng.standard_normal(SR).astype(np.float32)
+        y[10000:10000 + int(0.004 * SR)] += servo_click(rng, SR)
+        assert not L.not_clicks(y, np.array([10000 / SR]), -30.0).any()
+    hits = [s for n in L.S.SOURCES if n != "FluidR3" for s in L.S.drum_samples(n, SR)]
+    assert len(hits) > 50
+    for s in hits:
+        y = np.zeros(SR, dtype=np.float32)
+        start = 20000 - s.pre
+        y[start:start + len(s.audio)] += 0.5 * s.audio[:SR - start]
+        before = 20000 - int(rng.uniform(0.003, 0.015) * SR)
+        y[before:before + int(0.004 * SR)] += 0.1 * servo_click(rng, SR)
+        assert L.not_clicks(y, np.array([20000 / SR, before / SR]), -30.0).all(), s.name
+    # detect_with applies it: the stroke's onset passes at -30 dB, none would at +100 dB
+    model = L.M.default_model()
+    with mock.patch.object(L, "CLICK_GATE", -30.0):
+        assert len(L.detect_with(model, y)[0]) >= 1
+    with mock.patch.object(L, "CLICK_GATE", 100.0):
+        assert len(L.detect_with(model, y)[0]) == 0
+    assert len(L.not_clicks(y, np.zeros(0), -30.0)) == 0
