@@ -127,7 +127,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="--calibrate: the fraction of the calibration scenes' strokes with swelling tails "
                          "(calibrate.SWELLS; 0: the scenes as before the swells)")
     ap.add_argument("--click-gate", type=float, default=None, metavar="DB",
-                    help="drop detections whose signal 6-26 ms on is more than -DB dB under their attack (a click's)")
+                    help="drop detections whose signal 6-26 ms on is more than -DB dB under their attack and "
+                         "no more than --click-gate-over dB over the signal 30-10 ms before (a click's)")
+    ap.add_argument("--click-gate-over", type=float, default=3.0, metavar="DB",
+                    help="the click gate's second test (default 3; inf: the attack test alone)")
     ap.add_argument("--workers", type=int, default=2, help="processes making the training scenes' candidates")
     ap.add_argument("--models", metavar="DIR",
                     help="keep each fold's trained model in DIR and read it from there when the same fold "
