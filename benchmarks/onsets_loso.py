@@ -167,7 +167,7 @@ def calibrate_fold(model: M.OnsetModel, layers: tuple, seed: int = 0):
 #: ``--click-gate DB [--click-gate-over DB]``: drop detections whose waveform is a click's
 #: (:func:`not_clicks`), or None
 CLICK_GATE: float | None = None
-CLICK_GATE_OVER: float | None = 3.0
+CLICK_GATE_OVER = 3.0
 
 
 def detect_with(model: M.OnsetModel, y: np.ndarray, p: OnsetConfig | None = None) -> tuple[np.ndarray, float]:
@@ -181,15 +181,15 @@ def detect_with(model: M.OnsetModel, y: np.ndarray, p: OnsetConfig | None = None
         return times, time.thread_time() - t
 
 
-def not_clicks(y: np.ndarray, times: np.ndarray, below_db: float, over_db: float | None = 3.0) -> np.ndarray:
+def not_clicks(y: np.ndarray, times: np.ndarray, below_db: float, over_db: float = 3.0) -> np.ndarray:
     """Which detections are not a click's: a servo click rings out in under a millisecond
     (``servo_click``), a stroke rings for tens.  A detection is a click when the RMS of the
     signal 6-26 ms after it is more than ``-below_db`` dB under the highest 1 ms RMS from 2 ms
     before to 3 ms after it (strokes measured: -12 dB at the lowest, a click alone in silence:
-    silence) and, unless ``over_db`` is None, no more than ``over_db`` dB over the signal 30-10 ms
-    before it (a click's tail is the background it stood out of; a stroke's, also a rebound's
-    on a tail, rings above it).  ``over_db=None`` is the first form, which a quiet click over a
-    noise floor passes (docs/onsets.md)."""
+    silence) and no more than ``over_db`` dB over the signal 30-10 ms before it (a click's tail
+    is the background it stood out of; a stroke's, also a rebound's on a tail, rings above it).
+    ``over_db=inf`` is the first form, the attack test alone, which a quiet click over a noise
+    floor passes (docs/onsets.md)."""
     ms = SR // 1000
     keep = np.ones(len(times), dtype=bool)
     for k, t in enumerate(times):
@@ -202,7 +202,7 @@ def not_clicks(y: np.ndarray, times: np.ndarray, below_db: float, over_db: float
         peak = float(np.sqrt(np.convolve(attack ** 2, np.ones(ms) / ms, "valid").max()))
         rest = float(np.sqrt(np.mean(tail ** 2)))
         click = 20.0 * np.log10((rest + 1e-12) / (peak + 1e-12)) < below_db
-        if over_db is not None and len(before):
+        if len(before):
             click &= 20.0 * np.log10((rest + 1e-12) / (float(np.sqrt(np.mean(before ** 2))) + 1e-12)) <= over_db
         keep[k] = not click
     return keep
@@ -411,8 +411,7 @@ def _score_given(args, left_out: list[str], installed: list[str]) -> int:
 def main(args) -> int:
     global CLICK_GATE, CLICK_GATE_OVER
     CLICK_GATE = getattr(args, "click_gate", None)
-    over = getattr(args, "click_gate_over", 3.0)
-    CLICK_GATE_OVER = None if over is not None and over >= 1e9 else over
+    CLICK_GATE_OVER = getattr(args, "click_gate_over", 3.0)
     # a source left out of everything (--exclude) keeps the others' seeds: they come from
     # the source's place among all installed ones
     installed = S.sources(SR)
@@ -468,7 +467,7 @@ def main(args) -> int:
           f"{args.units or T.tuning.UNITS} units{f' x {args.ensemble} seeds' if getattr(args, 'ensemble', 1) > 1 else ''}{f', training seed {args.seed}' if getattr(args, 'seed', 0) else ''}; test: {args.test_scenes} scenes x {args.duration:.0f} s per source and condition, "
           f"{len(S.NUISANCES)} clips without strokes per source; F1 at +-20 ms"
           f"{f'; click gate at {CLICK_GATE:g} dB' if CLICK_GATE is not None else ''}"
-          f"{f' and {CLICK_GATE_OVER:g} dB over the background' if CLICK_GATE is not None and CLICK_GATE_OVER is not None else ''}",
+          f"{f' and {CLICK_GATE_OVER:g} dB over the background' if CLICK_GATE is not None and CLICK_GATE_OVER < np.inf else ''}",
           flush=True)
     thresholds = tuple(args.min_prob or [])
     results: dict[str, dict] = {}

@@ -654,7 +654,7 @@ def test_the_click_gate_drops_a_click_and_keeps_every_recorded_stroke():
     y = 1e-3 * rng.standard_normal(SR).astype(np.float32)
     y[10000:10000 + int(0.004 * SR)] += 0.02 * servo_click(rng, SR)
     at = np.array([10000 / SR])
-    assert L.not_clicks(y, at, -30.0, None).all() and not L.not_clicks(y, at, -12.0).any()
+    assert L.not_clicks(y, at, -30.0, np.inf).all() and not L.not_clicks(y, at, -12.0).any()
     hits = [s for n in L.S.SOURCES if n != "FluidR3" for s in L.S.drum_samples(n, SR)]
     assert len(hits) > 50
     for s in hits:
@@ -663,12 +663,12 @@ def test_the_click_gate_drops_a_click_and_keeps_every_recorded_stroke():
         y[start:start + len(s.audio)] += 0.5 * s.audio[:SR - start]
         before = 20000 - int(rng.uniform(0.003, 0.015) * SR)
         y[before:before + int(0.004 * SR)] += 0.1 * servo_click(rng, SR)
-        for below, over in ((-30.0, None), (-12.0, 3.0)):
+        for below, over in ((-30.0, np.inf), (-12.0, 3.0)):
             assert L.not_clicks(y, np.array([20000 / SR, before / SR]), below, over).all(), s.name
     # detect_with applies it: the stroke's onset passes at -30 dB, none would at +100 dB
     model = L.M.default_model()
     with mock.patch.object(L, "CLICK_GATE", -30.0):
         assert len(L.detect_with(model, y)[0]) >= 1
-    with mock.patch.object(L, "CLICK_GATE", 100.0), mock.patch.object(L, "CLICK_GATE_OVER", None):
+    with mock.patch.object(L, "CLICK_GATE", 100.0), mock.patch.object(L, "CLICK_GATE_OVER", np.inf):
         assert len(L.detect_with(model, y)[0]) == 0
     assert len(L.not_clicks(y, np.zeros(0), -30.0)) == 0
