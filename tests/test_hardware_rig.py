@@ -2,7 +2,7 @@
 
 The microphone is a fake recorder on its own clock (perf_counter + 1000 s) that puts a
 click where the simulated hardware really was at the stroke's lowest point: the
-simulated AK motor's receive time of the lowest setpoint (CAN) or the fake board's own
+time the lowest setpoint went onto the bus to the simulated AK motor (CAN) or the fake board's own
 start time (serial).  The recorded CAN training run's microphone is an ALSA file PCM
 (``alsafile.py``) opened through the real PortAudio/ALSA capture code.  Only in-process
 buses and pseudo-terminals are used.
@@ -65,10 +65,11 @@ class FakeRecorder:
 
 
 def lowest_setpoint_times(motor, sim=None):
-    """perf_counter times at which a simulated AK motor received the lowest setpoint of
-    each stroke (a local minimum below 0.3 rad, strokes at least 0.2 s apart).  With
-    ``sim``: once it has handled every frame sent so far (a loaded machine may run the
-    simulated motors' thread well behind the driver's)."""
+    """perf_counter times at which the lowest setpoint of each stroke (a local minimum
+    below 0.3 rad, strokes at least 0.2 s apart) went onto the bus to a simulated AK
+    motor: a real bus delivers it within a millisecond, while a loaded machine may run the
+    simulated motors' thread 100 ms behind, which is the test machine's lag, not the rig's.
+    With ``sim``: once it has handled every frame sent so far."""
     if sim is not None:
         assert sim.wait_idle()
     cmds = motor.commands
@@ -76,7 +77,7 @@ def lowest_setpoint_times(motor, sim=None):
     for k in range(1, len(cmds) - 1):
         if cmds[k][1] < cmds[k - 1][1] and cmds[k][1] <= cmds[k + 1][1] and cmds[k][1] < 0.3:
             if not any(abs(cmds[k][0] - s) < 0.2 for s in out):
-                out.append(cmds[k][0])
+                out.append(cmds[k][6])
     return out
 
 
@@ -103,8 +104,8 @@ def can_rig():
 
 
 def hit_time(rig, take):
-    """Pattern time of the click in ``take`` by the driver's start: when motor 1 received
-    its lowest setpoint, however late the machine made that."""
+    """Pattern time of the click in ``take`` by the driver's start: when motor 1's lowest
+    setpoint went onto the bus, however late the machine made that."""
     tel = take.telemetry
     due = tel["start"] + tel["t"] - tel["t_begin"]
     (hit,) = [c for c in rig.clicks() if due[0] <= c <= due[-1] + 0.1]

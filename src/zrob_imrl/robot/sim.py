@@ -17,6 +17,7 @@ bus exists only inside one process).
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from dataclasses import dataclass, field
@@ -61,7 +62,10 @@ class SimAkMotor:
     error: int = 0                # injected error code, reported in byte 7
     silent: bool = False          # stop replying
     short_replies: bool = False   # 6-byte replies (older firmware)
-    commands: list = field(default_factory=list)   # (perf_counter, p, v, kp, kd, t) decoded
+    # decoded (received, p, v, kp, kd, t, sent): perf_counter times at which the serving
+    # thread got the frame and at which the driver put it on the bus (a real bus delivers in
+    # well under a millisecond; a loaded machine may run this thread 100 ms behind)
+    commands: list = field(default_factory=list)
     specials: list = field(default_factory=list)   # "enter" | "exit" | "zero"
     _last: float | None = None
 
@@ -118,6 +122,20 @@ class SimAkMotor:
                                   - self.cooling * (self.temperature - self.ambient))
 
 
+def _clock_offset(tries: int = 20) -> float:
+    """time.time() - time.perf_counter(), from the reading pair least disturbed by a thread
+    switch (the virtual bus stamps frames with time.time(), the driver's telemetry uses
+    perf_counter): a switch between two readings would shift every converted stamp."""
+    best, offset = math.inf, 0.0
+    for _ in range(tries):
+        a = time.perf_counter()
+        wall = time.time()
+        b = time.perf_counter()
+        if b - a < best:
+            best, offset = b - a, wall - (a + b) / 2
+    return offset
+
+
 class SimAkMotors:
     """Simulated motors answering on one python-can bus, served by one thread."""
 
@@ -155,6 +173,7 @@ class SimAkMotors:
                 os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
             except (AttributeError, OSError):
                 pass
+        wall_minus_perf = _clock_offset()
         try:
             while not self._stop.is_set():
                 msg = self.bus.recv(timeout=0.01)
@@ -182,7 +201,8 @@ class SimAkMotors:
                         m.position = 0.0
                 else:
                     cmd = m.decode(d)
-                    m.commands.append((now, *cmd))
+                    sent = min(now, msg.timestamp - wall_minus_perf)   # the bus stamps frames at send
+                    m.commands.append((now, *cmd, sent))
                     if m.enabled:
                         self._targets[m.motor_id] = cmd
                 if not m.silent:
