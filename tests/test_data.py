@@ -15,7 +15,7 @@ pa = pytest.importorskip("pyarrow")
 pq = pytest.importorskip("pyarrow.parquet")
 
 from zrob_imrl.data import (  # noqa: E402
-    INTERRUPTED, PENDING, TAKES, DataError, TakeRecorder, read_takes, read_telemetry, set_aside_after,
+    INTERRUPTED, PART, PENDING, TAKES, DataError, TakeRecorder, read_takes, read_telemetry, set_aside_after,
     take_name,
 )
 
@@ -95,7 +95,29 @@ def test_resume_sets_the_takes_after_the_checkpoint_aside(tmp_path):
     assert set_aside_after(tmp_path, 2) == 2
     assert len(read_takes(tmp_path)) == 2
     assert sorted(p.name for p in (tmp_path / TAKES / INTERRUPTED).iterdir()) == [
-        take_name(2, 1) + ".parquet", take_name(2, 2) + ".parquet"]
+        take_name(2, 1) + PART, take_name(2, 2) + PART]
+
+
+def test_a_run_cut_short_before_the_pending_files_were_arrow_resumes(tmp_path):
+    """Runs recorded before kept their episode in progress as one-row Parquet files: a
+    resume reads, sets aside and merges them beside the new Arrow ones."""
+    rec = TakeRecorder(tmp_path, ARMS, audio=False)
+    for st in (1, 2, 3):
+        rec.add(row(1, st, st))
+    rec.flush()
+    rec.close()
+    pending = tmp_path / TAKES / PENDING
+    old = pending / (take_name(1, 2) + ".parquet")
+    with pa.memory_map(str(pending / (take_name(1, 2) + PART))) as f:
+        pq.write_table(pa.ipc.open_file(f).read_all(), old)   # as the old writer wrote it
+    (pending / (take_name(1, 2) + PART)).unlink()
+    assert read_takes(tmp_path).column("take").to_pylist() == [1, 2, 3]
+    # the checkpoint came after step 2 of episode 1: step 3 is redone; a later episode's
+    # resume merges what is left
+    assert set_aside_after(tmp_path, 1, step=2) == 1
+    assert set_aside_after(tmp_path, 2) == 0
+    assert sorted(p.name for p in (tmp_path / TAKES).glob("*.parquet")) == ["e0001.parquet"]
+    assert read_takes(tmp_path, pending=False).column("take").to_pylist() == [1, 2]
 
 
 def test_a_run_without_takes_says_so(tmp_path):
@@ -235,7 +257,7 @@ def test_the_writer_is_a_process_of_its_own_that_ignores_ctrl_c(tmp_path):
     audio = np.zeros(800, np.float32)
     rec.add(row(1, 1, 0), audio, 8000, -0.3)
     # the hand-over wakes nobody: the feeder finds the take by itself
-    assert _wait_until(lambda: (tmp_path / TAKES / PENDING / "e0001_s001.parquet").is_file())
+    assert _wait_until(lambda: (tmp_path / TAKES / PENDING / f"e0001_s001{PART}").is_file())
     rec.flush()                                                     # it is up and running ...
     os.kill(pid, signal.SIGINT)                                     # ... and a Ctrl-C sent to it anyway
     rec.end_episode(1)

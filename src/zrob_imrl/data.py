@@ -6,7 +6,7 @@ onset detector, to fit the simulator to the rig and to show what happened.  Unde
 directory (``docs/data.md`` has the schema)::
 
     takes/e0001.parquet          one row per take of episode 1 (written when the episode ends)
-    takes/.pending/e0002_s003.parquet   takes of the episode in progress, one file each
+    takes/.pending/e0002_s003.arrow     takes of the episode in progress, one file each (Arrow IPC)
     telemetry/e0001.parquet      hardware takes: one row per tick and arm
     audio/e0001_s001.flac        what the microphone heard, pattern time of sample 0 inside
 
@@ -43,6 +43,7 @@ from .errors import ZRobError
 
 TAKES, TELEMETRY, AUDIO = "takes", "telemetry", "audio"
 PENDING, INTERRUPTED = ".pending", "_interrupted"
+PART = ".arrow"   # a pending take's file
 
 
 class DataError(ZRobError):
@@ -135,6 +136,34 @@ def telemetry_table(episode: int, step: int, tel: dict[str, Any]):
             v = d.get(key)
             cols[key].append(np.full(n, np.nan) if v is None else np.asarray(v, np.float64)[:n])
     return pa.table({c: np.concatenate(v) for c, v in cols.items()})
+
+
+def _write_part(table, path: Path) -> None:
+    """A pending take's table as an Arrow IPC file, atomically and without fsync: read
+    back once, when its episode is merged, it needs none of Parquet's encoding (a tenth of
+    the CPU of a one-row Parquet file; ``benchmarks/bench_record.py``)."""
+    import pyarrow as pa
+
+    from .fsio import atomic_file
+
+    with atomic_file(path, durable=False) as f:   # creates the directory
+        with pa.ipc.new_file(f, table.schema) as out:
+            out.write_table(table)
+
+
+def _pending_parts(root: Path, pattern: str = "e*_s*") -> list[Path]:
+    """``root/.pending``'s take files matching ``pattern``, in name order: Arrow IPC, and
+    the Parquet of runs recorded before (a run cut short then and resumed now)."""
+    return sorted(p for suffix in (PART, ".parquet") for p in (root / PENDING).glob(pattern + suffix))
+
+
+def _read_part(path: Path):
+    import pyarrow as pa
+
+    _, pq = _pa()
+    if path.suffix == ".parquet":
+        return pq.read_table(path)
+    return pa.ipc.open_file(pa.py_buffer(path.read_bytes())).read_all()
 
 
 def _write_table(table, path: Path, durable: bool = True) -> None:
@@ -505,29 +534,26 @@ class _Writer:
             row = dict(row, audio=f"{AUDIO}/{name}.flac")
             save_audio(self.path / row["audio"], audio, int(sr), t0=float(t0), durable=False)
         cols = {f.name: [row.get(f.name)] for f in self.schema}
-        _write_table(pa.Table.from_pydict(cols, schema=self.schema),
-                     self.path / TAKES / PENDING / f"{name}.parquet", durable=False)
+        _write_part(pa.Table.from_pydict(cols, schema=self.schema), self.path / TAKES / PENDING / f"{name}{PART}")
         if telemetry is not None:
             table = telemetry_table(int(row["episode"]), int(row["step"]), telemetry)
             if table is not None:
-                _write_table(table, self.path / TELEMETRY / PENDING / f"{name}.parquet", durable=False)
+                _write_part(table, self.path / TELEMETRY / PENDING / f"{name}{PART}")
         self.takes += 1
 
 
 def compact_episode(root: Path, episode: int) -> Path | None:
-    """``root/.pending/eNNNN_s*.parquet`` -> ``root/eNNNN.parquet`` (atomic), then drop them.
+    """``root/.pending/eNNNN_s*.arrow`` -> ``root/eNNNN.parquet`` (atomic), then drop them.
 
     Rerunning it after a crash between the two steps is safe: the merged file is made
     again from the pending ones.
     """
-    _, pq = _pa()
-    import pyarrow as pa
-
-    parts = sorted((root / PENDING).glob(f"e{episode:04d}_s*.parquet"))
+    pa, _ = _pa()
+    parts = _pending_parts(root, f"e{episode:04d}_s*")
     if not parts:
         return None
     out = root / f"e{episode:04d}.parquet"
-    _write_table(pa.concat_tables([pq.read_table(p) for p in parts]), out)
+    _write_table(pa.concat_tables([_read_part(p) for p in parts], promote_options="default"), out)
     for p in parts:
         p.unlink()
     return out
@@ -553,12 +579,12 @@ def set_aside_after(run_path: str | Path, episode: int, step: int = 0) -> int:
         for p in sorted((run / sub).glob("e*.parquet")):
             if int(p.name[1:5]) >= episode:  # compacted, but the checkpoint after it was not written
                 aside(p, sub)
-        for p in sorted((run / sub / PENDING).glob("e*_s*.parquet")):
+        for p in _pending_parts(run / sub):
             ep, st = int(p.name[1:5]), int(p.name[7:10])
             if not covered(ep, st):
                 aside(p, sub)
                 moved += sub == TAKES
-        finished = {int(p.name[1:5]) for p in (run / sub / PENDING).glob("e*_s*.parquet")} - {episode}
+        finished = {int(p.name[1:5]) for p in _pending_parts(run / sub)} - {episode}
         for ep in sorted(finished):         # episodes the checkpoint covers whose compaction was cut short
             compact_episode(run / sub, ep)
     return moved
@@ -579,17 +605,17 @@ def read_telemetry(run_path: str | Path, pending: bool = True):
 
 
 def _read(root: Path, pending: bool):
-    pa, pq = _pa()
+    pa, _ = _pa()
     files = sorted(root.glob("e*.parquet"))
     if pending:  # a crash between a compaction's rename and its clean-up leaves both: the merged file wins
         merged = {f.name[:5] for f in files}
-        files += [f for f in sorted((root / PENDING).glob("e*_s*.parquet")) if f.name[:5] not in merged]
+        files += [f for f in _pending_parts(root) if f.name[:5] not in merged]
     if not files:
         if root.name == TAKES and not root.is_dir():
             raise DataError(f"{str(root.parent)!r} has no recorded takes ({TAKES}/ is missing)")
         return pa.table({})
     try:
-        table = pa.concat_tables([pq.read_table(f) for f in files], promote_options="default")
+        table = pa.concat_tables([_read_part(f) for f in files], promote_options="default")
     except (OSError, pa.ArrowInvalid) as exc:
         raise DataError(f"cannot read the takes under {str(root)!r}: {exc}") from None
     keys = ["episode", "step"]
