@@ -120,6 +120,25 @@ def test_a_run_cut_short_before_the_pending_files_were_arrow_resumes(tmp_path):
     assert read_takes(tmp_path, pending=False).column("take").to_pylist() == [1, 2]
 
 
+def test_an_unreadable_pending_take_is_named_and_kept(tmp_path):
+    """A pending file that does not read (a disk fault; the writer itself never leaves
+    one half-written) stops the resume's merge with a DataError naming it, and nothing
+    of the episode is dropped."""
+    rec = TakeRecorder(tmp_path, ARMS, audio=False)
+    for st in (1, 2):
+        rec.add(row(1, st, st))
+    rec.flush()
+    rec.close()
+    bad = tmp_path / TAKES / PENDING / (take_name(1, 2) + PART)
+    bad.write_bytes(bad.read_bytes()[:40])
+    for call in (lambda: set_aside_after(tmp_path, 2), lambda: read_takes(tmp_path)):
+        with pytest.raises(DataError, match=f"cannot read .*{bad.name}"):
+            call()
+    assert sorted(p.name for p in (tmp_path / TAKES / PENDING).iterdir()) == [
+        take_name(1, 1) + PART, take_name(1, 2) + PART]
+    assert not (tmp_path / TAKES / "e0001.parquet").exists()
+
+
 def test_a_run_without_takes_says_so(tmp_path):
     with pytest.raises(DataError, match="has no recorded takes"):
         read_takes(tmp_path)

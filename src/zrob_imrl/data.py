@@ -158,12 +158,15 @@ def _pending_parts(root: Path, pattern: str = "e*_s*") -> list[Path]:
 
 
 def _read_part(path: Path):
-    import pyarrow as pa
-
-    _, pq = _pa()
-    if path.suffix == ".parquet":
-        return pq.read_table(path)
-    return pa.ipc.open_file(pa.py_buffer(path.read_bytes())).read_all()
+    """One table file of a run (Parquet, or a pending take's Arrow IPC); DataError naming
+    the file if it cannot be read."""
+    pa, pq = _pa()
+    try:
+        if path.suffix == ".parquet":
+            return pq.read_table(path)
+        return pa.ipc.open_file(pa.py_buffer(path.read_bytes())).read_all()
+    except (OSError, pa.ArrowException) as exc:
+        raise DataError(f"cannot read {str(path)!r}: {exc}") from None
 
 
 def _write_table(table, path: Path, durable: bool = True) -> None:
@@ -614,9 +617,10 @@ def _read(root: Path, pending: bool):
         if root.name == TAKES and not root.is_dir():
             raise DataError(f"{str(root.parent)!r} has no recorded takes ({TAKES}/ is missing)")
         return pa.table({})
+    parts = [_read_part(f) for f in files]
     try:
-        table = pa.concat_tables([_read_part(f) for f in files], promote_options="default")
-    except (OSError, pa.ArrowInvalid) as exc:
+        table = pa.concat_tables(parts, promote_options="default")
+    except pa.ArrowException as exc:
         raise DataError(f"cannot read the takes under {str(root)!r}: {exc}") from None
     keys = ["episode", "step"]
     return table.sort_by([(k, "ascending") for k in keys]) if set(keys) <= set(table.column_names) else table
