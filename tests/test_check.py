@@ -22,7 +22,7 @@ from alsafile import write_asoundrc
 from zrob_imrl import load_config
 from zrob_imrl.check import check_rig, stroke_plan
 
-from test_hardware_rig import FakeRecorder, lowest_setpoint_times
+from test_hardware_rig import FakeRecorder, late_at_strokes, lowest_setpoint_times
 
 pytest.importorskip("can")
 pytest.importorskip("serial")
@@ -93,6 +93,30 @@ def test_can_rig_passes_every_step(channel):
         assert 0.02 <= st.values["latency"] < 0.1 and "zrob calibrate --save" in st.detail
     assert all(s.line().startswith("OK   ") for s in result.steps)
     json.dumps(result.to_dict(), allow_nan=False)
+
+
+@pytest.mark.parametrize("late_takes", [1, 3])
+def test_a_host_that_falls_behind_at_the_stroke_is_played_again_then_named(channel, late_takes):
+    """The stroke's onset in a take whose setpoints around the lowest point were skipped
+    gives the host's delay, not the rig's latency: the check plays the stroke again (up
+    to twice); late in every take, the step fails naming the host, with the motors safe."""
+    from zrob_imrl.robot.sim import SimAkMotors
+
+    cfg = can_cfg(channel, "audio.latency=0.02")
+    with SimAkMotors(channel) as sim:
+        drv, state = late_at_strokes(cfg, late_takes)
+        result = check_rig(cfg, driver=drv, recorder=FakeRecorder(cfg.audio.sr, hits_of(sim, 0.03)))
+        assert result.safe and ended_safe(sim)
+    if late_takes == 1:
+        assert result.ok and state["left"] == 0
+        assert 0.02 <= result.steps[4].values["latency"] < 0.1
+    else:
+        assert not result.ok and names(result) == STEPS_CAN[:5] and state["left"] == 0
+        st = result.failed
+        # of the 40 ms skipped, those from 20 ms before the lowest point to the 10 ms after
+        # it that Take.skipped_near looks at
+        assert "the host fell behind at the stroke in 3 takes (30 ms of setpoints skipped)" in st.detail
+        assert "keep the host idle" in st.fix and st.values["skipped"] == pytest.approx(0.03)
 
 
 def test_no_answer_stops_at_that_motor_and_ends_safe(channel):

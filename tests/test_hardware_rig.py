@@ -19,7 +19,7 @@ import pytest
 from zrob_imrl import load_config
 from zrob_imrl.audio.capture import Recording
 from zrob_imrl.audio.onsets import detect_onsets
-from zrob_imrl.calibrate import calibrate, calibration_plan, save_latency
+from zrob_imrl.calibrate import LATE_SKIP, calibrate, calibration_plan, save_latency
 from zrob_imrl.errors import DriverError
 from zrob_imrl.rig import HardwareRig, make_rig
 
@@ -79,6 +79,39 @@ def lowest_setpoint_times(motor, sim=None):
             if not any(abs(cmds[k][0] - s) < 0.2 for s in out):
                 out.append(cmds[k][6])
     return out
+
+
+def late_at_strokes(cfg, late_takes: int):
+    """A CanDriver whose host falls behind at the right arm's stroke in its first
+    ``late_takes`` takes: the tick due 20 ms before the lowest point wakes 20 periods
+    late, so the driver skips the 40 ms of setpoints around it (its rule for a host
+    that fell behind), on a deterministic clock otherwise."""
+    from zrob_imrl.robot.can import CanDriver
+    from zrob_imrl.robot.driver import sleep_until
+
+    period = 1 / cfg.robot.can.rate
+    state = {"left": late_takes, "at": None}
+
+    def wait(deadline):
+        sleep_until(deadline)
+        at = state["at"]
+        return deadline + 20 * period if at is not None and at <= deadline < at + period else deadline
+
+    drv = CanDriver(cfg, wait=wait)
+    perform = drv.perform
+
+    def perform_late(plan, t_begin, t_end, on_start=None):
+        def started(start):
+            state["at"] = None
+            if plan.strokes and plan.strokes[0].arm == "right" and state["left"] > 0:
+                state["left"] -= 1
+                state["at"] = start + plan.strokes[0].time - t_begin - 0.02
+            if on_start is not None:
+                on_start(start)
+        return perform(plan, t_begin, t_end, on_start=started)
+
+    drv.perform = perform_late
+    return drv, state
 
 
 def first_onset(take, cfg):
@@ -159,10 +192,11 @@ def test_calibrate_on_the_can_rig_and_save(can_rig, tmp_path):
     rig.perform = lambda plan: takes.append(perform(plan)) or takes[-1]
     cal = calibrate(rig, cfg, strokes=3)
     # each offset is where the motor really was at its lowest point, relative to the
-    # command, however late the loaded machine made that
+    # command, however late the loaded machine made that (a take whose setpoints at the
+    # stroke a loaded host skipped is not timed)
     target = calibration_plan(cfg, cal.arm).strokes[0].time
-    truth = [hit_time(rig, take) - target for take in takes]
-    assert len(cal.offsets) == 3 and not cal.missed and not cal.bad_takes
+    truth = [hit_time(rig, take) - target for take in takes if take.skipped_near(target) <= LATE_SKIP]
+    assert len(cal.offsets) + cal.late_takes == 3 and not cal.missed and not cal.bad_takes
     np.testing.assert_allclose(cal.offsets, truth, atol=0.001)
     assert cal.mean == pytest.approx(np.mean(truth), abs=0.001)
     f = tmp_path / "rig.yaml"
@@ -175,6 +209,51 @@ def test_calibrate_on_the_can_rig_and_save(can_rig, tmp_path):
     g.write_text("rig: can\n")
     save_latency(g, 0.02)
     assert load_config(g).audio.latency == pytest.approx(0.02)
+
+
+def test_skipped_near_is_the_longest_run_of_skipped_setpoints_around_a_time():
+    from zrob_imrl.rig import Take
+
+    t = -0.3 + np.arange(700) / 500          # 500 Hz setpoints from pattern time -0.3 s
+    sent = np.ones(700, bool)
+    sent[(t > 0.4 - 1e-9) & (t < 0.41 - 1e-9)] = False   # 5 skipped, 80-90 ms before 0.49
+    sent[(t > 0.48 - 1e-9) & (t < 0.495 - 1e-9)] = False  # 8 skipped, to 4 ms before it
+    take = Take(np.zeros(10), 44100, -0.3, telemetry={"t": t, "sent": sent, "period": 1 / 500})
+    assert take.skipped_near(0.49) == pytest.approx(0.016)       # the second run
+    assert take.skipped_near(0.49, before=0.1) == pytest.approx(0.016)
+    assert take.skipped_near(0.44) == pytest.approx(0.010)       # the first run, 5 ticks
+    assert take.skipped_near(0.3) == 0.0 and take.skipped_near(0.49, after=-0.0105) == 0.0
+    assert Take(np.zeros(10), 44100, 0.0).skipped_near(0.5) == 0.0   # simulated rig: no ticks
+    assert Take(np.zeros(10), 44100, 0.0, telemetry={"t": t}).skipped_near(0.5) == 0.0
+
+
+def test_calibrate_leaves_out_a_stroke_the_host_was_late_for():
+    """A take whose driver skipped the setpoints around the lowest point (its host fell
+    behind by 40 ms) would give the host's delay as latency: calibrate counts it as not
+    timed and measures the other strokes, each where the motor really was."""
+    from zrob_imrl.robot.sim import SimAkMotors
+
+    channel = f"zrob-rig-{uuid.uuid4().hex}"
+    cfg = load_config(overrides=["rig=can", "robot.can.interface=virtual", f"robot.can.channel={channel}",
+                                 "robot.lead=0.05", "audio.latency=0.0", "pattern.window=1.0",
+                                 "robot.can.reply_timeout=1.0"])
+    with SimAkMotors(channel) as sim:
+        drv, state = late_at_strokes(cfg, 1)
+        drv.open()   # HardwareRig takes a driver open (it closes it)
+        clicks = lambda: lowest_setpoint_times(sim[1], sim)  # noqa: E731
+        with HardwareRig(cfg, driver=drv, recorder=FakeRecorder(cfg.audio.sr, clicks)) as rig:
+            rig.clicks = clicks
+            takes, perform = [], rig.perform
+            rig.perform = lambda plan: takes.append(perform(plan)) or takes[-1]
+            cal = calibrate(rig, cfg, strokes=3)
+            target = calibration_plan(cfg, cal.arm).strokes[0].time
+            assert state["left"] == 0 and takes[0].skipped_near(target) == pytest.approx(0.03)
+            timed = [t for t in takes if t.skipped_near(target) <= LATE_SKIP]
+            assert cal.late_takes >= 1 and len(cal.offsets) + cal.late_takes == 3 and not cal.missed
+            np.testing.assert_allclose(cal.offsets, [hit_time(rig, t) - target for t in timed], atol=0.001)
+            # what the late take would have said: its lowest setpoint sent 20 ms early
+            assert hit_time(rig, takes[0]) - target < -0.015
+    assert cal.to_dict()["late_takes"] == cal.late_takes
 
 
 def test_close_leaves_the_motors_safe(can_rig):
@@ -208,7 +287,8 @@ def test_calibrate_runs_on_the_shipped_hardware_configs(root, name):
                 rig.perform = lambda plan: takes.append(perform(plan)) or takes[-1]
                 cal = calibrate(rig, cfg, strokes=2)
                 target = calibration_plan(cfg, cal.arm).strokes[0].time
-                np.testing.assert_allclose(cal.offsets, [hit_time(rig, t) - target for t in takes], atol=0.001)
+                np.testing.assert_allclose(cal.offsets, [hit_time(rig, t) - target for t in takes
+                                                         if t.skipped_near(target) <= LATE_SKIP], atol=0.001)
             end = time.monotonic() + 10
             while sim[1].specials[-1] != "exit" and time.monotonic() < end:
                 time.sleep(0.01)
@@ -221,7 +301,7 @@ def test_calibrate_runs_on_the_shipped_hardware_configs(root, name):
             with HardwareRig(cfg, recorder=FakeRecorder(cfg.audio.sr, clicks)) as rig:
                 cal = calibrate(rig, cfg, strokes=2, arm="left")
             assert board.wait_idle() and board.motors_safe   # it handled the STOP
-    assert len(cal.offsets) == 2 and not cal.missed and not cal.bad_takes
+    assert len(cal.offsets) + cal.late_takes == 2 and not cal.missed and not cal.bad_takes
 
 
 def test_serial_take_is_aligned_through_the_board_clock():

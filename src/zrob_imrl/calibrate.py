@@ -24,6 +24,11 @@ from .errors import ConfigError, ZRobError
 from .trajectory import Stroke, make_plan
 
 
+# s: a take whose driver skipped setpoints this long near the stroke (its host fell behind)
+# is not timed; a skip of one or two 500 Hz ticks moves the lowest setpoint by 2-4 ms at most
+LATE_SKIP = 0.005
+
+
 @dataclass
 class Calibration:
     arm: str
@@ -32,6 +37,7 @@ class Calibration:
     missed: int = 0
     bad_takes: int = 0
     latency_before: float = 0.0
+    late_takes: int = 0   # the host fell behind at the stroke (setpoints skipped): not timed
 
     @property
     def mean(self) -> float:
@@ -82,6 +88,9 @@ def calibrate(rig, cfg, strokes: int = 10, arm: str | None = None, f: float | No
         if take.bad:
             cal.bad_takes += 1
             continue
+        if take.skipped_near(target) > LATE_SKIP:   # the stroke came late: its offset is the host's
+            cal.late_takes += 1
+            continue
         onsets = detect_onsets(take.audio, take.sr, cfg).shifted(take.t0 + cfg.audio.latency)
         times, strength = np.asarray(onsets.times), np.asarray(onsets.strengths)
         near = np.abs(times - target) <= search
@@ -92,8 +101,9 @@ def calibrate(rig, cfg, strokes: int = 10, arm: str | None = None, f: float | No
         cal.offsets.append(float(times[i] - target))
     if not cal.offsets:
         raise ZRobError(f"calibration found no onset within {1e3 * search:.0f} ms of any of the "
-                        f"{strokes} strokes of arm {arm!r} ({cal.bad_takes} bad takes): is the "
-                        "microphone on and the drum in reach?")
+                        f"{strokes} strokes of arm {arm!r} ({cal.bad_takes} bad takes, {cal.late_takes} "
+                        "with setpoints skipped by a host that fell behind): is the microphone on, the "
+                        "drum in reach and the host idle?")
     return cal
 
 

@@ -27,6 +27,7 @@ import numpy as np
 from .errors import ConfigError, ZRobError
 
 SEARCH = 0.1            # s: an onset this close to the commanded contact is the stroke's
+RETAKES = 2             # more takes of a stroke whose setpoints a host that fell behind skipped
 SILENCE = 0.5           # s of the silent rig recorded for the noise floor
 SILENT_DBFS = -100.0    # a noise floor below this is a dead input (digital zero)
 CLIP_PEAK = 0.999       # a peak at full scale in silence: the input clips
@@ -238,8 +239,14 @@ def _stroke_step(cfg, rig, arm: str) -> Step:
     what = f"A {s.A:.3f} rad, f {s.f:g} Hz ({s.B - s.A:+.3f} .. {s.B + s.A:+.3f} rad, " \
            f"{values['peak_velocity']:.1f} rad/s)"
     name = f"stroke {arm}"
+    from .calibrate import LATE_SKIP
+
     try:
         take = rig.perform(plan)
+        for _ in range(RETAKES):   # a host that fell behind at the stroke: its latency is the host's
+            if take.bad or take.skipped_near(s.time) <= LATE_SKIP:
+                break
+            take = rig.perform(plan)
     except ZRobError as exc:
         return Step(name, False, f"{what}: {exc}", "see the motor and safety notes in docs/hardware.md", values)
     peak = float(np.max(np.abs(take.audio))) if len(take.audio) else 0.0
@@ -257,6 +264,13 @@ def _stroke_step(cfg, rig, arm: str) -> Step:
                     f"commanded contact; {len(times)} elsewhere)",
                     "is the drum in reach of the stick (drum.height, arms.*.B) and the microphone "
                     "near the drum with enough gain?", values)
+    late = take.skipped_near(s.time)
+    if late > LATE_SKIP:   # heard, but when the arm got the stroke late: not the rig's latency
+        values["skipped"] = late
+        return Step(name, False, f"{what}: the host fell behind at the stroke in {RETAKES + 1} takes "
+                    f"({1e3 * late:.0f} ms of setpoints skipped), so its latency cannot be measured",
+                    "keep the host idle during the check (no other heavy program running: the "
+                    "streaming thread needs its 2 ms ticks on time; docs/hardware.md)", values)
     i = np.flatnonzero(near)[np.argmax(strength[near])]
     latency = float(times[i] - s.time)
     values["latency"] = latency

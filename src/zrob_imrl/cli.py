@@ -480,7 +480,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         return 0
     sd = "n/a" if np.isnan(cal.sd) else f"{1e3 * cal.sd:.2f} ms"
     print(f"rig {cfg.rig}, arm {cal.arm}: {len(cal.offsets)} of {cal.strokes} strokes heard "
-          f"({cal.missed} without onset, {cal.bad_takes} bad takes)")
+          f"({cal.missed} without onset, {cal.bad_takes} bad takes"
+          + (f", {cal.late_takes} not timed: the host fell behind at the stroke" if cal.late_takes else "") + ")")
     print(f"offset command -> onset: mean {1e3 * cal.mean:.2f} ms, jitter (SD) {sd}")
     if cal.latency != cal.mean:
         print(f"note: audio.latency must lie in [0, 1] s; the mean is clipped to {cal.latency:.6f} s")

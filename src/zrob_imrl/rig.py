@@ -39,6 +39,24 @@ class Take:
     def duration(self) -> float:
         return len(self.audio) / self.sr
 
+    def skipped_near(self, time: float, before: float = 0.05, after: float = 0.01) -> float:
+        """The longest run (s) of setpoints the driver skipped within ``[time - before,
+        time + after]`` (pattern time) because its host fell behind (telemetry ``sent``):
+        the arm did not get that part of its trajectory, so a stroke there is late or
+        misshapen and its onset says nothing of the rig's latency.  0.0 for a take
+        without setpoint ticks (the simulated rig, the serial board, which times its own)."""
+        tel = self.telemetry or {}
+        t, sent = tel.get("t"), tel.get("sent")
+        if t is None or sent is None:
+            return 0.0
+        t, sent = np.asarray(t, float), np.asarray(sent, bool)
+        gap = ~sent[(t >= time - before) & (t <= time + after)]
+        if not gap.any():
+            return 0.0
+        edges = np.diff(np.concatenate([[0], gap.astype(np.int8), [0]]))
+        longest = int(np.max(np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)))
+        return longest * float(tel.get("period", np.median(np.diff(t)) if len(t) > 1 else 0.0))
+
 
 class SimRig:
     """The built-in simulated pair of ZRob arms with a microphone.
