@@ -231,6 +231,7 @@ def stroke_plan(cfg, arm: str):
 
 def _stroke_step(cfg, rig, arm: str) -> Step:
     from .audio.onsets import detect_onsets
+    from .calibrate import LATE_SKIP
 
     plan = stroke_plan(cfg, arm)
     s = plan.strokes[0]
@@ -239,8 +240,6 @@ def _stroke_step(cfg, rig, arm: str) -> Step:
     what = f"A {s.A:.3f} rad, f {s.f:g} Hz ({s.B - s.A:+.3f} .. {s.B + s.A:+.3f} rad, " \
            f"{values['peak_velocity']:.1f} rad/s)"
     name = f"stroke {arm}"
-    from .calibrate import LATE_SKIP
-
     try:
         take = rig.perform(plan)
         for _ in range(RETAKES):   # a host that fell behind at the stroke: its latency is the host's

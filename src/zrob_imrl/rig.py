@@ -55,7 +55,10 @@ class Take:
             return 0.0
         edges = np.diff(np.concatenate([[0], gap.astype(np.int8), [0]]))
         longest = int(np.max(np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)))
-        return longest * float(tel.get("period", np.median(np.diff(t)) if len(t) > 1 else 0.0))
+        period = tel.get("period")
+        if period is None:
+            period = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+        return longest * float(period)
 
 
 class SimRig:
