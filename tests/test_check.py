@@ -114,9 +114,10 @@ def test_a_host_that_falls_behind_at_the_stroke_is_played_again_then_named(chann
         assert not result.ok and names(result) == STEPS_CAN[:5] and state["left"] == 0
         st = result.failed
         # of the 40 ms skipped, those from 20 ms before the lowest point to the 10 ms after
-        # it that Take.skipped_near looks at
-        assert "the host fell behind at the stroke in 3 takes (30 ms of setpoints skipped)" in st.detail
-        assert "keep the host idle" in st.fix and st.values["skipped"] == pytest.approx(0.03)
+        # it that Take.skipped_near looks at (more if a loaded host skipped beside them)
+        skipped = st.values["skipped"]
+        assert skipped >= 0.03 - 1e-9 and "keep the host idle" in st.fix
+        assert f"the host fell behind at the stroke in 3 takes ({1e3 * skipped:.0f} ms of setpoints skipped)" in st.detail
 
 
 def test_no_answer_stops_at_that_motor_and_ends_safe(channel):

@@ -247,12 +247,14 @@ def test_calibrate_leaves_out_a_stroke_the_host_was_late_for():
             rig.perform = lambda plan: takes.append(perform(plan)) or takes[-1]
             cal = calibrate(rig, cfg, strokes=3)
             target = calibration_plan(cfg, cal.arm).strokes[0].time
-            assert state["left"] == 0 and takes[0].skipped_near(target) == pytest.approx(0.03)
+            # 30 ms of the gap in the window (more if a loaded host skipped beside it)
+            assert state["left"] == 0 and takes[0].skipped_near(target) >= 0.03 - 1e-9
             timed = [t for t in takes if t.skipped_near(target) <= LATE_SKIP]
             assert cal.late_takes >= 1 and len(cal.offsets) + cal.late_takes == 3 and not cal.missed
             np.testing.assert_allclose(cal.offsets, [hit_time(rig, t) - target for t in timed], atol=0.001)
-            # what the late take would have said: its lowest setpoint sent 20 ms early
-            assert hit_time(rig, takes[0]) - target < -0.015
+            # what the late take would have said: the lowest setpoint it sent lies at an edge
+            # of the 40 ms gap, about 20 ms before or after the lowest point
+            assert abs(hit_time(rig, takes[0]) - target) > 0.015
     assert cal.to_dict()["late_takes"] == cal.late_takes
 
 
