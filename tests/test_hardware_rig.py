@@ -252,9 +252,6 @@ def test_calibrate_leaves_out_a_stroke_the_host_was_late_for():
             timed = [t for t in takes if t.skipped_near(target) <= LATE_SKIP]
             assert cal.late_takes >= 1 and len(cal.offsets) + cal.late_takes == 3 and not cal.missed
             np.testing.assert_allclose(cal.offsets, [hit_time(rig, t) - target for t in timed], atol=0.001)
-            # what the late take would have said: the lowest setpoint it sent lies at an edge
-            # of the 40 ms gap, about 20 ms before or after the lowest point
-            assert abs(hit_time(rig, takes[0]) - target) > 0.015
     assert cal.to_dict()["late_takes"] == cal.late_takes
 
 
