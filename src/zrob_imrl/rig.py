@@ -21,6 +21,7 @@ import numpy as np
 
 from .config import Config, load_config
 from .errors import ConfigError, NotAvailableError
+from .robot.driver import clock_offset
 from .trajectory import Plan, make_plan
 
 
@@ -151,20 +152,6 @@ class SimRig:
         self.close()
 
 
-def _clock_offset(recorder, pairs: int = 7) -> float:
-    """``recorder.now() - time.perf_counter()``, from the tightest of a few paired readings."""
-    import time
-
-    best = None
-    for _ in range(pairs):
-        a = time.perf_counter()
-        r = recorder.now()
-        b = time.perf_counter()
-        if best is None or b - a < best[0]:
-            best = (b - a, r - 0.5 * (a + b))
-    return best[1]
-
-
 #: seconds recorded past the driver's end of a take (the pattern's last sound rings into it)
 TAKE_TAIL = 0.3
 
@@ -228,7 +215,7 @@ class HardwareRig:
         if prepare is not None:
             prepare(plan, t_begin, t_end)
         lead = float(getattr(self.driver, "lead_time", lambda p, t: 0.5)(plan, t_begin))
-        offset = _clock_offset(self.recorder)
+        offset = clock_offset(self.recorder.now)
         # sized from the driver's expected start, but open-ended: a driver that starts late
         # (a loaded host, a slow link) is recorded to its actual end, known once it returns
         self.recorder.start_take(lead + (t_end - t_begin) + TAKE_TAIL, open_end=True)
@@ -238,7 +225,7 @@ class HardwareRig:
         except BaseException:
             self.recorder.cancel_take()
             raise
-        after = _clock_offset(self.recorder)
+        after = clock_offset(self.recorder.now)
         rec = self.recorder.finish_take(until=tel["start"] + after + (t_end - t_begin) + TAKE_TAIL)
         offset = 0.5 * (offset + after)  # the two clocks drift apart slowly
         start_stream = tel["start"] + offset          # stream time of pattern time t_begin

@@ -61,6 +61,20 @@ def period_stats(ticks: np.ndarray, period: float) -> dict[str, Any]:
             "jitter_max": float(jit.max())}
 
 
+def clock_offset(now: Callable[[], float], pairs: int = 7) -> float:
+    """``now() - time.perf_counter()`` for another clock (a recorder's, the wall clock), from
+    the tightest of a few readings between two perf_counter ones: a thread switch inside a
+    pair would shift the offset by as long as the switch took."""
+    best = None
+    for _ in range(pairs):
+        a = time.perf_counter()
+        r = now()
+        b = time.perf_counter()
+        if best is None or b - a < best[0]:
+            best = (b - a, r - 0.5 * (a + b))
+    return best[1]
+
+
 def sleep_until(deadline: float, spin: float = 0.0015) -> float:
     """Sleep until ``deadline`` (perf_counter s): ``time.sleep`` until ``spin`` before, then
     busy-wait.  Returns the time it woke."""

@@ -17,11 +17,11 @@ bus exists only inside one process).
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 from dataclasses import dataclass, field
 
+from .driver import clock_offset
 from .idle import IdlePolls
 
 # The manual's ranges, written out again on purpose (independent of robot.mit.MODELS).
@@ -122,20 +122,6 @@ class SimAkMotor:
                                   - self.cooling * (self.temperature - self.ambient))
 
 
-def _clock_offset(tries: int = 20) -> float:
-    """time.time() - time.perf_counter(), from the reading pair least disturbed by a thread
-    switch (the virtual bus stamps frames with time.time(), the driver's telemetry uses
-    perf_counter): a switch between two readings would shift every converted stamp."""
-    best, offset = math.inf, 0.0
-    for _ in range(tries):
-        a = time.perf_counter()
-        wall = time.time()
-        b = time.perf_counter()
-        if b - a < best:
-            best, offset = b - a, wall - (a + b) / 2
-    return offset
-
-
 class SimAkMotors:
     """Simulated motors answering on one python-can bus, served by one thread."""
 
@@ -173,7 +159,7 @@ class SimAkMotors:
                 os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
             except (AttributeError, OSError):
                 pass
-        wall_minus_perf = _clock_offset()
+        wall_minus_perf = clock_offset(time.time, pairs=20)   # the virtual bus stamps frames with time.time()
         try:
             while not self._stop.is_set():
                 msg = self.bus.recv(timeout=0.01)
