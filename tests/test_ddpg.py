@@ -465,6 +465,87 @@ def test_adam_step_is_opt_step_bit_for_bit(kind):
     assert all(same_bits(p, q) for p, q in zip(nets[0].parameters(), nets[1].parameters()))
 
 
+
+def saved_bytes(obj) -> bytes:
+    import io
+
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    return buf.getvalue()
+
+
+@pytest.mark.parametrize("kind", ["fused", "foreach"])
+def test_the_agents_adam_is_torch_optims_from_the_first_step_state_dict_and_all(kind):
+    """agent.adam.Adam against torch.optim.Adam: the parameters after every step (the first,
+    which makes the state, and one with a parameter without a gradient among them), the
+    state_dict to the byte of torch.save, and each one's state_dict loaded into the other."""
+    from zrob_imrl.agent.adam import Adam
+    from zrob_imrl.agent.nets import TwoPathNet
+
+    torch.manual_seed(0)
+    nets = [TwoPathNet(12, 3, 5), None]
+    nets[1] = copy.deepcopy(nets[0])
+    kw = dict(lr=3e-3, betas=(0.5, 0.99), eps=1e-7, **{kind: True})
+    ref, ours = torch.optim.Adam(nets[0].parameters(), **kw), Adam(nets[1].parameters(), **kw)
+    assert saved_bytes(ref.state_dict()) == saved_bytes(ours.state_dict())  # before any step
+    gen = torch.Generator().manual_seed(1)
+    for i in range(60):
+        grads = [torch.randn(p.shape, generator=gen) * 10.0 ** -float(torch.randint(0, 6, (), generator=gen))
+                 for p in nets[0].parameters()]
+        for n in nets:
+            for j, (p, g) in enumerate(zip(n.parameters(), grads)):
+                # the first two steps leave one parameter without a gradient (no state for it yet)
+                p.grad = None if (i < 2 and j == 1) or (i == 30 and j == 3) else g.clone()
+        ref.step()
+        ours.step()
+        assert all(same_bits(p, q) for p, q in zip(nets[0].parameters(), nets[1].parameters())), i
+        if i in (0, 1, 2, 30, 59):
+            assert saved_bytes(ref.state_dict()) == saved_bytes(ours.state_dict()), i
+    ours.zero_grad()
+    assert all(p.grad is None for p in nets[1].parameters())
+    # each loads the other's checkpoint, and they go on stepping alike
+    ref.load_state_dict(copy.deepcopy(ours.state_dict()))
+    ours.load_state_dict(copy.deepcopy(ref.state_dict()))
+    for n in nets:
+        for p, g in zip(n.parameters(), grads):
+            p.grad = g.clone()
+    ref.step()
+    ours.step()
+    assert saved_bytes(ref.state_dict()) == saved_bytes(ours.state_dict())
+    assert all(same_bits(p, q) for p, q in zip(nets[0].parameters(), nets[1].parameters()))
+    with pytest.raises(ValueError, match="size"):
+        Adam(list(nets[1].parameters())[:2], **kw).load_state_dict(ref.state_dict())
+
+
+def test_a_training_process_does_not_import_torch_dynamo(tmp_path):
+    """Constructing a torch.optim optimizer imports torch._dynamo (1.3-1.5 s of CPU a
+    process); the agent, the internal model, a checkpoint and its resume do without it."""
+    import subprocess
+    import sys
+
+    code = f"""
+import sys
+from zrob_imrl.agent import DDPG
+from zrob_imrl.agent.curiosity import Curiosity
+from zrob_imrl.config import CuriosityConfig
+a = DDPG(12, 4, seed=0)
+c = Curiosity(12, 4, CuriosityConfig(), seed=0)
+import numpy as np
+for i in range(70):
+    s, act = np.full(12, i / 70, np.float32), np.zeros(4, np.float32)
+    a.store(s, act, 0.5, s + 0.1, False)
+    c.reward(s, act, s + 0.1)
+assert a.update() and a.actor_opt.state and c.opt.state
+a.save({str(tmp_path / "a.pt")!r})
+c.save({str(tmp_path / "c.pt")!r})
+DDPG.load({str(tmp_path / "a.pt")!r}).update()
+Curiosity.load({str(tmp_path / "c.pt")!r}).reward(s, act, s)
+print("torch._dynamo" in sys.modules)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
 def plain_gradient_step(agent: DDPG):
     """DDPG._gradient_step as it was before the speed-ups: nn.Module layers, opt.zero_grad, opt.step."""
     import torch.nn.functional as F

@@ -197,8 +197,6 @@ def resolve(pretrain: str | Path, midi: Path, cfg: Config, episodes: int | None 
 
 def apply(trainer: Any, source: Source) -> None:
     """Give a new trainer the source's networks (see the module docstring); write run.json."""
-    import torch
-
     from .fsio import atomic_write_text
 
     src = source.state["agent"]
@@ -206,7 +204,7 @@ def apply(trainer: Any, source: Source) -> None:
     for name in ("actor", "critic", "actor_target", "critic_target"):
         getattr(agent, name).load_state_dict(src[name])
     for name, lr in (("actor_opt", agent.cfg.actor_lr), ("critic_opt", agent.cfg.critic_lr)):
-        opt: torch.optim.Optimizer = getattr(agent, name)
+        opt = getattr(agent, name)  # agent.adam.Adam (or torch.optim.Adam)
         opt.load_state_dict(copy.deepcopy(src[name]))  # never share Adam moments with the source
         for group in opt.param_groups:
             group["lr"] = lr

@@ -190,7 +190,7 @@ class _Adam:
     seed's step counters then become views of one tensor, so that one ``add_`` counts
     them all (the same values: integers in float32)."""
 
-    def __init__(self, opts: Sequence[torch.optim.Adam], stack: _Stack) -> None:
+    def __init__(self, opts: Sequence[Any], stack: _Stack) -> None:
         self.group, self.stack = opts[0].param_groups[0], stack
         self.states = [[adam_state(o, p) for p in net.parameters()] for o, net in zip(opts, stack.nets)]
         self.steps = torch.tensor([[float(s["step"]) for s in row] for row in self.states], dtype=torch.float32)

@@ -50,7 +50,7 @@ import numpy as np
 import torch
 
 from ..config import CuriosityConfig
-from .adam import adam_step, zero_grad
+from .adam import adam_step, make_adam, zero_grad
 from .errors import AgentError, CheckpointError
 from .nets import TwoPathNet
 from .state import load_state, save_state
@@ -141,7 +141,7 @@ class Curiosity:
             torch.manual_seed(self.seed)
             self.model = InternalModel(self.obs_dim, self.act_dim, **self.hidden)
         self._params = list(self.model.parameters())
-        self.opt = torch.optim.Adam(self._params, lr=cfg.lr, foreach=True)
+        self.opt = make_adam(self._params, lr=cfg.lr, foreach=True)  # torch.optim.Adam's, agent.adam
         self.stats = RunningStd()
         self.history: list[float] = []   # iac: the newest transitions' errors, the last 2 * window
         # the episode memory: rows 0 .. n - 1 of preallocated arrays (grown by doubling), with

@@ -43,7 +43,7 @@ import torch
 import torch.nn.functional as F
 
 from ..config import AgentConfig
-from .adam import adam_step, zero_grad
+from .adam import adam_step, make_adam, zero_grad
 from .errors import AgentError, CheckpointError
 from .nets import Actor, Critic
 from .state import load_state, save_state
@@ -212,8 +212,9 @@ class DDPG:
         self._critic_params = list(self.critic.parameters())
         self._online = [*self._actor_params, *self.critic.parameters()]
         self._targets = [*self.actor_target.parameters(), *self.critic_target.parameters()]
-        self.actor_opt = torch.optim.Adam(self._actor_params, lr=cfg.actor_lr, fused=True)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr, fused=True)
+        # torch.optim.Adam's state and steps, without importing torch._dynamo (agent.adam)
+        self.actor_opt = make_adam(self._actor_params, lr=cfg.actor_lr, fused=True)
+        self.critic_opt = make_adam(self.critic.parameters(), lr=cfg.critic_lr, fused=True)
 
         self.buffer = ReplayBuffer(cfg.buffer_size, self.obs_dim, self.act_dim)
         self.rng = np.random.default_rng(self.seed)
