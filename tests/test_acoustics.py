@@ -107,3 +107,66 @@ def test_bad_values_raise_sim_error():
         render([], 1.0, params=AcousticParams(gain=0.0))
     with pytest.raises(SimError):
         render([], 1.0, sr=8000, params=AcousticParams(snare_band=(1000.0, 5000.0)))
+
+
+# ------------------------------------------- the band-pass filter without scipy.signal
+
+
+@pytest.mark.parametrize("order", [1, 2, 3, 4])
+def test_the_bandpass_design_is_scipys_butter_bit_for_bit(order):
+    """sim.bandpass against scipy.signal.butter(..., btype="bandpass", output="sos") over
+    bands from the wires' default to narrow, wide and near-Nyquist ones, at several rates."""
+    from scipy.signal import butter
+
+    from zrob_imrl.sim.bandpass import butter_bandpass_sos
+
+    rng = np.random.default_rng(order)
+    bands = [(1500.0, 9000.0), (1000.0, 12000.0), (200.0, 400.0), (3000.0, 3100.0), (20.0, 21000.0)]
+    bands += [tuple(sorted(rng.uniform(30.0, 10000.0, 2))) for _ in range(12)]
+    for sr in (16000, 22050, 44100, 48000, 96000):
+        for band in bands:
+            if band[1] >= sr / 2:
+                continue
+            ref = butter(order, band, btype="bandpass", fs=sr, output="sos")
+            ours = butter_bandpass_sos(order, band, sr)
+            assert ours.dtype == ref.dtype and ours.shape == ref.shape
+            assert ours.tobytes() == ref.tobytes(), (order, band, sr, ours - ref)
+
+
+def test_the_bandpass_filter_is_scipys_sosfilt_bit_for_bit():
+    from scipy.signal import butter, sosfilt as scipy_sosfilt
+
+    from zrob_imrl.sim.bandpass import sosfilt
+
+    rng = np.random.default_rng(0)
+    for order, band, sr in ((2, (1500.0, 9000.0), 44100), (3, (200.0, 400.0), 48000), (1, (50.0, 9000.0), 22050)):
+        sos = butter(order, band, btype="bandpass", fs=sr, output="sos")
+        for x in (rng.standard_normal(8820), rng.standard_normal(17).astype(np.float32), np.zeros(5), np.ones(3)):
+            ref = scipy_sosfilt(sos, x)
+            ours = sosfilt(sos, x)
+            assert ours.dtype == ref.dtype == np.float64 and ours.tobytes() == ref.tobytes()
+
+
+def test_the_hit_templates_are_those_scipy_signal_makes(monkeypatch):
+    """The templates built with sim.bandpass against the same code with scipy.signal's
+    butter and sosfilt put in (every sample, every variant), and rendering loads no
+    scipy.signal."""
+    import subprocess
+    import sys
+
+    import scipy.signal
+
+    import zrob_imrl.sim.acoustics as acoustics
+
+    for params, sr in ((AcousticParams(), 44100), (AcousticParams(snare_band=(800.0, 6000.0)), 48000)):
+        ours = acoustics.hit_templates.__wrapped__(params, sr)
+        with monkeypatch.context() as m:
+            m.setattr(acoustics, "butter_bandpass_sos",
+                      lambda order, band, fs: scipy.signal.butter(order, band, btype="bandpass", fs=fs, output="sos"))
+            m.setattr(acoustics, "sosfilt", scipy.signal.sosfilt)
+            ref = acoustics.hit_templates.__wrapped__(params, sr)
+        assert ours.tobytes() == ref.tobytes()
+    code = ("import sys; from zrob_imrl.sim.acoustics import render; render([(0.1, 5.0)], 0.5); "
+            "print('scipy.signal' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

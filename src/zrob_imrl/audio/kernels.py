@@ -307,6 +307,33 @@ def attack_levels(seg):
 
 
 
+
+@njit(cache=True)
+def visible_attacks(y, starts, ends, contrasts, width):
+    """``onsets._attack(w, a, b, contrast)`` for every span, in one call: for each ``[a, b)``
+    (clamped to the signal) the high-passed envelope (:func:`high_pass_envelope` on the span
+    and a filter width either side), its :func:`attack_levels`, and the attack's sample if
+    the envelope's maximum stands ``contrast`` dB or more above the lowest level before it
+    (``20 log10`` in float64, as the Python form computes it with ``math.log10``), else -1.
+    The same operations per span as the per-span calls; what goes is their Python."""
+    n = len(y)
+    out = np.full(len(starts), -1, dtype=np.int64)
+    for j in range(len(starts)):
+        a = max(0, starts[j])
+        b = min(n, ends[j])
+        if b - a < 8:
+            continue
+        lo = max(0, a - width)
+        hi = min(n, b + width)
+        seg = high_pass_envelope(y, a, b, lo, hi, width)
+        k, base32, last = attack_levels(seg)
+        peak = np.float64(seg[k])
+        base = np.float64(base32)
+        if 20.0 * np.log10((peak + 1e-12) / (base + 1e-12)) < contrasts[j]:
+            continue
+        out[j] = a + last + 1
+    return out
+
 @njit(cache=True)
 def _pairwise_rows(x, lo, n):
     """numpy's ``pairwise_sum`` of the rows ``x[lo:lo + n]``, every column at once, float32:

@@ -611,10 +611,20 @@ def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background:
         search = int(round(LEARNED_SEARCH * sr))
         spans = [(int(c) - search, int(c) + search) for c in samples]
         fine = _fine_peaks(w, [(max(0, a), min(len(y), b)) for a, b in spans], p)
-        for k, ((a, b), found) in enumerate(zip(spans, fine)):
-            exact = _visible_attack(w, a, b, 0.0 if found is None else found[1], p)
-            if exact is not None:
-                samples[k] = exact
+        if plain:
+            for k, ((a, b), found) in enumerate(zip(spans, fine)):
+                exact = _visible_attack(w, a, b, 0.0 if found is None else found[1], p)
+                if exact is not None:
+                    samples[k] = exact
+        else:  # the same per span, in one compiled call (kernels.visible_attacks)
+            from .kernels import visible_attacks
+
+            rises = np.array([0.0 if found is None else found[1] for found in fine])
+            exact = visible_attacks(w.y, np.array([a for a, _ in spans], dtype=np.int64),
+                                    np.array([b for _, b in spans], dtype=np.int64),
+                                    np.where(rises >= p.sharp_rise, 0.0, p.attack_contrast),
+                                    max(1, int(round(0.0005 * sr))))
+            samples = np.where(exact >= 0, exact, samples)
     keep = _dedupe(samples, votes, max(1, int(round(p.min_gap * sr))))
     return samples[keep], strengths[keep]
 

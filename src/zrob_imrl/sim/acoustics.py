@@ -25,10 +25,10 @@ from typing import Iterable
 
 import numpy as np
 from numba import njit
-from scipy.signal import butter, sosfilt
 
 from ..config import AcousticParams
 from ..errors import SimError
+from .bandpass import butter_bandpass_sos, sosfilt
 from .noise import standard_normal_f32
 
 #: frequency ratio of the circular membrane's (1,1) mode to its (0,1) mode
@@ -47,7 +47,8 @@ def hit_templates(params: AcousticParams, sr: int) -> np.ndarray:
     n = max(1, int(round(params.length * sr)))
     t = np.arange(n) / sr
     rng = np.random.default_rng(_TEMPLATE_SEED)
-    sos = butter(2, params.snare_band, btype="bandpass", fs=sr, output="sos")
+    # scipy.signal's butter and sosfilt, bit for bit, without its 0.9 s import (bandpass.py)
+    sos = butter_bandpass_sos(2, params.snare_band, sr)
     tone = (np.sin(2 * np.pi * params.head_freq * t)
             + 0.5 * np.sin(2 * np.pi * _MODE_RATIO * params.head_freq * t)) * np.exp(-t / params.head_decay)
     click = np.exp(-t / params.click_decay)
