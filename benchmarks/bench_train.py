@@ -15,13 +15,16 @@ paper-scale run on one core (with fewer episodes than 200 the per-take and
 per-episode costs are scaled to 5000 takes and 200 checkpoints, and the line says so;
 each stage's first call, which loads what a process loads once, is kept out of its
 per-call figure and counted once with the start-up);
-and paper-scale runs per hour on the whole machine (2 cores, one run per core, so
-twice the one-core rate, assuming nothing else runs).  ``docs/performance.md`` has the
+and what twice the one-core rate would be (2 cores, one run per core, if two runs at once
+did not slow each other; they do: ``--machine`` runs one per core at the same time and
+prints the runs per hour so measured).  ``docs/performance.md`` has the
 figures and what changed.  To compare two versions fairly on a shared machine, run
 both at once, one per core (``PYTHONPATH=OTHER/src taskset -c 0 python
 benchmarks/bench_train.py`` beside ``taskset -c 1 python benchmarks/bench_train.py``);
 ``benchmarks/proto_batched_seeds.py`` measures what batching several seeds' learning
 would save.
+
+    python benchmarks/bench_train.py --machine --set train.record=false
 
     taskset -c 1 python benchmarks/bench_train.py --seeds 10 [--episodes 20] --set train.record=false
 
@@ -113,7 +116,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="config override, e.g. train.record=false (repeatable)")
     ap.add_argument("--seeds", type=int, default=0, metavar="K",
                     help="K single runs against one group of the same K seeds (zrob_imrl.group)")
+    ap.add_argument("--machine", action="store_true",
+                    help="one run per core at the same time: the runs per hour the whole machine gives")
     args = ap.parse_args(argv)
+    if args.machine:
+        return machine_mode(argv if argv is not None else sys.argv[1:])
 
     import zrob_imrl.env as env_mod
     import zrob_imrl.sim.acoustics as acoustics
@@ -184,12 +191,49 @@ def main(argv: list[str] | None = None) -> int:
            if scaled else "measured")
     print(f"  paper-scale run (N = 200, T = 25) on one core: {paper:6.1f} CPU s ({how}); "
           f"before {BEFORE_RUN_S:.1f} s, ratio {paper / BEFORE_RUN_S:.2f}")
-    print(f"  paper-scale runs per hour on the machine (2 cores, 2 processes): {2 * 3600 / paper:6.0f} "
-          f"(before {2 * 3600 / BEFORE_RUN_S:.0f})")
+    print(f"  paper-scale runs per hour if both cores ran one this fast: {2 * 3600 / paper:6.0f} "
+          f"(before {2 * 3600 / BEFORE_RUN_S:.0f}; two at once slow each other: --machine measures it)")
     ok = paper <= args.goal_s
     print(f"  goal {args.goal_s:.0f} CPU s per paper-scale run: {'MET' if ok else 'NOT MET'}")
     return 0
 
+
+def machine_mode(argv: list[str]) -> int:
+    """This benchmark once per core, all at the same time, each pinned to its core; prints
+    each run's figures and the paper-scale runs per hour of the machine so measured (the runs
+    share caches and memory, so each is slower than a run alone)."""
+    import re
+    import subprocess
+
+    cores = sorted(os.sched_getaffinity(0))
+    child = [a for a in argv if a != "--machine"]
+    procs = []
+    for core in cores:
+        procs.append(subprocess.Popen(
+            [sys.executable, os.path.abspath(__file__), *child], stdout=subprocess.PIPE, text=True,
+            preexec_fn=lambda core=core: os.sched_setaffinity(0, {core})))
+    outs = [p.communicate()[0] for p in procs]
+    if any(p.returncode for p in procs):
+        print("".join(outs))
+        print("bench_train --machine: a run failed", file=sys.stderr)
+        return 1
+    papers, walls = [], []
+    for core, out in zip(cores, outs):
+        paper = float(re.search(r"paper-scale run \(N = 200, T = 25\) on one core:\s+([\d.]+) CPU s", out).group(1))
+        wall, cpu, n = re.search(r"this run: wall\s+([\d.]+) s, CPU\s+([\d.]+) s for (\d+) takes", out).groups()
+        papers.append(paper)
+        walls.append(float(wall) if int(n) == PAPER_EPISODES * PAPER_STEPS else float("nan"))
+        print(f"  core {core}: this run wall {float(wall):6.1f} s, CPU {float(cpu):6.1f} s; "
+              f"paper-scale run {paper:6.1f} CPU s")
+    print(f"bench_train --machine: {len(cores)} runs at once, one per core; load average "
+          f"{os.getloadavg()[0]:.1f} at the end")
+    per_hour = f"{3600 * len(cores) / (sum(papers) / len(papers)):.0f} by CPU time"
+    if all(w == w for w in walls):  # whole paper-scale runs: their wall time is measured, not scaled
+        per_hour += f", {3600 * len(cores) / (sum(walls) / len(walls)):.0f} by wall time"
+    print(f"  paper-scale run, CPU s: {min(papers):.1f}-{max(papers):.1f}"
+          + (f"; wall s: {min(walls):.1f}-{max(walls):.1f}" if all(w == w for w in walls) else ""))
+    print(f"  paper-scale runs per hour on the machine, measured: {per_hour}")
+    return 0
 
 LEARNING_SINGLE = ("agent: act", "agent: DDPG update", "internal model and r_int")
 LEARNING_GROUP = ("batched: act", "batched: DDPG update", "batched: internal model and r_int")
