@@ -301,7 +301,7 @@ def seeds_mode(args, train_mod) -> int:
           f"{1e3 * learn_group / (K * takes):9.2f} {learn_group / max(learn_single, 1e-12):6.2f}")
     print(f"  {'paper-scale run (s)':34s} {one * scale:9.1f} {per * scale:9.1f}"
           + ("   (scaled from this run's takes)" if scale != 1 else ""))
-    print(f"  {'paper-scale runs per hour, 2 cores':34s} {2 * 3600 / (one * scale):9.0f} "
+    print(f"  {'runs per hour, 2 cores this fast':34s} {2 * 3600 / (one * scale):9.0f} "
           f"{2 * 3600 / (per * scale):9.0f}")
     print(f"  {'stage (CPU ms per call)':34s} {'single':>9} {'group':>9}   (group: the seeds' loops, "
           "their learning batched)")
