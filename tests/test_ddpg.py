@@ -584,11 +584,25 @@ def plain_gradient_step(agent: DDPG):
     return critic_loss.item(), actor_loss.item(), q.detach().mean().item()
 
 
-def test_gradient_steps_equal_the_plain_implementation_bit_for_bit():
-    fast = DDPG(9, 3, AgentConfig(batch_size=48, buffer_size=200), seed=3)
+ARCHITECTURES = {
+    "paper": {},
+    "no hidden layers": dict(actor_hidden=[], critic_state_hidden=[], critic_action_hidden=[]),
+    "merged layers": dict(actor_hidden=[30], critic_state_hidden=[16], critic_action_hidden=[],
+                          critic_merged_hidden=[24, 12]),
+    "wide, odd batch": dict(actor_hidden=[150, 100, 7], critic_action_hidden=[5, 6], batch_size=37),
+}
+
+
+@pytest.mark.parametrize("arch", ARCHITECTURES)
+def test_gradient_steps_equal_the_plain_implementation_bit_for_bit(arch):
+    """DDPG's update (the networks' own backward passes, agent.adam) against autograd's
+    backward and torch.optim's Adam on modules, over several architectures."""
+    kw = {"batch_size": 48, **ARCHITECTURES[arch]}
+    cfg = AgentConfig(buffer_size=200, **{k: v for k, v in kw.items() if k != "critic_merged_hidden"})
+    fast = DDPG(9, 3, cfg, seed=3, critic_merged_hidden=kw.get("critic_merged_hidden", ()))
     plain = DDPG.from_state_dict(fast.state_dict())
     rng = np.random.default_rng(5)
-    for i in range(250):  # the ring wraps; sparse observations as the onset vectors are
+    for i in range(250 if arch == "paper" else 90):  # the ring wraps; sparse observations as the onset vectors are
         s = (rng.random(9) < 0.3) * rng.random(9)
         s2 = (rng.random(9) < 0.3) * rng.random(9)
         a, r = rng.uniform(-1, 1, 3), float(rng.standard_normal())

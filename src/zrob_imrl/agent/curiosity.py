@@ -50,7 +50,7 @@ import numpy as np
 import torch
 
 from ..config import CuriosityConfig
-from .adam import adam_step, make_adam, zero_grad
+from .adam import adam_step, make_adam
 from .errors import AgentError, CheckpointError
 from .nets import TwoPathNet
 from .state import load_state, save_state
@@ -234,9 +234,13 @@ class Curiosity:
             rows = self._row_errors(S, A, S2d)
         error_before, surprise = float(rows.sum()), float(rows[-1])
 
-        loss = (self.model(S[-1:], A[-1:]) - S2[-1:]).pow(2).sum()  # the newest transition only
-        zero_grad(self._params)   # opt.zero_grad(set_to_none=True)
-        loss.backward()
+        # one step on the newest transition's squared error, sum((p(s, a) - s')^2); its gradient
+        # d/dp = 2 (p(s, a) - s') back through the model, autograd's bit for bit (agent/nets.py)
+        with torch.no_grad():
+            pred, tape = self.model.taped(S[-1:], A[-1:])
+            grads, _ = self.model.backward(tape, 2.0 * (pred - S2[-1:]))
+            for p, g in zip(self._params, grads, strict=True):
+                p.grad = g
         adam_step(self.opt)       # opt.step(), bit for bit (agent.adam)
 
         with torch.no_grad():

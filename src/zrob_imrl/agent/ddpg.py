@@ -43,7 +43,7 @@ import torch
 import torch.nn.functional as F
 
 from ..config import AgentConfig
-from .adam import adam_step, make_adam, zero_grad
+from .adam import adam_step, make_adam
 from .errors import AgentError, CheckpointError
 from .nets import Actor, Critic
 from .state import load_state, save_state
@@ -166,6 +166,16 @@ def _bounds(low: Any, high: Any, act_dim: int) -> tuple[np.ndarray, np.ndarray] 
     if not np.all(hi > lo):
         raise AgentError(f"action_high must exceed action_low everywhere, got {lo} .. {hi}")
     return lo, hi
+
+
+_ONE = torch.ones(())  # the engine's seed gradient of a scalar loss
+_mse_loss_backward = torch.ops.aten.mse_loss_backward.default
+
+
+def _set_grads(params: list[torch.Tensor], grads: list[torch.Tensor]) -> None:
+    """``p.grad = g``: what the engine's gradient accumulation does for a parameter without one."""
+    for p, g in zip(params, grads, strict=True):
+        p.grad = g
 
 
 class DDPG:
@@ -318,16 +328,24 @@ class DDPG:
         obs, act, rew, next_obs, done = self.buffer.sample(idx)
 
         y = self.td_target(rew, next_obs, done)
-        q = self.critic(obs, act)
-        critic_loss = F.mse_loss(q, y)
-        zero_grad(self._critic_params)    # critic_opt.zero_grad(set_to_none=True)
-        critic_loss.backward()
+        # The gradients are autograd's for these losses, bit for bit, computed by the networks'
+        # own backward passes (agent/nets.py: the same kernels, without recording a graph)
+        with torch.no_grad():
+            # critic: minimise (Q(s, a) - y)^2 over the batch
+            q, tape = self.critic.taped(obs, act)
+            critic_loss = F.mse_loss(q, y)
+            grads, _ = self.critic.backward(tape, _mse_loss_backward(_ONE, q, y, 1))   # 1: mean
+            _set_grads(self._critic_params, grads)
         adam_step(self.critic_opt)        # critic_opt.step(), bit for bit (agent.adam)
 
-        # gradients only into the actor: the critic's weight gradients are never computed
-        actor_loss = -self.critic(obs, self.actor(obs)).mean()
-        zero_grad(self._actor_params)
-        actor_loss.backward(inputs=self._actor_params)
+        with torch.no_grad():
+            # actor: maximise Q(s, mu(s)); gradients only into the actor (dQ/da through the critic)
+            a, atape = self.actor.taped(obs)
+            q_pi, ctape = self.critic.taped(obs, a)
+            actor_loss = -q_pi.mean()
+            _, g_a = self.critic.backward(ctape, _ONE.neg().expand(q_pi.shape) / q_pi.numel(),
+                                          weights=False, wrt_act=True)
+            _set_grads(self._actor_params, self.actor.backward(atape, g_a))
         adam_step(self.actor_opt)
 
         with torch.no_grad():  # theta' <- theta' + tau (theta - theta')
