@@ -16,8 +16,8 @@ per-episode costs are scaled to 5000 takes and 200 checkpoints, and the line say
 each stage's first call, which loads what a process loads once, is kept out of its
 per-call figure and counted once with the start-up);
 and what twice the one-core rate would be (2 cores, one run per core, if two runs at once
-did not slow each other; they do: ``--machine`` runs one per core at the same time and
-prints the runs per hour so measured).  ``docs/performance.md`` has the
+did not slow each other: ``--machine`` runs one per core at the same time and prints the
+runs per hour so measured).  ``docs/performance.md`` has the
 figures and what changed.  To compare two versions fairly on a shared machine, run
 both at once, one per core (``PYTHONPATH=OTHER/src taskset -c 0 python
 benchmarks/bench_train.py`` beside ``taskset -c 1 python benchmarks/bench_train.py``);
@@ -192,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  paper-scale run (N = 200, T = 25) on one core: {paper:6.1f} CPU s ({how}); "
           f"before {BEFORE_RUN_S:.1f} s, ratio {paper / BEFORE_RUN_S:.2f}")
     print(f"  paper-scale runs per hour if both cores ran one this fast: {2 * 3600 / paper:6.0f} "
-          f"(before {2 * 3600 / BEFORE_RUN_S:.0f}; two at once slow each other: --machine measures it)")
+          f"(before {2 * 3600 / BEFORE_RUN_S:.0f}; --machine measures two at once)")
     ok = paper <= args.goal_s
     print(f"  goal {args.goal_s:.0f} CPU s per paper-scale run: {'MET' if ok else 'NOT MET'}")
     return 0
