@@ -121,20 +121,17 @@ class Adam:
     def step(self) -> None:
         """One Adam step of every parameter that has a gradient, bit for bit ``torch.optim.Adam``'s."""
         g = self.param_groups[0]
-        params = g["params"]
-        if any(p.grad is None for p in params):
-            params = [p for p in params if p.grad is not None]
-            if not params:
-                return
+        full = g["params"]
+        params = full if all(p.grad is not None for p in full) else [p for p in full if p.grad is not None]
+        if not params:
+            return
+        lists = self._lists if params is full else None   # the cached lists are the full group's
+        if lists is None or not lists.fresh(self, params):
             for p in params:
                 adam_state(self, p)
             lists = _Lists(self, params)
-        else:
-            lists = self._lists
-            if lists is None or not lists.fresh(self, params):
-                for p in params:
-                    adam_state(self, p)
-                lists = self._lists = _Lists(self, params)
+            if params is full:
+                self._lists = lists
         adam_kernels(g, params, [p.grad for p in params], lists.exp_avgs, lists.exp_avg_sqs, lists.steps)
 
     def zero_grad(self, set_to_none: bool = True) -> None:
@@ -274,4 +271,11 @@ def zero_grad(params: list[torch.Tensor]) -> None:
         p.grad = None
 
 
-__all__ = ["Adam", "adam_kernels", "adam_state", "adam_step", "make_adam", "plain", "zero_grad"]
+def set_grads(params: list[torch.Tensor], grads: list[torch.Tensor]) -> None:
+    """``p.grad = g`` for each parameter: what autograd's gradient accumulation does for a
+    parameter without a gradient, for gradients computed by hand (``agent/nets.py``)."""
+    for p, g in zip(params, grads, strict=True):
+        p.grad = g
+
+
+__all__ = ["Adam", "adam_kernels", "adam_state", "adam_step", "make_adam", "plain", "set_grads", "zero_grad"]

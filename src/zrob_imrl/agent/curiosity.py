@@ -50,7 +50,7 @@ import numpy as np
 import torch
 
 from ..config import CuriosityConfig
-from .adam import adam_step, make_adam
+from .adam import adam_step, make_adam, set_grads
 from .errors import AgentError, CheckpointError
 from .nets import TwoPathNet
 from .state import load_state, save_state
@@ -239,8 +239,7 @@ class Curiosity:
         with torch.no_grad():
             pred, tape = self.model.taped(S[-1:], A[-1:])
             grads, _ = self.model.backward(tape, 2.0 * (pred - S2[-1:]))
-            for p, g in zip(self._params, grads, strict=True):
-                p.grad = g
+            set_grads(self._params, grads)
         adam_step(self.opt)       # opt.step(), bit for bit (agent.adam)
 
         with torch.no_grad():

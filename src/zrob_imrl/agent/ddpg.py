@@ -43,7 +43,7 @@ import torch
 import torch.nn.functional as F
 
 from ..config import AgentConfig
-from .adam import adam_step, make_adam
+from .adam import adam_step, make_adam, set_grads
 from .errors import AgentError, CheckpointError
 from .nets import Actor, Critic
 from .state import load_state, save_state
@@ -170,12 +170,6 @@ def _bounds(low: Any, high: Any, act_dim: int) -> tuple[np.ndarray, np.ndarray] 
 
 _ONE = torch.ones(())  # the engine's seed gradient of a scalar loss
 _mse_loss_backward = torch.ops.aten.mse_loss_backward.default
-
-
-def _set_grads(params: list[torch.Tensor], grads: list[torch.Tensor]) -> None:
-    """``p.grad = g``: what the engine's gradient accumulation does for a parameter without one."""
-    for p, g in zip(params, grads, strict=True):
-        p.grad = g
 
 
 class DDPG:
@@ -335,7 +329,7 @@ class DDPG:
             q, tape = self.critic.taped(obs, act)
             critic_loss = F.mse_loss(q, y)
             grads, _ = self.critic.backward(tape, _mse_loss_backward(_ONE, q, y, 1))   # 1: mean
-            _set_grads(self._critic_params, grads)
+            set_grads(self._critic_params, grads)
         adam_step(self.critic_opt)        # critic_opt.step(), bit for bit (agent.adam)
 
         with torch.no_grad():
@@ -345,7 +339,7 @@ class DDPG:
             actor_loss = -q_pi.mean()
             _, g_a = self.critic.backward(ctape, _ONE.neg().expand(q_pi.shape) / q_pi.numel(),
                                           weights=False, wrt_act=True)
-            _set_grads(self._actor_params, self.actor.backward(atape, g_a))
+            set_grads(self._actor_params, self.actor.backward(atape, g_a))
         adam_step(self.actor_opt)
 
         with torch.no_grad():  # theta' <- theta' + tau (theta - theta')
