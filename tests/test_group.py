@@ -46,6 +46,34 @@ def _alone(tmp: Path, midi: str, sets) -> Path:
     return train(midi=ROOT / "midi" / midi, overrides=sets, quiet=True, run_dir=tmp).path
 
 
+def test_a_run_made_here_and_trained_on_another_thread_is_the_run_made_and_trained_here(tmp_path):
+    """torch's number of threads is each thread's own (OpenMP's and MKL's): a group makes
+    its seeds' trainers on the main thread and runs their loops on threads of their own,
+    which computed with as many threads as the machine has cores, and MKL's small products
+    then add in another order: a group's seed matched its single run only while the machine
+    was busy.  The loop sets its own (``train.threads``) wherever it runs."""
+    import threading
+
+    from zrob_imrl.config import load_config
+    from zrob_imrl.train import new_trainer
+
+    sets = _sets(5, 2, 5)
+    main = _alone(tmp_path / "main", "straight_eighths.mid", sets)
+    trainer, lock = new_trainer(ROOT / "midi" / "straight_eighths.mid", load_config(None, sets),
+                                tmp_path / "thread", quiet=True)
+    done: list = []
+
+    def loop() -> None:
+        torch.set_num_threads(2)  # what a new thread computes with on 2 cores, unless told
+        with lock:
+            done.append(trainer.train())
+
+    t = threading.Thread(target=loop)
+    t.start()
+    t.join()
+    assert done and _files(tmp_path / "thread") == _files(main)
+
+
 @pytest.mark.parametrize("midi, episodes, steps, extra", [
     ("straight_eighths.mid", 2, 5, ()),
     ("triplets.mid", 2, 4, ("agent.warmup_steps=3", "agent.noise=gaussian", "curiosity.kind=iac",

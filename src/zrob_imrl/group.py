@@ -165,6 +165,8 @@ def _check(trainers: Sequence[Trainer]) -> None:
     for t in trainers[1:]:
         if t.cfg.train.steps != first.cfg.train.steps:
             raise GroupError("the seeds of a group need one episode length (train.steps)")
+        if t.cfg.train.threads != first.cfg.train.threads:
+            raise GroupError("the seeds of a group need one number of torch threads (train.threads)")
         if t.env.observation_space.shape != first.env.observation_space.shape:
             raise GroupError("the seeds of a group need one observation size")
 

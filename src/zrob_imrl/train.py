@@ -549,8 +549,15 @@ class Trainer:
             recorder.close()
 
     def train(self) -> Run:
+        import torch
         from tqdm import tqdm
 
+        # the thread that runs the loop computes with the configured number of threads: the
+        # setting is the calling thread's own (OpenMP's and MKL's), and a thread that never
+        # set it runs MKL's small products on every core, with other sums (other bits than
+        # the same run on the main thread) and more CPU time; a group's seeds run here on
+        # threads of their own (tests/test_group.py)
+        torch.set_num_threads(self.cfg.train.threads)
         N, T = self.cfg.train.episodes, self.cfg.train.steps
         total = N * T
         done = self.episode * T + self.step
