@@ -163,3 +163,36 @@ def test_ctrl_c_stops_every_seed_with_its_checkpoint_and_the_group_resumes(tmp_p
     assert all(isinstance(r, Run) for r in results), results
     for s in SEEDS:
         assert _files(tmp_path / f"group-{s}") == _files(alone[s]), s
+
+
+def test_one_seed_computes_at_a_time_between_its_learners_calls(tmp_path, monkeypatch):
+    """The seeds' threads take turns only where they wait for a batch: no seed's take
+    (rig, microphone, onsets) starts while another's is under way.  Left to the GIL's
+    switching (made frequent here), they interleaved inside their takes."""
+    import threading
+
+    from zrob_imrl.env import DrumEnv
+
+    inside, most, guard = [0], [0], threading.Lock()
+    step = DrumEnv.step
+
+    def counted(self, *args, **kwargs):
+        with guard:
+            inside[0] += 1
+            most[0] = max(most[0], inside[0])
+        try:
+            return step(self, *args, **kwargs)
+        finally:
+            with guard:
+                inside[0] -= 1
+
+    monkeypatch.setattr(DrumEnv, "step", counted)
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-5)
+    try:
+        results = train_group([Seat(tmp_path / f"s{s}", ROOT / "midi" / "straight_eighths.mid", None, _sets(s, 1, 4))
+                               for s in SEEDS])
+    finally:
+        sys.setswitchinterval(old)
+    assert all(isinstance(r, Run) for r in results), results
+    assert most[0] == 1

@@ -58,11 +58,18 @@ class Seat:
 
 class _Rendezvous:
     """The seeds' learner calls, answered in batches: a batch is every seed whose next call
-    is the earliest (take, phase) of the group, once all of them have made it."""
+    is the earliest (take, phase) of the group, once all of them have made it.
+
+    Its lock is also the seeds' *turn*: a seed's thread holds it while it runs its loop and
+    lets go only while it waits for a batch (:meth:`call`), so one seed computes at a time
+    and each runs from one call to the next without being switched out.  Left to the GIL,
+    ten threads took turns every few milliseconds in the middle of their takes (and two ran
+    at once where the FFT lets go of the GIL), each evicting the others' spectra from the
+    caches: a seed's rig and onset detection cost a quarter more CPU than in a single run."""
 
     def __init__(self, batched, starts: dict[int, int]) -> None:
         self.batched = batched
-        self.cond = threading.Condition()
+        self.cond = threading.Condition(threading.RLock())
         self.next = {k: (take, 0) for k, take in starts.items()}  # the key of each member's next call
         self.pending: dict[int, Any] = {}
         self.results: dict[int, Any] = {}
@@ -230,12 +237,13 @@ def _together(opened: list[tuple[int, Trainer, RunLock]], out: list, batched) ->
         trainer.stop_flag = stop
 
     def seed(k: int, i: int, trainer: Trainer, lock: RunLock) -> None:
-        try:
-            out[i] = _guarded(trainer, lock)
-        except BaseException as exc:  # noqa: BLE001 - KeyboardInterrupt: interrupted, checkpoint written
-            out[i] = exc
-        finally:
-            rv.leave(k)
+        with rv.cond:  # the seed's turn (see _Rendezvous), let go while it waits for a batch
+            try:
+                out[i] = _guarded(trainer, lock)
+            except BaseException as exc:  # noqa: BLE001 - KeyboardInterrupt: interrupted, checkpoint written
+                out[i] = exc
+            finally:
+                rv.leave(k)
 
     threads = [threading.Thread(target=seed, args=(k, i, t, lock), daemon=True, name=f"seed-{k}")
                for k, (i, t, lock) in enumerate(opened)]
