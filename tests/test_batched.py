@@ -111,3 +111,36 @@ def test_each_layer_rounds_as_each_seed_on_fresh_copies_forward_and_backward(row
     assert torch.equal(got, want)
     assert all(torch.equal(p, q) for p, q in zip(torch.autograd.grad(got, (x, w, b), g),
                                                  torch.autograd.grad(want, (x, w, b), g)))
+
+
+@pytest.mark.parametrize("rows, n_in, n_out", [(64, 4, 20), (64, 100, 4), (64, 40, 1), (25, 4, 20), (3, 75, 20),
+                                               (64, 150, 100), (1, 75, 150)])
+def test_each_layers_own_backward_is_autograds_on_each_seeds_fresh_copies(rows, n_in, n_out):
+    """The learner's steps run each layer without a graph (``_linear_taped``) and go back
+    through it with autograd's kernels for the form it runs in (``_linear_back``): the output
+    and the gradients of x, w and b are the bits autograd gives each seed on its own copies,
+    the sign of a zero included (compared as integers)."""
+    from zrob_imrl.agent.batched import _alone, _linear_back, _linear_taped, _summed
+
+    gen = torch.Generator().manual_seed(rows * 1000 + n_in + n_out + 7)
+    K = 5
+    x, w, b = (torch.randn(shape, generator=gen) for shape in ((K, rows, n_in), (K, n_out, n_in), (K, n_out)))
+    g = torch.randn((K, rows, n_out), generator=gen)
+    tape: list = []
+    with torch.no_grad():
+        got = _linear_taped(x, w, b, tape)
+        grads: list = []
+        dx = _linear_back(g, tape[0], grads, True)
+    db, dw = grads
+    xa, wa, ba = (t.clone().requires_grad_() for t in (x, w, b))
+    want = _alone(xa, wa, ba)
+    want_grads = torch.autograd.grad(want, (xa, wa, ba), g)
+
+    def bits(t):
+        return t.contiguous().view(torch.int32)
+
+    assert torch.equal(bits(got), bits(want.detach()))
+    assert all(torch.equal(bits(p), bits(q)) for p, q in zip((dx, dw, db), want_grads))
+    # the engine's sum over the seeds' selections turns -0.0 into +0.0; so does _summed
+    z = torch.tensor([-0.0, 1.0])
+    assert bits(_summed([z, z]))[0, 0] == 0 and bits(_summed([z]))[0, 0] == bits(torch.tensor(-0.0))

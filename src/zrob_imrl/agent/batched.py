@@ -19,7 +19,13 @@ depends on the CPU and its BLAS kernels (on one Intel machine all but one-unit o
 and products below torch's unblocked ``bmm`` threshold; on an AMD EPYC with AVX-512 far
 fewer), so it is not assumed: the first use of each layout is tried once on random
 values, forward and backward, and remembered (:func:`_rounds_as_alone`).  A
-sum of the seeds' losses gives each seed exactly its own gradient.  Adam runs the
+sum of the seeds' losses gives each seed exactly its own gradient.  The steps compute those
+gradients as :mod:`~zrob_imrl.agent.nets` does for one seed: the forward pass runs without a
+graph, recording each layer's input, form and output (:func:`_linear_taped`), and the
+backward pass calls the kernels autograd calls for that graph (:func:`_linear_back`: for
+``baddbmm`` ``x^T bmm g``, the broadcast bias's ``sum_to`` and ``g bmm w``; seed by seed
+each ``F.linear``'s; the sums over the seeds' selections that autograd's engine adds),
+about a fifth less learning time per seed and take than autograd over the same layers.  Adam runs the
 kernels ``agent.adam`` runs for one seed, on a list of every seed's slices with each
 seed's own optimizer state (one list call: fused Adam on a stacked tensor would not
 round as it does on each seed's tensor).  The target networks' lerp is elementwise.
@@ -99,6 +105,15 @@ def _rounds_as_alone(form, x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) ->
 _FORM: dict[tuple, Any] = {}
 
 
+def _form(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> Any:
+    """The form of a layer of this layout (:func:`_linear`), tried at its first use."""
+    key = (_layout(x), _layout(w), _layout(b))
+    form = _FORM.get(key)
+    if form is None:
+        form = _FORM[key] = next((f for f in (_batched, _on_views) if _rounds_as_alone(f, x, w, b)), _alone)
+    return form
+
+
 def _linear(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """``F.linear`` of each seed: ``x`` (K, rows, in), ``w`` (K, out, in), ``b`` (K, out).
 
@@ -106,11 +121,7 @@ def _linear(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     seed by seed, on the stacked tensors' slices where that rounds as on fresh copies, on
     fresh copies (:func:`_alone`) where it does not.  Tried once per layout
     (:func:`_rounds_as_alone`) and remembered."""
-    key = (_layout(x), _layout(w), _layout(b))
-    form = _FORM.get(key)
-    if form is None:
-        form = _FORM[key] = next((f for f in (_batched, _on_views) if _rounds_as_alone(f, x, w, b)), _alone)
-    return form(x, w, b)
+    return _form(x, w, b)(x, w, b)
 
 
 def _relu_stack(x: torch.Tensor, pairs: Sequence[tuple[torch.Tensor, torch.Tensor]]) -> torch.Tensor:
@@ -132,6 +143,119 @@ def two_path_forward(layout: Any, obs: torch.Tensor, act: torch.Tensor) -> torch
     return _linear(_relu_stack(h, merged), w, b)
 
 
+_threshold_backward = torch.ops.aten.threshold_backward.default
+_tanh_backward = torch.ops.aten.tanh_backward.default
+
+
+def _linear_taped(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor, tape: list) -> torch.Tensor:
+    """:func:`_linear` without a graph, recording what :func:`_linear_back` needs (for
+    :func:`_alone`, the fresh copies the products ran on)."""
+    form = _form(x, w, b)
+    if form is _alone:
+        xs = [x[i].clone() for i in range(x.shape[0])]
+        ws = [w[i].clone() for i in range(x.shape[0])]
+        tape.append((form, xs, ws))
+        return torch.stack([F.linear(xi, wi, b[i].clone()) for i, (xi, wi) in enumerate(zip(xs, ws))])
+    tape.append((form, x, w))
+    return form(x, w, b)
+
+
+def _summed(parts: list[torch.Tensor]) -> torch.Tensor:
+    """The seeds' gradients of a stacked tensor used seed by seed, as the engine sums them:
+    each seed's select adds its slice to zeros elsewhere, so with two seeds or more every
+    element has had a zero added (which turns a -0.0 into +0.0, and nothing else)."""
+    out = torch.stack(parts)
+    return out.add_(0.0) if len(parts) > 1 else out
+
+
+def _linear_back(g: torch.Tensor, rec: tuple, grads: list | None, need_input: bool) -> torch.Tensor | None:
+    """Back through one :func:`_linear_taped` layer with autograd's kernels for its form:
+    appends (dW, db) to ``grads`` (bias first) and returns dx if needed.  ``baddbmm``'s
+    gradients are ``x^T bmm g`` (seen through the transpose of ``w.transpose(1, 2)``), the
+    broadcast bias's ``sum_to``, ``g bmm w``; a seed-by-seed layer's are each seed's
+    ``F.linear`` gradients (``agent/nets.py``) on the slices or copies it ran on."""
+    form, x, w = rec
+    if form is _batched:
+        if grads is not None:
+            grads.append(g.sum_to_size((g.shape[0], 1, g.shape[2])).squeeze(1))
+            grads.append(x.transpose(1, 2).bmm(g).transpose(1, 2))
+        return g.bmm(w) if need_input else None
+    gs = g.unbind(0)
+    xs = x if form is _alone else x.unbind(0)
+    ws = w if form is _alone else w.unbind(0)
+    if grads is not None:
+        grads.append(_summed([gi.sum(0) for gi in gs]))
+        grads.append(_summed([gi.t().mm(xi) for gi, xi in zip(gs, xs)]))
+    return _summed([gi.mm(wi) for gi, wi in zip(gs, ws)]) if need_input else None
+
+
+def _relu_stack_taped(x: torch.Tensor, pairs, tape: list) -> torch.Tensor:
+    for w, b in pairs:
+        y = torch.relu(_linear_taped(x, w, b, tape))
+        tape.append(y)
+        x = y
+    return x
+
+
+def _relu_stack_back(g: torch.Tensor, tape: list, grads: list | None, need_input: bool) -> torch.Tensor | None:
+    """Back through :func:`_relu_stack_taped`'s layers (its tape: a layer's record, then its output)."""
+    n = len(tape) // 2
+    for i in range(n - 1, -1, -1):
+        rec, y = tape[2 * i], tape[2 * i + 1]
+        g = _linear_back(_threshold_backward(g, y, 0), rec, grads, i > 0 or need_input)
+    return g
+
+
+def actor_taped(layout: Any, obs: torch.Tensor) -> tuple[torch.Tensor, list]:
+    """:func:`actor_forward` without a graph, and its tape for :func:`actor_back`."""
+    hidden, (w, b) = layout
+    tape: list = []
+    h = _relu_stack_taped(obs, hidden, tape)
+    out: list = []
+    a = torch.tanh(_linear_taped(h, w, b, out))
+    return a, [tape, out[0], a, bool(hidden)]
+
+
+def actor_back(tape: list, g_a: torch.Tensor) -> list[torch.Tensor]:
+    """The gradients of the stacked actor's parameters (``_Stack.params`` order) given d/d(action)."""
+    hidden, rec, a, has_hidden = tape
+    grads: list[torch.Tensor] = []
+    g = _linear_back(_tanh_backward(g_a, a), rec, grads, has_hidden)
+    if has_hidden:
+        _relu_stack_back(g, hidden, grads, False)
+    return grads[::-1]
+
+
+def two_path_taped(layout: Any, obs: torch.Tensor, act: torch.Tensor) -> tuple[torch.Tensor, list]:
+    """:func:`two_path_forward` without a graph, and its tape for :func:`two_path_back`."""
+    state_path, action_path, merged, (w, b) = layout
+    ts: list = []
+    ta: list = []
+    tm: list = []
+    out: list = []
+    hs = _relu_stack_taped(obs, state_path, ts)
+    ha = _relu_stack_taped(act, action_path, ta)
+    h = _relu_stack_taped(torch.cat((hs, ha), dim=-1), merged, tm)
+    y = _linear_taped(h, w, b, out)
+    return y, [ts, ta, tm, out[0], hs.shape[-1]]
+
+
+def two_path_back(tape: list, g_out: torch.Tensor, weights: bool = True,
+                  wrt_act: bool = False) -> tuple[list[torch.Tensor] | None, torch.Tensor | None]:
+    """Given d/d(output): the stacked parameters' gradients (``_Stack.params`` order; None
+    with ``weights=False``) and, with ``wrt_act``, the gradient of ``act``."""
+    ts, ta, tm, rec, n_s = tape
+    grads: list[torch.Tensor] | None = [] if weights else None
+    g = _linear_back(g_out, rec, grads, True)
+    g = _relu_stack_back(g, tm, grads, True)
+    g_s, g_a = g[..., :n_s], g[..., n_s:]   # the concatenation's slices
+    g_act = _relu_stack_back(g_a, ta, grads, wrt_act) if ta else (g_a if wrt_act else None)
+    if weights:
+        _relu_stack_back(g_s, ts, grads, False)
+        return grads[::-1], g_act
+    return None, g_act
+
+
 def _map(tree: Any, fn) -> Any:
     if isinstance(tree, tuple):
         return tuple(_map(t, fn) for t in tree)
@@ -141,7 +265,7 @@ def _map(tree: Any, fn) -> Any:
 class _Stack:
     """One network of K seeds as stacked parameters, laid out as its forward pass reads them."""
 
-    def __init__(self, nets: Sequence[torch.nn.Module], grad: bool) -> None:
+    def __init__(self, nets: Sequence[torch.nn.Module]) -> None:
         self.nets = list(nets)
         own = [list(n.parameters()) for n in self.nets]
         shapes = [[tuple(p.shape) for p in ps] for ps in own]
@@ -149,15 +273,12 @@ class _Stack:
             raise AgentError("the seeds of a batched group need networks of one architecture")
         with torch.no_grad():
             self.params = [torch.stack([ps[i].detach() for ps in own]) for i in range(len(own[0]))]
-        for p in self.params:
-            p.requires_grad_(grad)
         index = {id(p): i for i, p in enumerate(own[0])}
         self._where = _map(self.nets[0]._build_wb(), lambda t: index[id(t)])
         self.full = self.layout(None)
 
     def layout(self, idx: torch.Tensor | None) -> Any:
-        """The forward pass's (weight, bias) structure over all seeds, or the seeds ``idx``
-        (a differentiable selection, so gradients reach the stacked parameters)."""
+        """The forward pass's (weight, bias) structure over all seeds, or copies of the seeds ``idx``."""
         params = self.params if idx is None else [p.index_select(0, idx) for p in self.params]
         return _map(self._where, lambda i: params[i])
 
@@ -172,9 +293,17 @@ class _Stack:
         """Seed by seed, the seeds' own parameters (in the order of :meth:`slices`)."""
         return [p for k in ks for p in self.nets[k].parameters()]
 
-    def zero_grad(self) -> None:
-        for p in self.params:
-            p.grad = None
+    def set_grads(self, grads: Sequence[torch.Tensor], idx: torch.Tensor | None) -> None:
+        """The gradients of the seeds ``idx`` (all: None), as autograd leaves them on the
+        stacked parameters: through the selection ``index_add_`` into zeros; otherwise the
+        tensor itself, copied to the parameter's strides where it has others (autograd's
+        gradient accumulation)."""
+        for p, g in zip(self.params, grads, strict=True):
+            if idx is not None:
+                g = torch.zeros_like(p).index_add_(0, idx, g)
+            elif g.stride() != p.stride():
+                g = torch.empty_strided(p.shape, p.stride(), dtype=p.dtype).copy_(g)
+            p.grad = g
 
     def store(self, k: int) -> None:
         """Seed k's own network gets its stacked weights."""
@@ -242,11 +371,11 @@ class BatchedSeeds:
             raise AgentError("the batched group needs plain Adam on the pinned torch")
         self.agents, self.curiosities = list(agents), list(curiosities)
         self.K = len(agents)
-        self.actor = _Stack([a.actor for a in agents], grad=True)
-        self.critic = _Stack([a.critic for a in agents], grad=True)
-        self.actor_target = _Stack([a.actor_target for a in agents], grad=False)
-        self.critic_target = _Stack([a.critic_target for a in agents], grad=False)
-        self.model = _Stack([c.model for c in curiosities], grad=True)
+        self.actor = _Stack([a.actor for a in agents])
+        self.critic = _Stack([a.critic for a in agents])
+        self.actor_target = _Stack([a.actor_target for a in agents])
+        self.critic_target = _Stack([a.critic_target for a in agents])
+        self.model = _Stack([c.model for c in curiosities])
         self._adams: dict[str, _Adam] = {}
         self._online = self.actor.params + self.critic.params
         self._targets = self.actor_target.params + self.critic_target.params
@@ -314,9 +443,12 @@ class BatchedSeeds:
             rows = (two_path_forward(layout, S, A).double() - S2d).pow(2).sum(-1)
         before, surprise = rows.sum(-1).tolist(), rows[:, -1].tolist()
 
-        loss = (two_path_forward(layout, S[:, -1:], A[:, -1:]) - S2[:, -1:]).pow(2).sum()
-        self.model.zero_grad()
-        loss.backward()
+        # the step on each seed's newest transition: sum((p(s, a) - s')^2), its gradient
+        # 2 (p(s, a) - s') back through the stacked model (autograd's kernels, no graph)
+        with torch.no_grad():
+            pred, tape = two_path_taped(layout, S[:, -1:], A[:, -1:])
+            grads, _ = two_path_back(tape, (pred - S2[:, -1:]) * 2.0)
+            self.model.set_grads(grads, self._idx(ks))
         self._adam("model", ks)
 
         layout = self.model.layout(self._idx(ks))  # the selection again: the weights changed
@@ -355,16 +487,27 @@ class BatchedSeeds:
             q_next = two_path_forward(self.critic_target.layout(sel), next_obs,
                                       actor_forward(self.actor_target.layout(sel), next_obs)).squeeze(-1)
             y = rew + gamma * (1.0 - done) * q_next
-        q = two_path_forward(critic, obs, act).squeeze(-1)
-        critic_loss = (q - y).pow(2).mean(1)  # F.mse_loss of each seed
-        self.critic.zero_grad()
-        critic_loss.sum().backward()
+        # the gradients of the sums of the seeds' losses (each seed's its own), by autograd's
+        # kernels for these graphs without recording them (as agent/nets.py for one seed)
+        n = obs.shape[1]
+        with torch.no_grad():
+            q, tape = two_path_taped(critic, obs, act)
+            q = q.squeeze(-1)
+            d = q - y
+            critic_loss = d.pow(2).mean(1)  # F.mse_loss of each seed
+            g_q = (torch.ones_like(d) / n) * (d * 2.0)  # mean's, then pow's backward
+            grads, _ = two_path_back(tape, g_q.unsqueeze(-1))
+            self.critic.set_grads(grads, sel)
         self._adam("critic", ks)
 
         critic = self.critic.layout(sel)  # the critic's new weights, as in the single step
-        actor_loss = -two_path_forward(critic, obs, actor_forward(actor, obs)).squeeze(-1).mean(1)
-        self.actor.zero_grad()
-        actor_loss.sum().backward(inputs=self.actor.params)
+        with torch.no_grad():
+            a, atape = actor_taped(actor, obs)
+            q_pi, ctape = two_path_taped(critic, obs, a)
+            actor_loss = -q_pi.squeeze(-1).mean(1)
+            g_pi = torch.full_like(q_pi, -1.0) / n  # neg's, then mean's backward
+            _, g_a = two_path_back(ctape, g_pi, weights=False, wrt_act=True)
+            self.actor.set_grads(actor_back(atape, g_a), sel)
         self._adam("actor", ks)
 
         with torch.no_grad():  # theta' <- theta' + tau (theta - theta')
@@ -377,7 +520,7 @@ class BatchedSeeds:
                 torch._foreach_lerp_(targets, online, tau)
         for ag in agents:
             ag.n_updates += 1
-        return critic_loss.tolist(), actor_loss.tolist(), q.detach().mean(1).tolist()
+        return critic_loss.tolist(), actor_loss.tolist(), q.mean(1).tolist()
 
 
 __all__ = ["BatchedSeeds", "actor_forward", "batchable", "two_path_forward"]
