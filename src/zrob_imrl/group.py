@@ -6,8 +6,8 @@
 
 Each seed is an ordinary run: its own run directory, metrics, checkpoint and ``run.json``,
 made and resumed by :mod:`zrob_imrl.train`'s own :class:`~zrob_imrl.train.Trainer`, whose
-loop (Algorithm 1) runs unchanged on a thread of its own; its rig and onset detector play
-its takes as in a single run.  What the seeds share is the learning: each trainer's
+loop (Algorithm 1) runs unchanged on a thread of its own (the seeds take turns, one
+computing at a time); its rig and onset detector play its takes as in a single run.  What the seeds share is the learning: each trainer's
 agent and internal model are stood in for by a seat (:class:`_SeatAgent`,
 :class:`_SeatCuriosity`) whose ``act``, ``reward`` and ``update`` wait until every seed
 at the same take has asked, and then one :class:`~zrob_imrl.agent.batched.BatchedSeeds`
@@ -65,7 +65,8 @@ class _Rendezvous:
     and each runs from one call to the next without being switched out.  Left to the GIL,
     ten threads took turns every few milliseconds in the middle of their takes (and two ran
     at once where the FFT lets go of the GIL), each evicting the others' spectra from the
-    caches: a seed's rig and onset detection cost a quarter more CPU than in a single run."""
+    caches: a seed's onset detection cost a fifth more CPU than in a single run (5.72
+    against 4.81 ms a take, ``docs/performance.md``)."""
 
     def __init__(self, batched, starts: dict[int, int]) -> None:
         self.batched = batched

@@ -24,11 +24,11 @@ gradients as :mod:`~zrob_imrl.agent.nets` does for one seed: the forward pass ru
 graph, recording each layer's input, form and output (:func:`_linear_taped`), and the
 backward pass calls the kernels autograd calls for that graph (:func:`_linear_back`: for
 ``baddbmm`` ``x^T bmm g``, the broadcast bias's ``sum_to`` and ``g bmm w``; seed by seed
-each ``F.linear``'s; the sums over the seeds' selections that autograd's engine adds),
-about a fifth less learning time per seed and take than autograd over the same layers.  Adam runs the
-kernels ``agent.adam`` runs for one seed, on a list of every seed's slices with each
-seed's own optimizer state (one list call: fused Adam on a stacked tensor would not
-round as it does on each seed's tensor).  The target networks' lerp is elementwise.
+each ``F.linear``'s; the sums over the seeds' selections that autograd's engine adds):
+1.34 against 1.60 CPU ms of learning per seed and take with autograd over the same layers
+(``docs/performance.md``).  Adam runs the kernels ``agent.adam`` runs for one seed, on a
+list of every seed's slices with each seed's own optimizer state (one list call: fused
+Adam on a stacked tensor would not round as it does on each seed's tensor).  The target networks' lerp is elementwise.
 ``tests/test_batched.py`` checks each piece and whole group runs against single runs.
 
 The seeds' :class:`~zrob_imrl.agent.DDPG` and :class:`~zrob_imrl.agent.Curiosity`
@@ -190,6 +190,7 @@ def _linear_back(g: torch.Tensor, rec: tuple, grads: list | None, need_input: bo
 
 
 def _relu_stack_taped(x: torch.Tensor, pairs, tape: list) -> torch.Tensor:
+    """:func:`_relu_stack` without a graph; each layer's record, then its output, on ``tape``."""
     for w, b in pairs:
         y = torch.relu(_linear_taped(x, w, b, tape))
         tape.append(y)
