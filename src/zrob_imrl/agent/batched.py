@@ -439,7 +439,8 @@ class BatchedSeeds:
     def _reward(self, ks: list[int], n: int) -> dict[int, float]:
         curs = [self.curiosities[k] for k in ks]
         S, A, S2, S2d = (torch.stack([c._views[i][:n] for c in curs]) for i in range(4))
-        layout = self.model.layout(self._idx(ks))
+        sel = self._idx(ks)
+        layout = self.model.layout(sel)
         with torch.no_grad():
             rows = (two_path_forward(layout, S, A).double() - S2d).pow(2).sum(-1)
         before, surprise = rows.sum(-1).tolist(), rows[:, -1].tolist()
@@ -449,10 +450,10 @@ class BatchedSeeds:
         with torch.no_grad():
             pred, tape = two_path_taped(layout, S[:, -1:], A[:, -1:])
             grads, _ = two_path_back(tape, (pred - S2[:, -1:]) * 2.0)
-            self.model.set_grads(grads, self._idx(ks))
+            self.model.set_grads(grads, sel)
         self._adam("model", ks)
 
-        layout = self.model.layout(self._idx(ks))  # the selection again: the weights changed
+        layout = self.model.layout(sel)  # the selection again: the weights changed
         with torch.no_grad():
             after = (two_path_forward(layout, S, A).double() - S2d).pow(2).sum(-1).sum(-1).tolist()
         return {k: c.conclude(b, e, u) for k, c, b, e, u in zip(ks, curs, before, after, surprise)}
