@@ -52,7 +52,7 @@ def candidates(y: np.ndarray, p: OnsetConfig, version: int = FEATURES):
     scene in digital silence is read as it is: every shipped model was trained so, and the
     detector hears such a take over a noise floor (``onsets.with_noise_floor``)."""
     env, P, bg, n_fft, hop = O.onset_envelope(y, SR, p)
-    idx, _, _, f = O.candidates(len(y), env, P, bg, n_fft, hop, p, version)
+    idx, _, _, f = O.candidates(len(y), env, P, bg, n_fft, hop, p, version, y=y, sr=SR)
     return idx, hop, f
 
 

@@ -464,3 +464,60 @@ def test_version_3_reads_a_candidate_against_the_takes_other_strokes_tails():
     # one stroke alone gives nothing to read against
     R1, S1 = M.template_residual(level, idx[:1], rel[:1])
     assert not R1.any() and S1[0, 1] == 0
+
+
+def test_version_4_phase_deviation_predicts_a_ringing_mode_and_sees_it_struck_again():
+    """A decaying partial (a drum's mode, its level swelling and ebbing by 3 dB as a tail's
+    beats do) is predicted by its phase advance: its deviation stays under -20 dB; white
+    noise is predicted far less well (about -7 dB: the frames overlap by seven eighths, else
+    it would be +3 dB, twice its power).  The mode struck again 6 dB under its ringing level,
+    with another phase, changes the band's level by under 1.5 dB and its deviation by more
+    than 5 dB: what version 4 gives the network beside the levels."""
+    from zrob_imrl.audio import onset_model as M
+    from zrob_imrl.audio import onsets
+    from zrob_imrl.audio.onsets import onset_envelope, phase_deviation
+
+    p = OnsetConfig()
+    sr, n = 44100, 44100
+    t = np.arange(n) / sr
+    swell = 10 ** ((3.0 * np.sin(2 * np.pi * 12 * t)) / 20)
+    _, hop, fb, _ = onsets._frame_setup(sr, p.frame, p.hop, p.n_mels, p.fmin, p.fmax)
+    loud = np.argmax(fb.toarray()[:, int(round(330 / (sr / 1024)))])   # the mel band of a 330 Hz mode
+    beating = (0.5 * np.exp(-t / 0.8) * swell * np.sin(2 * np.pi * 330 * t)).astype(np.float32)
+    assert np.median(phase_deviation(beating, sr, p)[loud, 10:-10]) < -20
+    noise = np.random.default_rng(3).standard_normal(n).astype(np.float32) * 0.01
+    assert -12 < np.median(phase_deviation(noise, sr, p)[:, 10:-10]) < -3
+    mode = (0.5 * np.exp(-t / 0.8) * np.sin(2 * np.pi * 330 * t)).astype(np.float32)
+    start = sr // 2
+    k = np.arange(n - start) / sr
+    again = 0.5 * np.exp(-0.5 / 0.8) * 10 ** (-6 / 20) * np.exp(-k / 0.3) * np.sin(2 * np.pi * 330 * k + 1.9)
+    y = mode.copy()
+    y[start:] += again.astype(np.float32)
+    d, dy = phase_deviation(mode, sr, p), phase_deviation(y, sr, p)
+    f0 = start // hop
+    assert dy[loud, f0 - 2:f0 + 8].max() - np.median(d[loud, f0 - 20:f0 - 4]) > 5
+    level = 10 * np.log10(onset_envelope(y, sr, p).power[loud] + 1e-12)
+    before = 10 * np.log10(onset_envelope(mode, sr, p).power[loud] + 1e-12)
+    assert np.abs(level[f0 - 2:f0 + 12] - before[f0 - 2:f0 + 12]).max() < 1.5
+    # the features: version 1's, then the deviation of each band group on the patch's frames
+    y = y + noise * 0.01
+    e = onset_envelope(y, sr, p)
+    idx1, _, _, f1 = onsets.candidates(n, e.env, e.power, e.background, e.n_fft, e.hop, p, 1)
+    idx4, _, _, f4 = onsets.candidates(n, e.env, e.power, e.background, e.n_fft, e.hop, p, 4, y=y, sr=sr)
+    assert len(idx4) and np.array_equal(idx1, idx4)
+    assert f4.patch.shape[1:] == (M.LAYOUTS[4][0], M.BEFORE + M.AFTER + 1)
+    assert np.array_equal(f4.patch[:, :M.BANDS + 1], f1.patch) and np.array_equal(f4.scalars, f1.scalars)
+    dy = phase_deviation(y, sr, p)
+    groups = np.linspace(0, dy.shape[0], M.BANDS + 1).astype(int)
+    g = np.clip(dy[groups[3]:groups[4]].mean(axis=0), *M.DEVIATION_DB)
+    assert np.allclose(f4.patch[0, M.BANDS + 1 + 3, M.BEFORE], g[idx4[0]])
+    with pytest.raises(AudioError, match="reads the signal"):
+        onsets.candidates(n, e.env, e.power, e.background, e.n_fft, e.hop, p, 4)
+    # detection computes it from the envelope's own STFT (block by block): the same values, and
+    # the same envelope; so does the plain form
+    for plain in (False, True):
+        (env, power, background, _, _), shared = onsets._envelope(y, sr, p, plain, deviation=True)
+        assert np.array_equal(shared, dy)
+        plain_e = onset_envelope(y, sr, p, plain)
+        assert np.array_equal(env, plain_e.env) and np.array_equal(power, plain_e.power)
+        assert np.array_equal(background, plain_e.background)

@@ -259,11 +259,13 @@ def _features_agree(y: np.ndarray, sr: int, p: OnsetConfig, rng: np.random.Gener
     idx, strengths, snr, _ = O.candidates(len(y), e.env, e.power, e.background, e.n_fft, e.hop, p)
     assert len(idx) > 1
     half = rng.permutation(len(idx))[:len(idx) // 2]
+    deviation = O.phase_deviation(y, sr, p)  # what version 4 reads besides
     compared = 0
     for sel in (slice(None), slice(0, 1), half, slice(0, 0)):
         for version in sorted(M.LAYOUTS):
             args = (e.env, e.power, e.background, e.n_fft, idx[sel], strengths[sel], snr[sel], p.lag, version)
-            fast, plain = M.features(*args), M.features(*args, plain=True)
+            fast = M.features(*args, deviation=deviation)
+            plain = M.features(*args, plain=True, deviation=deviation)
             channels, scalars = M.LAYOUTS[version]
             assert fast.patch.shape == (len(idx[sel]), channels, M.BEFORE + M.AFTER + 1)
             assert fast.scalars.shape == (len(idx[sel]), scalars)

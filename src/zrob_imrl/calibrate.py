@@ -480,7 +480,7 @@ def drum_candidates(hits: list, noise: list, sr: int, p, version: int, scenes: i
         y, truth, _ = drum_scene(hits, pre, noise, rng, sr, reverb=REVERB, clicks=CLICKS, swells=SWELLS,
                                  by_level=BY_LEVEL)
         env, P, bg, n_fft, hop = onset_envelope(y, sr, p)
-        idx, _, _, f = candidates(len(y), env, P, bg, n_fft, hop, p, version)
+        idx, _, _, f = candidates(len(y), env, P, bg, n_fft, hop, p, version, y=y, sr=sr)
         if f is None:
             continue
         lab, off = labels(idx * hop / sr, truth)

@@ -41,7 +41,12 @@ AFTER = 12     # frames after it (35 ms)
 # each band's level above the take's own tail (``template_residual``: what the drum's other
 # strokes rang like at the same time after their peak), the time since that stroke, how many
 # strokes the tail was read from and the candidate's strength against the stroke's.
-LAYOUTS = {1: (BANDS + 1, BANDS + 6), 2: (2 * BANDS + 1, 2 * BANDS + 6), 3: (2 * BANDS + 1, BANDS + 9)}
+# 4: version 1's and each band group's phase deviation (``onsets.phase_deviation``: how much of
+# the spectrum the frame before, its phase advanced, did not predict; docs/onsets.md, "Phase").
+LAYOUTS = {1: (BANDS + 1, BANDS + 6), 2: (2 * BANDS + 1, 2 * BANDS + 6), 3: (2 * BANDS + 1, BANDS + 9),
+           4: (2 * BANDS + 1, BANDS + 6)}
+# version 4's deviation is clipped to this range (dB): under it a mode is predicted, over it noise
+DEVIATION_DB = (-40.0, 20.0)
 FEATURE_VERSION = 1  # the shipped model's
 N_SCALARS = LAYOUTS[FEATURE_VERSION][1]
 # the tail's decay is fitted from its band's highest level in the patch up to the reference
@@ -75,7 +80,8 @@ class Features(NamedTuple):
 
 def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: int,
              idx: np.ndarray, strengths: np.ndarray, snr: np.ndarray, lag: int, version: int = 1,
-             plain: bool = False, strongest: float | None = None) -> Features:
+             plain: bool = False, strongest: float | None = None,
+             deviation: np.ndarray | None = None) -> Features:
     """The network's input (feature ``version``, ``LAYOUTS``) for the candidate frames ``idx``.
 
     ``patch``: each band group's level (percussive power over the stationary background,
@@ -88,7 +94,9 @@ def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: 
     robust deviations.  Version 2 adds, per group, ``tail_residual``'s level above the
     tail's fitted decay on the same frames, and the decay's slope (dB per frame).  Version 3
     adds instead, per group, ``template_residual``'s level above the take's other strokes'
-    tails, and its three scalars.
+    tails, and its three scalars.  Version 4 adds, per group, the mean of ``deviation``
+    (``onsets.phase_deviation``, (mel bands, frames)) over the group's mel bands on the same
+    frames, clipped to ``DEVIATION_DB``.
 
     ``plain=True`` computes it with numpy alone (the reference form); the default does the
     sums, gathers and the scalars' arithmetic in compiled loops (:func:`_features_compiled`),
@@ -98,6 +106,11 @@ def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: 
         channels, scalars = LAYOUTS[version]
         return Features(np.zeros((0, channels, BEFORE + AFTER + 1), np.float32), np.zeros((0, scalars), np.float32))
     strongest = float(strengths.max()) if strongest is None else strongest
+    if version == 4:
+        if deviation is None:
+            raise AudioError("feature version 4 needs the signal's phase deviation (onsets.phase_deviation)")
+        base = features(env, power, background, n_fft, idx, strengths, snr, lag, 1, plain, strongest)
+        return Features(np.concatenate([base.patch, deviation_patch(deviation, idx, lag)], axis=1), base.scalars)
     if not plain:
         return _features_compiled(env, power, background, n_fft, idx, strengths, snr, lag, version, strongest)
     edges = np.linspace(0, power.shape[0], BANDS + 1).astype(int)[:-1]
@@ -130,6 +143,20 @@ def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: 
         X = np.concatenate([X, R], axis=1)
         S = np.column_stack([S, S3])
     return Features(X.astype(np.float32), S.astype(np.float32))
+
+
+def deviation_patch(deviation: np.ndarray, idx: np.ndarray, lag: int) -> np.ndarray:
+    """Version 4's channels (n, BANDS, T): ``deviation`` averaged over each band group's mel
+    bands (the groups of the level channels), clipped, on the patch's frames around ``idx``
+    (the edge frames repeated beyond the signal, as the levels are)."""
+    edges = np.linspace(0, deviation.shape[0], BANDS + 1).astype(int)
+    g = np.stack([deviation[a:b].mean(axis=0) for a, b in zip(edges[:-1], edges[1:])])
+    g = np.clip(g, *DEVIATION_DB)
+    pad = BEFORE + lag + 1
+    g = np.pad(g, ((0, 0), (pad, AFTER + 1)), mode="edge")
+    c = np.asarray(idx, dtype=int) + pad
+    win = np.arange(-BEFORE, AFTER + 1)
+    return np.ascontiguousarray(np.transpose(g[:, c[:, None] + win[None, :]], (1, 0, 2)), dtype=np.float32)
 
 
 def _features_compiled(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: int,

@@ -152,13 +152,16 @@ def _frame_setup(sr: int, frame: float, hop: float, n_mels: int, fmin: float, fm
 STFT_BLOCK = 64
 
 
-def _mel_power(y: np.ndarray, n_fft: int, hop: int, fb, window: np.ndarray, plain: bool = False) -> np.ndarray:
+def _mel_power(y: np.ndarray, n_fft: int, hop: int, fb, window: np.ndarray, plain: bool = False,
+               deviation: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """Centred-frame mel power spectrogram, (n_mels, frames); frame i is centred at i * hop.
 
     ``plain=False`` windows, transforms and filters ``STFT_BLOCK`` frames at a time, with
     the power and the filter bank in one compiled pass (``kernels.mel_power``): each
     frame's spectrum is computed on its own either way, and the kernels do the plain
-    form's operations in its order, so the values are the same.
+    form's operations in its order, so the values are the same.  ``deviation``: two
+    (n_mels, frames) float32 arrays that :func:`phase_deviation`'s sums are written into,
+    from the same spectra (``kernels.phase_deviation_mel``, block by block or in one pass).
     """
     import scipy.fft
 
@@ -167,6 +170,10 @@ def _mel_power(y: np.ndarray, n_fft: int, hop: int, fb, window: np.ndarray, plai
     # must not "rise" out of silence at its first sample
     yp = np.pad(y, (pad, pad), mode="reflect") if len(y) > pad else np.pad(y, (pad, pad))
     n_frames = 1 + (len(yp) - n_fft) // hop
+    if deviation is not None:
+        from .kernels import phase_deviation_mel
+
+        state = np.zeros((6, n_fft // 2 + 1), dtype=np.float32)
     if not plain:
         from .kernels import mel_power, windowed_frames
 
@@ -175,14 +182,45 @@ def _mel_power(y: np.ndarray, n_fft: int, hop: int, fb, window: np.ndarray, plai
         for first in range(0, n_frames, STFT_BLOCK):
             count = min(STFT_BLOCK, n_frames - first)
             windowed_frames(yp, first, count, n_fft, hop, window, block)
-            mel_power(scipy.fft.rfft(block[:count], axis=1, workers=1), fb.indptr, fb.indices, fb.data, S, first)
+            spec = scipy.fft.rfft(block[:count], axis=1, workers=1)
+            mel_power(spec, fb.indptr, fb.indices, fb.data, S, first)
+            if deviation is not None:
+                phase_deviation_mel(spec, first, state, fb.indptr, fb.indices, fb.data, *deviation)
         return S
     frames = np.lib.stride_tricks.as_strided(
         yp, shape=(n_frames, n_fft), strides=(yp.strides[0] * hop, yp.strides[0]))
     spec = scipy.fft.rfft(frames * window, axis=1, workers=1)  # float32 stays complex64
+    if deviation is not None:
+        phase_deviation_mel(spec, 0, state, fb.indptr, fb.indices, fb.data, *deviation)
     power = spec.real ** 2 + spec.imag ** 2
     # the mel filter bank is sparse: no BLAS call (whose threads only cost time here)
     return np.asarray(fb @ power.T)
+
+
+def phase_deviation(y: np.ndarray, sr: int, p: OnsetConfig) -> np.ndarray:
+    """Per mel band and frame, how much of the spectrum its phase and level did not predict,
+    in dB against the frame before: ``10 log10(sum |X_n - X^_n|^2 / sum |X_{n-1}|^2)``, with
+    ``X^_n = |X_{n-1}| exp(j (2 phi_{n-1} - phi_{n-2}))`` (the complex-domain onset measure of
+    Duxbury, Bello and others), summed through the detector's mel filter bank.
+
+    A ringing mode advances its phase by the same step every frame and is predicted (far
+    under 0 dB, whether its level swells or not); noise is not (about +3 dB); a new stroke
+    resets every mode's phase at once, a rebound too when it is under the tail's level
+    (feature version 4, docs/onsets.md).  The same frames as ``onset_envelope``'s; float32
+    spectra, numpy alone (only models of version 4 read it)."""
+    n_fft, hop, fb, window = _frame_setup(int(sr), p.frame, p.hop, p.n_mels, p.fmin, p.fmax)
+    return _deviation_db(y, n_fft, hop, fb, window)[1]
+
+
+def _deviation_db(y: np.ndarray, n_fft: int, hop: int, fb, window: np.ndarray,
+                  plain: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """The mel power (``_mel_power``) and :func:`phase_deviation` in dB, from one STFT."""
+    n_frames = 1 + (len(y) + 2 * (n_fft // 2) - n_fft) // hop
+    dev = np.empty((fb.shape[0], n_frames), dtype=np.float32)
+    prev = np.empty_like(dev)
+    S = _mel_power(y, n_fft, hop, fb, window, plain, deviation=(dev, prev))
+    eps = np.float32(1e-10 * n_fft)
+    return S, 10.0 * np.log10((dev + eps) / (prev + eps))
 
 
 def _flux(L: np.ndarray, lag: int, top: float, plain: bool = False) -> np.ndarray:
@@ -219,10 +257,19 @@ def onset_envelope(y: np.ndarray, sr: int, p: OnsetConfig, plain: bool = False) 
     the band flux and the band medians as compiled kernels (``kernels.py``) that give
     the same bits.
     """
+    return _envelope(y, sr, p, plain)[0]
+
+
+def _envelope(y: np.ndarray, sr: int, p: OnsetConfig, plain: bool = False,
+              deviation: bool = False) -> tuple[Envelope, np.ndarray | None]:
+    """:func:`onset_envelope` and, with ``deviation``, :func:`phase_deviation` from the same STFT."""
     import scipy.ndimage as ndi
 
     n_fft, hop, fb, window = _frame_setup(int(sr), p.frame, p.hop, p.n_mels, p.fmin, p.fmax)
-    S = _mel_power(y, n_fft, hop, fb, window, plain)
+    if deviation:
+        S, dev = _deviation_db(y, n_fft, hop, fb, window, plain)
+    else:
+        S, dev = _mel_power(y, n_fft, hop, fb, window, plain), None
     # stationary part of each band: running minimum, smoothed, over `background` seconds
     width = max(3, int(round(p.background * sr / hop)) | 1)
     if plain:
@@ -248,7 +295,7 @@ def onset_envelope(y: np.ndarray, sr: int, p: OnsetConfig, plain: bool = False) 
     # the level the stationary background sits at (a running minimum sits below the
     # mean of a fluctuating noise): each band's median over the whole signal
     level = np.median(S, axis=1, keepdims=True) if plain else _band_medians(S)
-    return Envelope(env, P, np.maximum(floor, level), n_fft, hop)
+    return Envelope(env, P, np.maximum(floor, level), n_fft, hop), dev
 
 
 def _band_medians(x: np.ndarray) -> np.ndarray:
@@ -519,11 +566,18 @@ def detect_onsets(y: np.ndarray, sr: int, cfg=None, *, plain: bool = False, mode
     y = to_mono(y)
     if len(y) == 0:
         return EMPTY
+    deviation = None
     if p.method == "learned":
+        from .onset_model import default_model, model_for
+
         y = with_noise_floor(y, int(sr))
-    env, P, background, n_fft, hop = onset_envelope(y, int(sr), p, plain)
+        if model is None:
+            model = model_for(p.model) if p.model else default_model()
+        (env, P, background, n_fft, hop), deviation = _envelope(y, int(sr), p, plain, model.version == 4)
+    else:
+        env, P, background, n_fft, hop = onset_envelope(y, int(sr), p, plain)
     if p.method == "learned":
-        samples, strengths = _learned(y, int(sr), env, P, background, n_fft, hop, p, plain, model)
+        samples, strengths = _learned(y, int(sr), env, P, background, n_fft, hop, p, plain, model, deviation)
     else:
         samples, strengths = _rules(y, int(sr), env, P, background, n_fft, hop, p, plain)
     return Onsets(samples.astype(float) / sr, strengths.astype(float))
@@ -560,7 +614,8 @@ def _rules(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background: n
 
 
 def candidates(n: int, env: np.ndarray, P: np.ndarray, background: np.ndarray, n_fft: int, hop: int,
-               p: OnsetConfig, version: int = 1, plain: bool = False, screen: bool = False):
+               p: OnsetConfig, version: int = 1, plain: bool = False, screen: bool = False,
+               y: np.ndarray | None = None, sr: int | None = None, deviation: np.ndarray | None = None):
     """The onset model's candidates in a signal of ``n`` samples: every envelope peak over
     ``candidate_threshold`` whose window lies inside the signal, with its strength, SNR
     and the model's features (``onset_model.features`` of ``version``); the training script uses the same.
@@ -568,7 +623,9 @@ def candidates(n: int, env: np.ndarray, P: np.ndarray, background: np.ndarray, n
     ``screen=True``: only the candidates whose SNR reaches ``min_snr`` (detection drops the
     others whatever the model says), with the same features as among all of them (their
     strength is still relative to the strongest of all): the network then judges about a
-    quarter as many (``docs/performance.md``, "The screen")."""
+    quarter as many (``docs/performance.md``, "The screen").  Feature version 4 also reads
+    the signal's phase deviation: ``deviation`` (:func:`phase_deviation`), or computed here
+    from the signal ``y`` at ``sr``."""
     from .onset_model import features
 
     idx = _peaks(env, 1, p.candidate_threshold)
@@ -580,16 +637,22 @@ def candidates(n: int, env: np.ndarray, P: np.ndarray, background: np.ndarray, n
     if screen:
         keep = snr >= p.min_snr
         idx, strengths, snr = idx[keep], strengths[keep], snr[keep]
-    f = (features(env, P, background, n_fft, idx, strengths, snr, p.lag, version, plain, strongest)
+    if version == 4 and len(idx) and deviation is None:
+        if y is None or sr is None:
+            raise AudioError("feature version 4 reads the signal itself: give candidates() y and sr")
+        deviation = phase_deviation(y, sr, p)
+    f = (features(env, P, background, n_fft, idx, strengths, snr, p.lag, version, plain, strongest, deviation)
          if len(idx) else None)
     return idx, strengths, snr, f
 
 
 def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background: np.ndarray,
-             n_fft: int, hop: int, p: OnsetConfig, plain: bool = False, model=None) -> tuple[np.ndarray, np.ndarray]:
+             n_fft: int, hop: int, p: OnsetConfig, plain: bool = False, model=None,
+             deviation: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Every envelope peak over ``candidate_threshold`` is a candidate; the onset model keeps
     the strokes' and says when each began (``audio/onset_model.py``), the waveform's attack
-    gives the exact sample where it is visible."""
+    gives the exact sample where it is visible.  ``deviation``: :func:`phase_deviation` of
+    ``y``, if the caller computed it with the envelope (a version-4 model reads it)."""
     from .onset_model import default_model, model_for, vote
 
     if model is None:
@@ -597,7 +660,7 @@ def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background:
     # as in the rules: a stroke stands out of the stationary background (noise, hum); with
     # p.screen the network judges only the candidates that do
     idx, strengths, snr, f = candidates(len(y), env, P, background, n_fft, hop, p, model.version, plain,
-                                        screen=p.screen)
+                                        screen=p.screen, y=y, sr=sr, deviation=deviation)
     if len(idx) == 0:
         return np.zeros(0, dtype=int), np.zeros(0)
     prob, offset = model.predict(f, plain)
