@@ -456,10 +456,8 @@ def phase_deviation_mel(spec, first, state, indptr, indices, data, dev, prev):
     the blocks give what one pass over all frames gives.  In real arithmetic (numba's complex
     product checks for infinities at every step)."""
     n_frames, n_bins = spec.shape
-    d = np.empty((n_frames, n_bins), dtype=np.float32)
-    r = np.empty((n_frames, n_bins), dtype=np.float32)
-    zr = spec.real
-    zi = spec.imag
+    d = np.empty(n_bins, dtype=np.float32)  # this frame's, filtered before the next (it stays in the cache)
+    r = np.empty(n_bins, dtype=np.float32)
     a_r, a_i = state[0], state[1]  # the frame before
     p_r, p_i = state[2], state[3]  # its unit phasor times the conjugate of the one before's
     u_r, u_i = state[4], state[5]  # the frame before's unit phasor
@@ -471,16 +469,17 @@ def phase_deviation_mel(spec, first, state, indptr, indices, data, dev, prev):
     for i in range(n_frames):
         f = first + i
         for j in range(lo, hi):
-            xr = zr[i, j]
-            xi = zi[i, j]
+            x = spec[i, j]
+            xr = x.real
+            xi = x.imag
             m0 = xr * xr + xi * xi
             if f < 2:
-                d[i, j] = m0
+                d[j] = m0
             else:
                 er = xr - (a_r[j] * p_r[j] - a_i[j] * p_i[j])
                 ei = xi - (a_r[j] * p_i[j] + a_i[j] * p_r[j])
-                d[i, j] = er * er + ei * ei
-            r[i, j] = m0 if f == 0 else a_r[j] * a_r[j] + a_i[j] * a_i[j]
+                d[j] = er * er + ei * ei
+            r[j] = m0 if f == 0 else a_r[j] * a_r[j] + a_i[j] * a_i[j]
             if m0 > 0.0:
                 inv = one / np.sqrt(m0)
                 vr = xr * inv
@@ -495,12 +494,11 @@ def phase_deviation_mel(spec, first, state, indptr, indices, data, dev, prev):
             u_i[j] = vi
             a_r[j] = xr
             a_i[j] = xi
-    for b in range(dev.shape[0]):
-        for i in range(n_frames):
+        for b in range(dev.shape[0]):
             acc_d = np.float32(0.0)
             acc_r = np.float32(0.0)
             for jj in range(indptr[b], indptr[b + 1]):
-                acc_d += data[jj] * d[i, indices[jj]]
-                acc_r += data[jj] * r[i, indices[jj]]
-            dev[b, first + i] = acc_d
-            prev[b, first + i] = acc_r
+                acc_d += data[jj] * d[indices[jj]]
+                acc_r += data[jj] * r[indices[jj]]
+            dev[b, f] = acc_d
+            prev[b, f] = acc_r
