@@ -513,11 +513,21 @@ def test_version_4_phase_deviation_predicts_a_ringing_mode_and_sees_it_struck_ag
     assert np.allclose(f4.patch[0, M.BANDS + 1 + 3, M.BEFORE], g[idx4[0]])
     with pytest.raises(AudioError, match="reads the signal"):
         onsets.candidates(n, e.env, e.power, e.background, e.n_fft, e.hop, p, 4)
-    # detection computes it from the envelope's own STFT (block by block): the same values, and
-    # the same envelope; so does the plain form
+    # detection computes it from the envelope's own STFT (block by block), and only on the frames
+    # of the candidates' patches: the same values there, and the same envelope; so does the plain form
     for plain in (False, True):
-        (env, power, background, _, _), shared = onsets._envelope(y, sr, p, plain, deviation=True)
-        assert np.array_equal(shared, dy)
+        (env, power, background, _, _), kept = onsets._envelope(y, sr, p, plain, deviation=True)
+        assert np.array_equal(onsets.deviation_db(kept), dy)
         plain_e = onset_envelope(y, sr, p, plain)
         assert np.array_equal(env, plain_e.env) and np.array_equal(power, plain_e.power)
         assert np.array_equal(background, plain_e.background)
+        for sel in (slice(None), slice(0, 1), slice(-1, None)):
+            some = idx4[sel]
+            need = M.patch_frames(some, len(env))
+            assert need.any() and (len(some) > 1 or not need.all())
+            assert np.array_equal(onsets.deviation_db(kept, need)[:, need], dy[:, need])
+            lazy = M.features(e.env, e.power, e.background, e.n_fft, some, np.ones(len(some)), np.ones(len(some)),
+                              p.lag, 4, plain, deviation=onsets.deviation_db(kept, need))
+            full = M.features(e.env, e.power, e.background, e.n_fft, some, np.ones(len(some)), np.ones(len(some)),
+                              p.lag, 4, plain, deviation=dy)
+            assert np.array_equal(lazy.patch, full.patch)

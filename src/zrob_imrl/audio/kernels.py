@@ -444,61 +444,76 @@ def feature_scalars(F, height, med, mad, spread, rel, snr):
 
 
 @njit(cache=True)
-def phase_deviation_mel(spec, first, state, indptr, indices, data, dev, prev):
-    """Feature version 4's deviation (``onsets.phase_deviation``; its only form), for a block of
-    frames ``first ..`` of the STFT: per frame ``f`` and bin, ``|X_f - X^_f|^2`` with
-    ``X^_f = X_{f-1} u_{f-1} conj(u_{f-2})``, ``u = X / |X|`` (the frame before at its phase
-    advanced by one more step; ``u = 0`` where ``X`` is zero, ``|X_f|^2`` itself for the first
-    two frames), and the frame before's power ``|X_{f-1}|^2``, each through the CSR filter bank
-    into ``dev[:, first:]`` and ``prev[:, first:]`` (bands x frames; only the bins the bank reads
-    are computed).  ``state`` (6 x bins,
-    float32) carries the last frame, its phase step and its unit phasor from block to block, so
-    the blocks give what one pass over all frames gives.  In real arithmetic (numba's complex
-    product checks for infinities at every step)."""
-    n_frames, n_bins = spec.shape
-    d = np.empty(n_bins, dtype=np.float32)  # this frame's, filtered before the next (it stays in the cache)
-    r = np.empty(n_bins, dtype=np.float32)
-    a_r, a_i = state[0], state[1]  # the frame before
-    p_r, p_i = state[2], state[3]  # its unit phasor times the conjugate of the one before's
-    u_r, u_i = state[4], state[5]  # the frame before's unit phasor
+def phase_deviation_mel(Z, needed, lo, indptr, indices, data, dev, prev):
+    """Feature version 4's deviation (``onsets.phase_deviation``; its only form) on the frames
+    ``needed`` (bool, one per frame; the others are left as they are): per frame ``f`` and bin,
+    ``|X_f - X^_f|^2`` with ``X^_f = X_{f-1} u_{f-1} conj(u_{f-2})``, ``u = X / |X|`` (the frame
+    before at its phase advanced by one more step; ``u = 0`` where ``X`` is zero, ``|X_f|^2``
+    itself for the first two frames), and the frame before's power ``|X_{f-1}|^2``, each
+    through the CSR filter bank into ``dev`` and ``prev`` (bands x frames).  ``Z``: the
+    spectra's bins ``lo ..`` (those the bank reads), frames x bins.  Each run of needed frames
+    starts two frames early, so every frame gets what one pass over all frames gives it.  In
+    real arithmetic (numba's complex product checks for infinities at every step)."""
+    n_frames, nb = Z.shape
+    d = np.empty(nb, dtype=np.float32)  # one frame's, filtered before the next (it stays in the cache)
+    r = np.empty(nb, dtype=np.float32)
+    a_r = np.empty(nb, dtype=np.float32)  # the frame before
+    a_i = np.empty(nb, dtype=np.float32)
+    p_r = np.empty(nb, dtype=np.float32)  # its unit phasor times the conjugate of the one before's
+    p_i = np.empty(nb, dtype=np.float32)
+    u_r = np.empty(nb, dtype=np.float32)  # the frame before's unit phasor
+    u_i = np.empty(nb, dtype=np.float32)
     one = np.float32(1.0)
-    lo, hi = n_bins, 0  # only the bins the filter bank reads
-    for jj in range(indptr[-1]):
-        lo = min(lo, indices[jj])
-        hi = max(hi, indices[jj] + 1)
-    for i in range(n_frames):
-        f = first + i
-        for j in range(lo, hi):
-            x = spec[i, j]
-            xr = x.real
-            xi = x.imag
-            m0 = xr * xr + xi * xi
-            if f < 2:
-                d[j] = m0
-            else:
-                er = xr - (a_r[j] * p_r[j] - a_i[j] * p_i[j])
-                ei = xi - (a_r[j] * p_i[j] + a_i[j] * p_r[j])
-                d[j] = er * er + ei * ei
-            r[j] = m0 if f == 0 else a_r[j] * a_r[j] + a_i[j] * a_i[j]
-            if m0 > 0.0:
-                inv = one / np.sqrt(m0)
-                vr = xr * inv
-                vi = xi * inv
-            else:
-                vr = np.float32(0.0)
-                vi = np.float32(0.0)
-            # the next frame's prediction: this frame at its phase advanced by u_f conj(u_{f-1})
-            p_r[j] = vr * u_r[j] + vi * u_i[j]
-            p_i[j] = vi * u_r[j] - vr * u_i[j]
-            u_r[j] = vr
-            u_i[j] = vi
-            a_r[j] = xr
-            a_i[j] = xi
-        for b in range(dev.shape[0]):
-            acc_d = np.float32(0.0)
-            acc_r = np.float32(0.0)
-            for jj in range(indptr[b], indptr[b + 1]):
-                acc_d += data[jj] * d[indices[jj]]
-                acc_r += data[jj] * r[indices[jj]]
-            dev[b, f] = acc_d
-            prev[b, f] = acc_r
+    zero = np.float32(0.0)
+    f = 0
+    while f < n_frames:
+        if not needed[f]:
+            f += 1
+            continue
+        end = f
+        while end < n_frames and needed[end]:
+            end += 1
+        a_r[:] = zero
+        a_i[:] = zero
+        p_r[:] = zero
+        p_i[:] = zero
+        u_r[:] = zero
+        u_i[:] = zero
+        for g in range(max(0, f - 2), end):
+            for j in range(nb):
+                x = Z[g, j]
+                xr = x.real
+                xi = x.imag
+                m0 = xr * xr + xi * xi
+                if g < 2:
+                    d[j] = m0
+                else:
+                    er = xr - (a_r[j] * p_r[j] - a_i[j] * p_i[j])
+                    ei = xi - (a_r[j] * p_i[j] + a_i[j] * p_r[j])
+                    d[j] = er * er + ei * ei
+                r[j] = m0 if g == 0 else a_r[j] * a_r[j] + a_i[j] * a_i[j]
+                if m0 > 0.0:
+                    inv = one / np.sqrt(m0)
+                    vr = xr * inv
+                    vi = xi * inv
+                else:
+                    vr = zero
+                    vi = zero
+                # the next frame's prediction: this frame at its phase advanced by u_g conj(u_{g-1})
+                p_r[j] = vr * u_r[j] + vi * u_i[j]
+                p_i[j] = vi * u_r[j] - vr * u_i[j]
+                u_r[j] = vr
+                u_i[j] = vi
+                a_r[j] = xr
+                a_i[j] = xi
+            if g < f:
+                continue  # a frame that only starts the run
+            for b in range(dev.shape[0]):
+                acc_d = zero
+                acc_r = zero
+                for jj in range(indptr[b], indptr[b + 1]):
+                    acc_d += data[jj] * d[indices[jj] - lo]
+                    acc_r += data[jj] * r[indices[jj] - lo]
+                dev[b, g] = acc_d
+                prev[b, g] = acc_r
+        f = end

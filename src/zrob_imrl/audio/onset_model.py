@@ -145,6 +145,21 @@ def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: 
     return Features(X.astype(np.float32), S.astype(np.float32))
 
 
+def patch_frames(idx: np.ndarray, n: int) -> np.ndarray:
+    """Which of ``n`` frames the patches around ``idx`` read (bool per frame): ``BEFORE`` before
+    to ``AFTER`` after each, and the first or last frame where a patch reaches past the signal
+    (its edge frame stands in for the frames beyond)."""
+    need = np.zeros(n, dtype=bool)
+    for c in np.asarray(idx, dtype=int):
+        a, b = c - BEFORE, c + AFTER + 1
+        need[max(a, 0):min(b, n)] = True
+        if a < 0:
+            need[0] = True
+        if b > n:
+            need[n - 1] = True
+    return need
+
+
 def deviation_patch(deviation: np.ndarray, idx: np.ndarray, lag: int) -> np.ndarray:
     """Version 4's channels (n, BANDS, T): ``deviation`` averaged over each band group's mel
     bands (the groups of the level channels), clipped, on the patch's frames around ``idx``

@@ -153,15 +153,15 @@ STFT_BLOCK = 64
 
 
 def _mel_power(y: np.ndarray, n_fft: int, hop: int, fb, window: np.ndarray, plain: bool = False,
-               deviation: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+               keep: list | None = None) -> np.ndarray:
     """Centred-frame mel power spectrogram, (n_mels, frames); frame i is centred at i * hop.
 
     ``plain=False`` windows, transforms and filters ``STFT_BLOCK`` frames at a time, with
     the power and the filter bank in one compiled pass (``kernels.mel_power``): each
     frame's spectrum is computed on its own either way, and the kernels do the plain
-    form's operations in its order, so the values are the same.  ``deviation``: two
-    (n_mels, frames) float32 arrays that :func:`phase_deviation`'s sums are written into,
-    from the same spectra (``kernels.phase_deviation_mel``, block by block or in one pass).
+    form's operations in its order, so the values are the same.  ``keep``: a list that the
+    spectra's bins the filter bank reads (frames x bins, ``Spectra``) are appended to, for
+    :func:`phase_deviation`.
     """
     import scipy.fft
 
@@ -170,10 +170,9 @@ def _mel_power(y: np.ndarray, n_fft: int, hop: int, fb, window: np.ndarray, plai
     # must not "rise" out of silence at its first sample
     yp = np.pad(y, (pad, pad), mode="reflect") if len(y) > pad else np.pad(y, (pad, pad))
     n_frames = 1 + (len(yp) - n_fft) // hop
-    if deviation is not None:
-        from .kernels import phase_deviation_mel
-
-        state = np.zeros((6, n_fft // 2 + 1), dtype=np.float32)
+    if keep is not None:
+        lo, hi = int(fb.indices.min()), int(fb.indices.max()) + 1
+        Z = None
     if not plain:
         from .kernels import mel_power, windowed_frames
 
@@ -184,14 +183,18 @@ def _mel_power(y: np.ndarray, n_fft: int, hop: int, fb, window: np.ndarray, plai
             windowed_frames(yp, first, count, n_fft, hop, window, block)
             spec = scipy.fft.rfft(block[:count], axis=1, workers=1)
             mel_power(spec, fb.indptr, fb.indices, fb.data, S, first)
-            if deviation is not None:
-                phase_deviation_mel(spec, first, state, fb.indptr, fb.indices, fb.data, *deviation)
+            if keep is not None:
+                if Z is None:
+                    Z = np.empty((n_frames, hi - lo), dtype=spec.dtype)
+                Z[first:first + count] = spec[:, lo:hi]
+        if keep is not None:
+            keep.append(Spectra(Z, lo, fb, n_fft))
         return S
     frames = np.lib.stride_tricks.as_strided(
         yp, shape=(n_frames, n_fft), strides=(yp.strides[0] * hop, yp.strides[0]))
     spec = scipy.fft.rfft(frames * window, axis=1, workers=1)  # float32 stays complex64
-    if deviation is not None:
-        phase_deviation_mel(spec, 0, state, fb.indptr, fb.indices, fb.data, *deviation)
+    if keep is not None:
+        keep.append(Spectra(np.ascontiguousarray(spec[:, lo:hi]), lo, fb, n_fft))
     power = spec.real ** 2 + spec.imag ** 2
     # the mel filter bank is sparse: no BLAS call (whose threads only cost time here)
     return np.asarray(fb @ power.T)
@@ -209,18 +212,37 @@ def phase_deviation(y: np.ndarray, sr: int, p: OnsetConfig) -> np.ndarray:
     (feature version 4, docs/onsets.md).  The same frames as ``onset_envelope``'s; float32
     spectra, numpy alone (only models of version 4 read it)."""
     n_fft, hop, fb, window = _frame_setup(int(sr), p.frame, p.hop, p.n_mels, p.fmin, p.fmax)
-    return _deviation_db(y, n_fft, hop, fb, window)[1]
+    keep: list = []
+    _mel_power(y, n_fft, hop, fb, window, keep=keep)
+    return deviation_db(keep[0])
 
 
-def _deviation_db(y: np.ndarray, n_fft: int, hop: int, fb, window: np.ndarray,
-                  plain: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """The mel power (``_mel_power``) and :func:`phase_deviation` in dB, from one STFT."""
-    n_frames = 1 + (len(y) + 2 * (n_fft // 2) - n_fft) // hop
-    dev = np.empty((fb.shape[0], n_frames), dtype=np.float32)
-    prev = np.empty_like(dev)
-    S = _mel_power(y, n_fft, hop, fb, window, plain, deviation=(dev, prev))
-    eps = np.float32(1e-10 * n_fft)
-    return S, 10.0 * np.log10((dev + eps) / (prev + eps))
+class Spectra(NamedTuple):
+    """A signal's STFT kept for :func:`phase_deviation`: the bins ``lo ..`` that the mel bank reads."""
+
+    Z: np.ndarray   # frames x bins, complex
+    lo: int
+    fb: object      # the mel filter bank (CSR)
+    n_fft: int
+
+
+def deviation_db(sp: Spectra, needed: np.ndarray | None = None) -> np.ndarray:
+    """:func:`phase_deviation` (mel bands x frames, dB) from kept spectra, on the frames ``needed``
+    (bool per frame; every frame if None; the others are 0): a version-4 model reads only the
+    frames of its candidates' patches (``onset_model.patch_frames``), about half of a take's."""
+    from .kernels import phase_deviation_mel
+
+    n = sp.Z.shape[0]
+    needed = np.ones(n, dtype=bool) if needed is None else needed
+    dev = np.zeros((sp.fb.shape[0], n), dtype=np.float32)
+    prev = np.zeros_like(dev)
+    phase_deviation_mel(sp.Z, needed, sp.lo, sp.fb.indptr, sp.fb.indices, sp.fb.data, dev, prev)
+    eps = np.float32(1e-10 * sp.n_fft)
+    if needed.all():
+        return 10.0 * np.log10((dev + eps) / (prev + eps))
+    out = np.zeros_like(dev)
+    out[:, needed] = 10.0 * np.log10((dev[:, needed] + eps) / (prev[:, needed] + eps))
+    return out
 
 
 def _flux(L: np.ndarray, lag: int, top: float, plain: bool = False) -> np.ndarray:
@@ -261,15 +283,15 @@ def onset_envelope(y: np.ndarray, sr: int, p: OnsetConfig, plain: bool = False) 
 
 
 def _envelope(y: np.ndarray, sr: int, p: OnsetConfig, plain: bool = False,
-              deviation: bool = False) -> tuple[Envelope, np.ndarray | None]:
-    """:func:`onset_envelope` and, with ``deviation``, :func:`phase_deviation` from the same STFT."""
+              deviation: bool = False) -> tuple[Envelope, Spectra | None]:
+    """:func:`onset_envelope` and, with ``deviation``, the spectra :func:`phase_deviation` is
+    computed from (``Spectra``: the same STFT)."""
     import scipy.ndimage as ndi
 
     n_fft, hop, fb, window = _frame_setup(int(sr), p.frame, p.hop, p.n_mels, p.fmin, p.fmax)
-    if deviation:
-        S, dev = _deviation_db(y, n_fft, hop, fb, window, plain)
-    else:
-        S, dev = _mel_power(y, n_fft, hop, fb, window, plain), None
+    keep: list | None = [] if deviation else None
+    S = _mel_power(y, n_fft, hop, fb, window, plain, keep)
+    dev = keep[0] if keep else None
     # stationary part of each band: running minimum, smoothed, over `background` seconds
     width = max(3, int(round(p.background * sr / hop)) | 1)
     if plain:
@@ -615,7 +637,7 @@ def _rules(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background: n
 
 def candidates(n: int, env: np.ndarray, P: np.ndarray, background: np.ndarray, n_fft: int, hop: int,
                p: OnsetConfig, version: int = 1, plain: bool = False, screen: bool = False,
-               y: np.ndarray | None = None, sr: int | None = None, deviation: np.ndarray | None = None):
+               y: np.ndarray | None = None, sr: int | None = None, deviation: "Spectra | np.ndarray | None" = None):
     """The onset model's candidates in a signal of ``n`` samples: every envelope peak over
     ``candidate_threshold`` whose window lies inside the signal, with its strength, SNR
     and the model's features (``onset_model.features`` of ``version``); the training script uses the same.
@@ -624,8 +646,9 @@ def candidates(n: int, env: np.ndarray, P: np.ndarray, background: np.ndarray, n
     others whatever the model says), with the same features as among all of them (their
     strength is still relative to the strongest of all): the network then judges about a
     quarter as many (``docs/performance.md``, "The screen").  Feature version 4 also reads
-    the signal's phase deviation: ``deviation`` (:func:`phase_deviation`), or computed here
-    from the signal ``y`` at ``sr``."""
+    the signal's phase deviation: ``deviation`` (:func:`phase_deviation`'s array, or the
+    ``Spectra`` it is computed from, then on the candidates' patches' frames only), or computed
+    here from the signal ``y`` at ``sr``."""
     from .onset_model import features
 
     idx = _peaks(env, 1, p.candidate_threshold)
@@ -637,10 +660,15 @@ def candidates(n: int, env: np.ndarray, P: np.ndarray, background: np.ndarray, n
     if screen:
         keep = snr >= p.min_snr
         idx, strengths, snr = idx[keep], strengths[keep], snr[keep]
-    if version == 4 and len(idx) and deviation is None:
-        if y is None or sr is None:
-            raise AudioError("feature version 4 reads the signal itself: give candidates() y and sr")
-        deviation = phase_deviation(y, sr, p)
+    if version == 4 and len(idx):
+        if deviation is None:
+            if y is None or sr is None:
+                raise AudioError("feature version 4 reads the signal itself: give candidates() y and sr")
+            deviation = phase_deviation(y, sr, p)
+        elif isinstance(deviation, Spectra):
+            from .onset_model import patch_frames
+
+            deviation = deviation_db(deviation, patch_frames(idx, len(env)))
     f = (features(env, P, background, n_fft, idx, strengths, snr, p.lag, version, plain, strongest, deviation)
          if len(idx) else None)
     return idx, strengths, snr, f
@@ -651,8 +679,8 @@ def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background:
              deviation: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Every envelope peak over ``candidate_threshold`` is a candidate; the onset model keeps
     the strokes' and says when each began (``audio/onset_model.py``), the waveform's attack
-    gives the exact sample where it is visible.  ``deviation``: :func:`phase_deviation` of
-    ``y``, if the caller computed it with the envelope (a version-4 model reads it)."""
+    gives the exact sample where it is visible.  ``deviation``: the ``Spectra`` the envelope
+    kept for :func:`phase_deviation` (a version-4 model reads it)."""
     from .onset_model import default_model, model_for, vote
 
     if model is None:
