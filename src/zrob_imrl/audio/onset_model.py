@@ -42,7 +42,8 @@ AFTER = 12     # frames after it (35 ms)
 # strokes rang like at the same time after their peak), the time since that stroke, how many
 # strokes the tail was read from and the candidate's strength against the stroke's.
 # 4: version 1's and each band group's phase deviation (``onsets.phase_deviation``: how much of
-# the spectrum the frame before, its phase advanced, did not predict; docs/onsets.md, "Phase").
+# the spectrum the frame before, its phase advanced, did not predict; docs/onsets.md, "The phase
+# of the tail": not shipped).
 LAYOUTS = {1: (BANDS + 1, BANDS + 6), 2: (2 * BANDS + 1, 2 * BANDS + 6), 3: (2 * BANDS + 1, BANDS + 9),
            4: (2 * BANDS + 1, BANDS + 6)}
 # version 4's deviation is clipped to this range (dB): under it a mode is predicted, over it noise

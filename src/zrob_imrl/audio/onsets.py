@@ -206,11 +206,12 @@ def phase_deviation(y: np.ndarray, sr: int, p: OnsetConfig) -> np.ndarray:
     ``X^_n = |X_{n-1}| exp(j (2 phi_{n-1} - phi_{n-2}))`` (the complex-domain onset measure of
     Duxbury, Bello and others), summed through the detector's mel filter bank.
 
-    A ringing mode advances its phase by the same step every frame and is predicted (far
-    under 0 dB, whether its level swells or not); noise is not (about +3 dB); a new stroke
-    resets every mode's phase at once, a rebound too when it is under the tail's level
-    (feature version 4, docs/onsets.md).  The same frames as ``onset_envelope``'s; float32
-    spectra, numpy alone (only models of version 4 read it)."""
+    A ringing mode advances its phase by the same step every frame and is predicted (under
+    -20 dB, whether its level beats by a few dB or not); noise much less well (about -7 dB:
+    the frames overlap by seven eighths); a new stroke starts the drum's modes again at a
+    phase of their own, a rebound too when it is under the tail's level (feature version 4,
+    docs/onsets.md, "The phase of the tail").  The same frames as ``onset_envelope``'s, from
+    the same float32 spectra (``kernels.phase_deviation_mel``); only version-4 models read it."""
     n_fft, hop, fb, window = _frame_setup(int(sr), p.frame, p.hop, p.n_mels, p.fmin, p.fmax)
     keep: list = []
     _mel_power(y, n_fft, hop, fb, window, keep=keep)
@@ -676,7 +677,7 @@ def candidates(n: int, env: np.ndarray, P: np.ndarray, background: np.ndarray, n
 
 def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background: np.ndarray,
              n_fft: int, hop: int, p: OnsetConfig, plain: bool = False, model=None,
-             deviation: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+             deviation: Spectra | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Every envelope peak over ``candidate_threshold`` is a candidate; the onset model keeps
     the strokes' and says when each began (``audio/onset_model.py``), the waveform's attack
     gives the exact sample where it is visible.  ``deviation``: the ``Spectra`` the envelope
