@@ -494,6 +494,7 @@ def test_version_4_phase_deviation_predicts_a_ringing_mode_and_sees_it_struck_ag
     y = mode.copy()
     y[start:] += again.astype(np.float32)
     d, dy = phase_deviation(mode, sr, p), phase_deviation(y, sr, p)
+    assert np.median(d[loud, 10:-10]) < -30          # without the beats, better predicted still
     f0 = start // hop
     assert dy[loud, f0 - 2:f0 + 8].max() - np.median(d[loud, f0 - 20:f0 - 4]) > 5
     level = 10 * np.log10(onset_envelope(y, sr, p).power[loud] + 1e-12)
