@@ -111,7 +111,7 @@ def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: 
         if deviation is None:
             raise AudioError("feature version 4 needs the signal's phase deviation (onsets.phase_deviation)")
         base = features(env, power, background, n_fft, idx, strengths, snr, lag, 1, plain, strongest)
-        return Features(np.concatenate([base.patch, deviation_patch(deviation, idx, lag)], axis=1), base.scalars)
+        return Features(np.concatenate([base.patch, deviation_patch(deviation, idx)], axis=1), base.scalars)
     if not plain:
         return _features_compiled(env, power, background, n_fft, idx, strengths, snr, lag, version, strongest)
     edges = np.linspace(0, power.shape[0], BANDS + 1).astype(int)[:-1]
@@ -161,18 +161,16 @@ def patch_frames(idx: np.ndarray, n: int) -> np.ndarray:
     return need
 
 
-def deviation_patch(deviation: np.ndarray, idx: np.ndarray, lag: int) -> np.ndarray:
-    """Version 4's channels (n, BANDS, T): ``deviation`` averaged over each band group's mel
-    bands (the groups of the level channels), clipped, on the patch's frames around ``idx``
-    (the edge frames repeated beyond the signal, as the levels are)."""
+def deviation_patch(deviation: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """Version 4's channels (n, BANDS, T): ``deviation`` on the patch's frames around ``idx`` (the
+    edge frames standing in beyond the signal, as for the levels), averaged over each band
+    group's mel bands (the groups of the level channels) and clipped.  Only the patches' frames
+    are read (``patch_frames``)."""
+    frames = np.clip(np.asarray(idx, dtype=int)[:, None] + np.arange(-BEFORE, AFTER + 1), 0, deviation.shape[1] - 1)
+    d = deviation[:, frames]                                       # (mel bands, n, T)
     edges = np.linspace(0, deviation.shape[0], BANDS + 1).astype(int)
-    g = np.stack([deviation[a:b].mean(axis=0) for a, b in zip(edges[:-1], edges[1:])])
-    g = np.clip(g, *DEVIATION_DB)
-    pad = BEFORE + lag + 1
-    g = np.pad(g, ((0, 0), (pad, AFTER + 1)), mode="edge")
-    c = np.asarray(idx, dtype=int) + pad
-    win = np.arange(-BEFORE, AFTER + 1)
-    return np.ascontiguousarray(np.transpose(g[:, c[:, None] + win[None, :]], (1, 0, 2)), dtype=np.float32)
+    g = np.stack([d[a:b].mean(axis=0) for a, b in zip(edges[:-1], edges[1:])], axis=1)
+    return np.ascontiguousarray(np.clip(g, *DEVIATION_DB), dtype=np.float32)
 
 
 def _features_compiled(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: int,

@@ -589,7 +589,6 @@ def detect_onsets(y: np.ndarray, sr: int, cfg=None, *, plain: bool = False, mode
     y = to_mono(y)
     if len(y) == 0:
         return EMPTY
-    deviation = None
     if p.method == "learned":
         from .onset_model import default_model, model_for
 
@@ -597,11 +596,9 @@ def detect_onsets(y: np.ndarray, sr: int, cfg=None, *, plain: bool = False, mode
         if model is None:
             model = model_for(p.model) if p.model else default_model()
         (env, P, background, n_fft, hop), deviation = _envelope(y, int(sr), p, plain, model.version == 4)
-    else:
-        env, P, background, n_fft, hop = onset_envelope(y, int(sr), p, plain)
-    if p.method == "learned":
         samples, strengths = _learned(y, int(sr), env, P, background, n_fft, hop, p, plain, model, deviation)
     else:
+        env, P, background, n_fft, hop = onset_envelope(y, int(sr), p, plain)
         samples, strengths = _rules(y, int(sr), env, P, background, n_fft, hop, p, plain)
     return Onsets(samples.astype(float) / sr, strengths.astype(float))
 
@@ -676,16 +673,15 @@ def candidates(n: int, env: np.ndarray, P: np.ndarray, background: np.ndarray, n
 
 
 def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background: np.ndarray,
-             n_fft: int, hop: int, p: OnsetConfig, plain: bool = False, model=None,
+             n_fft: int, hop: int, p: OnsetConfig, plain: bool, model,
              deviation: Spectra | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Every envelope peak over ``candidate_threshold`` is a candidate; the onset model keeps
     the strokes' and says when each began (``audio/onset_model.py``), the waveform's attack
-    gives the exact sample where it is visible.  ``deviation``: the ``Spectra`` the envelope
-    kept for :func:`phase_deviation` (a version-4 model reads it)."""
-    from .onset_model import default_model, model_for, vote
+    gives the exact sample where it is visible.  ``model``: the onset model (``detect_onsets``
+    resolves the config's); ``deviation``: the ``Spectra`` the envelope kept for
+    :func:`phase_deviation` (a version-4 model reads it)."""
+    from .onset_model import vote
 
-    if model is None:
-        model = model_for(p.model) if p.model else default_model()
     # as in the rules: a stroke stands out of the stationary background (noise, hum); with
     # p.screen the network judges only the candidates that do
     idx, strengths, snr, f = candidates(len(y), env, P, background, n_fft, hop, p, model.version, plain,
