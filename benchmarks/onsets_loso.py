@@ -566,7 +566,7 @@ def summarize(results: dict[str, dict], left_out: list[str], calibrating: bool, 
               f"F1 under reverb {rev.f1:.3f}, detections without strokes {sum(on.values())}, bins "
               + " ".join(f"{b[0] / max(1, b[1]):.2f}" for b in total.bins))
     if others:
-        held_out({OnsetConfig().min_prob: (per, nuis_fold), **others}, left_out)
+        held_out({M.DEFAULT_MIN_PROB: (per, nuis_fold), **others}, left_out)
     return code
 
 
@@ -575,7 +575,7 @@ def held_out(by_q: dict[float, tuple[dict, dict]], names: list[str]) -> Tally:
     (ties: the one nearest the default), so that no source's own scenes choose its threshold.
     ``by_q``: threshold -> (tallies by (source, condition), detections without strokes by
     source).  Prints one line; returns the merged tally."""
-    q0 = OnsetConfig().min_prob
+    q0 = M.DEFAULT_MIN_PROB  # the fold models' own (they record no threshold)
 
     def f1_without(name: str, q: float) -> float:
         t = Tally()

@@ -106,9 +106,9 @@ audio:  # Recording and onset detection.
 onsets:  # Onset detection tuned for robot drumming (see ``docs/onsets.md``).
   method: learned  # learned: the onset model picks the envelope peaks that are strokes; rules: the thresholds below do (docs/onsets.md)
   candidate_threshold: 0.4  # learned: envelope peaks the model looks at [dB]
-  min_prob: 0.5  # learned: probability a peak belongs to a stroke that keeps it
+  min_prob: null  # learned: probability a peak belongs to a stroke that keeps it; empty = the onset model's own (0.5 for models that record none; docs/onsets.md)
   screen: true  # learned: the model judges only the peaks that pass min_snr (the rest are dropped either way); false: the model judges every peak, as before the screen (the same onsets but for a rounding at min_prob, docs/performance.md)
-  model: ''  # learned: onset model file calibrated on this drum by zrob calibrate --onsets (relative to the config file); empty = the shipped model
+  model: ''  # learned: onset model file calibrated on this drum by zrob calibrate --onsets (relative to the config file); empty = the shipped model; shipped:1 = the one shipped until 2026-12-23 (docs/onsets.md)
   frame: 0.0232  # analysis window (rounded to a power of two in samples) [s]
   hop: 0.0029  # hop between frames [s]
   n_mels: 64  # mel bands
@@ -216,4 +216,4 @@ robot:  # Hardware rigs (``rig: can`` or ``rig: serial``): drivers and safety li
 standin:  # ``rig: standin``: the simulated rig with hidden parameters, a stand-in for real arms (``docs/sim2real.md``).
   seed: 0  # draws the hidden parameters (springs, damping, rest angles, drum, latency, gains)
   spread: 1.0  # scale of the draws' ranges (1 = the documented plausible ranges, 0 = the defaults)
-  sound: ''  # drum sample (WAV/FLAC) the microphone hears; empty = a synthetic drum unlike the default's
+  sound: ''  # drum sample (WAV/FLAC) the microphone hears, or a drum's velocity layers as files separated by commas, softest first (a hit plays the layer of its speed); empty = a synthetic drum unlike the default's

@@ -113,9 +113,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--features", type=int, default=FEATURES, choices=sorted(M.LAYOUTS), help="feature version")
     ap.add_argument("--hidden", type=int, default=tuning.HIDDEN, help="channels of the three convolutions")
     ap.add_argument("--units", type=int, default=tuning.UNITS, help="units of the dense layer")
+    ap.add_argument("--min-prob", type=float, default=M.DEFAULT_MIN_PROB,
+                    help="the decision threshold stored with the model (onsets.min_prob empty uses it)")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--out", type=Path, default=ROOT / "src" / "zrob_imrl" / "audio" / M.MODEL_FILE)
     args = ap.parse_args(argv)
+    if not 0.0 < args.min_prob < 1.0:
+        print(f"train_onset_model: --min-prob must lie between 0 and 1, got {args.min_prob}")
+        return 2
     if not onset_scenes.KITS.is_dir():
         print("train_onset_model: the hydrogen-drumkits samples are not installed (apt-get install hydrogen-drumkits)")
         return 2
@@ -140,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
              scalar_std=s_std.astype(np.float32), offset_scale=np.float32(OFFSET_SCALE),
              feature_version=args.features, bands=M.BANDS, before=M.BEFORE, after=M.AFTER,
              n_scalars=M.LAYOUTS[args.features][1], recipe=args.recipe, scenes=args.scenes, epochs=args.epochs, seed=args.seed,
-             training_hits=np.array(sorted(s.name for s in hits)))
+             min_prob=np.float32(args.min_prob), training_hits=np.array(sorted(s.name for s in hits)))
     n = sum(v.size for v in weights.values())
     print(f"train_onset_model: wrote {args.out} ({n} weights) in {time.time() - t0:.0f} s")
     return 0

@@ -293,6 +293,51 @@ def test_onset_model_refuses_another_feature_layout(tmp_path):
         OnsetModel.load(tmp_path / "missing.npz")
 
 
+def test_a_model_carries_its_own_threshold_and_the_config_overrides_it(tmp_path):
+    """``onsets.min_prob`` empty (the default) keeps a candidate at the model file's own
+    ``min_prob`` (0.5 for a file that records none); a value in the config overrides it; a
+    calibration's fine-tune keeps its base's; a threshold outside (0, 1) is refused."""
+    import dataclasses
+
+    from zrob_imrl.audio import onset_tuning
+    from zrob_imrl.audio import onsets as O
+    from zrob_imrl.audio.onset_model import DEFAULT_MIN_PROB, OnsetModel, model_for
+
+    base = model_for("shipped:2")  # recipe 7, which records no threshold
+    assert "min_prob" not in base.weights and base.min_prob == DEFAULT_MIN_PROB == 0.5
+    # two strokes with rebounds and a single one over noise: recipe 7 gives the 40 ms rebound
+    # 0.995, the strokes 0.999-1.0 (and the tails' peaks under 0.12)
+    y = hits_audio([(0.2, 10.0), (0.24, 2.0), (0.5, 8.0), (0.53, 1.0), (0.8, 6.0)], seed=3)
+    y = y + np.random.default_rng(0).normal(0, 0.004, len(y)).astype(np.float32)
+
+    def with_threshold(q):
+        path = tmp_path / f"m{q}.npz"
+        OnsetModel(dict(base.weights, min_prob=np.float32(q))).save(path)
+        return str(path)
+
+    def times(model, min_prob=None):
+        return detect_onsets(y, 44100, dataclasses.replace(LEARNED, model=model, min_prob=min_prob)).times
+
+    strict, lax = with_threshold(0.997), with_threshold(0.05)
+    assert OnsetModel.load(strict).min_prob == pytest.approx(0.997)
+    np.testing.assert_array_equal(times(strict), times(strict, 0.997))
+    np.testing.assert_array_equal(times(strict, 0.5), times("shipped:2"))  # the config's value wins
+    np.testing.assert_array_equal(times("shipped:2"), times("shipped:2", 0.5))  # none recorded: 0.5
+    np.testing.assert_array_equal(times(lax), times("shipped:2", 0.05))
+    assert len(times(strict)) < len(times("shipped:2"))  # the rebound at 0.24 s is dropped
+    # a calibration's fine-tune (zrob calibrate --onsets) keeps the threshold of its base
+    env, P, bg, n_fft, hop = O.onset_envelope(y, 44100, LEARNED)
+    _, _, _, f = O.candidates(len(y), env, P, bg, n_fft, hop, LEARNED)
+    labels = (np.arange(len(f.patch)) % 2).astype(np.float32)
+    tuned = onset_tuning.fine_tune(OnsetModel.load(strict), f.patch, f.scalars, labels,
+                                   np.zeros(len(labels), np.float32), epochs=1, lr=1e-4)
+    assert tuned.min_prob == pytest.approx(0.997)
+    for bad in (0.0, 1.0, 1.5):
+        np.savez(tmp_path / "bad.npz", **dict(base.weights, min_prob=np.float32(bad)))
+        with pytest.raises(AudioError, match="min_prob"):
+            OnsetModel.load(tmp_path / "bad.npz")
+
+
 def test_training_script_makes_a_model_that_loads(tmp_path):
     """scripts/train_onset_model.py end to end on a few scenes (the shipped model used 3200)."""
     pytest.importorskip("onset_scenes")  # benchmarks/ on the path

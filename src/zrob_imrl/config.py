@@ -262,7 +262,7 @@ class OnsetConfig:
 
     method: str = fld("learned", doc="learned: the onset model picks the envelope peaks that are strokes; rules: the thresholds below do (docs/onsets.md)")
     candidate_threshold: float = fld(0.4, 0.0, 60.0, "dB", "learned: envelope peaks the model looks at")
-    min_prob: float = fld(0.5, 0.0, 1.0, "", "learned: probability a peak belongs to a stroke that keeps it")
+    min_prob: float | None = fld(None, 0.0, 1.0, "", "learned: probability a peak belongs to a stroke that keeps it; empty = the onset model's own (0.5 for models that record none; docs/onsets.md)")
     screen: bool = fld(True, doc="learned: the model judges only the peaks that pass min_snr (the rest are dropped either way); false: the model judges every peak, as before the screen (the same onsets but for a rounding at min_prob, docs/performance.md)")
     model: str = fld("", doc="learned: onset model file calibrated on this drum by zrob calibrate --onsets (relative to the config file); empty = the shipped model; shipped:1 = the one shipped until 2026-12-23 (docs/onsets.md)")
 

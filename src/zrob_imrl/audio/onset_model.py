@@ -63,6 +63,9 @@ ANCHOR_GAP = 6
 MIN_AFTER = 2
 # votes for onset times closer than this are one onset
 GROUP = 0.008
+# the decision threshold of a model file that records none (every model before recipe 10 with
+# feature version 4 was trained and scored at it); ``onsets.min_prob`` empty uses the model's own
+DEFAULT_MIN_PROB = 0.5
 MODEL_FILE = "onset_model.npz"
 #: the models shipped with the package, by the name ``onsets.model`` gives them (``""`` is the
 #: newest, ``MODEL_FILE``).  An older one stays so that a run made with it resumes and is
@@ -343,6 +346,11 @@ class OnsetModel:
         self.w = {k: np.asarray(v, dtype=np.float32) for k, v in weights.items()
                   if np.issubdtype(np.asarray(v).dtype, np.number)}
         self.offset_scale = float(weights["offset_scale"])
+        # the probability a candidate needs to be kept, chosen with the model (its folds'
+        # held-out threshold); ``onsets.min_prob`` set in the config overrides it
+        self.min_prob = float(weights.get("min_prob", DEFAULT_MIN_PROB))
+        if not 0.0 < self.min_prob < 1.0:
+            raise AudioError(f"onset model's min_prob must lie between 0 and 1, got {self.min_prob}")
         self.weights = dict(weights)  # everything the file holds, to save it again (``save``)
 
     @classmethod

@@ -689,7 +689,7 @@ def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background:
     if len(idx) == 0:
         return np.zeros(0, dtype=int), np.zeros(0)
     prob, offset = model.predict(f, plain)
-    keep = (prob >= p.min_prob) & (snr >= p.min_snr)
+    keep = (prob >= (model.min_prob if p.min_prob is None else p.min_prob)) & (snr >= p.min_snr)
     if not keep.any():
         return np.zeros(0, dtype=int), np.zeros(0)
     times, votes, strengths = vote(idx[keep] * hop / sr + offset[keep], prob[keep], strengths[keep])
