@@ -145,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
              scalar_std=s_std.astype(np.float32), offset_scale=np.float32(OFFSET_SCALE),
              feature_version=args.features, bands=M.BANDS, before=M.BEFORE, after=M.AFTER,
              n_scalars=M.LAYOUTS[args.features][1], recipe=args.recipe, scenes=args.scenes, epochs=args.epochs, seed=args.seed,
-             min_prob=np.float32(args.min_prob), training_hits=np.array(sorted(s.name for s in hits)))
+             min_prob=np.float64(args.min_prob), training_hits=np.array(sorted(s.name for s in hits)))
     n = sum(v.size for v in weights.values())
     print(f"train_onset_model: wrote {args.out} ({n} weights) in {time.time() - t0:.0f} s")
     return 0

@@ -312,14 +312,14 @@ def test_a_model_carries_its_own_threshold_and_the_config_overrides_it(tmp_path)
 
     def with_threshold(q):
         path = tmp_path / f"m{q}.npz"
-        OnsetModel(dict(base.weights, min_prob=np.float32(q))).save(path)
+        OnsetModel(dict(base.weights, min_prob=np.float64(q))).save(path)
         return str(path)
 
     def times(model, min_prob=None):
         return detect_onsets(y, 44100, dataclasses.replace(LEARNED, model=model, min_prob=min_prob)).times
 
     strict, lax = with_threshold(0.997), with_threshold(0.05)
-    assert OnsetModel.load(strict).min_prob == pytest.approx(0.997)
+    assert OnsetModel.load(strict).min_prob == 0.997  # as given (float64), not rounded to float32
     np.testing.assert_array_equal(times(strict), times(strict, 0.997))
     np.testing.assert_array_equal(times(strict, 0.5), times("shipped:2"))  # the config's value wins
     np.testing.assert_array_equal(times("shipped:2"), times("shipped:2", 0.5))  # none recorded: 0.5
@@ -331,9 +331,9 @@ def test_a_model_carries_its_own_threshold_and_the_config_overrides_it(tmp_path)
     labels = (np.arange(len(f.patch)) % 2).astype(np.float32)
     tuned = onset_tuning.fine_tune(OnsetModel.load(strict), f.patch, f.scalars, labels,
                                    np.zeros(len(labels), np.float32), epochs=1, lr=1e-4)
-    assert tuned.min_prob == pytest.approx(0.997)
+    assert tuned.min_prob == 0.997
     for bad in (0.0, 1.0, 1.5):
-        np.savez(tmp_path / "bad.npz", **dict(base.weights, min_prob=np.float32(bad)))
+        np.savez(tmp_path / "bad.npz", **dict(base.weights, min_prob=np.float64(bad)))
         with pytest.raises(AudioError, match="min_prob"):
             OnsetModel.load(tmp_path / "bad.npz")
 

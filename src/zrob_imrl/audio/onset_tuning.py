@@ -141,7 +141,7 @@ def fine_tune(model: M.OnsetModel, X: np.ndarray, S: np.ndarray, Y: np.ndarray, 
     fit(net, Xt, St, Yt, Dt, epochs, lr, log=log)
     # the base's decision threshold stays: the fine-tune moves the network toward this drum, the
     # threshold it was chosen at is the base's (``meta`` may set another)
-    meta.setdefault("min_prob", np.float32(model.min_prob))
+    meta.setdefault("min_prob", np.float64(model.min_prob))
     return M.OnsetModel(model_weights(net_weights(net), float(w["patch_scale"]), w["scalar_mean"],
                                       w["scalar_std"], model.version, **meta))
 
