@@ -96,6 +96,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--test-scenes", type=int, default=4, help="test scenes per source and condition")
     ap.add_argument("--recipe", type=int, default=None, help="training scenes' recipe (default: the training script's)")
     ap.add_argument("--features", type=int, default=None, help="feature version (default: the training script's)")
+    ap.add_argument("--threshold", type=float, default=None, metavar="Q",
+                    help="the fold models' onsets.min_prob for the main table (default: the training script's, "
+                         "MIN_PROB: the shipped model's)")
     ap.add_argument("--min-prob", type=float, nargs="*", default=None,
                     help="also score these onsets.min_prob with the same fold models")
     ap.add_argument("--only", nargs="*", default=None, help="leave out only these sources")

@@ -356,15 +356,17 @@ def _fold(name: str, blocks, args, version: int, installed: list[str], calibrati
             # what a user gets: the one-line refusal, and the detector as it was
             cal = SimpleNamespace(model=model)
             out["heard"] = f"{name}: {what}, REFUSED ({exc}); scored uncalibrated"
+    # the main table's threshold (``--threshold``); a given model (``--fresh --model``) at its own
+    main = None if given is not None else OnsetConfig(min_prob=threshold_of(args))
     for cond in S.LOSO_CONDITIONS:
         tally = out["per"].setdefault((name, cond), Tally())
         for i in range(args.test_scenes):
             sc = S.make_source_scene(1000 + 100 * k + i, samples, cond, SR, args.duration)
-            est, dt = detect_with(model, sc.audio)
+            est, dt = detect_with(model, sc.audio, main)
             out["cpu"].append(dt / args.duration * 1e3)
             tally.add(sc, est)
             if cal is not None:
-                est, dt = detect_with(cal.model, sc.audio)
+                est, dt = detect_with(cal.model, sc.audio, main)
                 out["cpu_cal"].append(dt / args.duration * 1e3)
                 out["per_cal"].setdefault((name, cond), Tally()).add(sc, est)
             for q in thresholds:
@@ -372,13 +374,20 @@ def _fold(name: str, blocks, args, version: int, installed: list[str], calibrati
                     sc, detect_with(model, sc.audio, OnsetConfig(min_prob=q))[0])
     for kind in S.NUISANCES:
         clip = S.make_nuisance(2000 + k, kind, SR, args.duration)
-        out["nuis"][kind] += len(detect_with(model, clip)[0])
+        out["nuis"][kind] += len(detect_with(model, clip, main)[0])
         if cal is not None:
-            out["nuis_cal"][kind] += len(detect_with(cal.model, clip)[0])
+            out["nuis_cal"][kind] += len(detect_with(cal.model, clip, main)[0])
         for q in thresholds:
             op, n = out["others"][q]
             out["others"][q] = (op, n + len(detect_with(model, clip, OnsetConfig(min_prob=q))[0]))
     return out
+
+
+def threshold_of(args) -> float:
+    """The fold models' ``onsets.min_prob`` for the main table: ``--threshold``, or the training
+    script's (``MIN_PROB``: the shipped model's own; fold models record none)."""
+    q = getattr(args, "threshold", None)
+    return T.MIN_PROB if q is None else q
 
 
 def _refuse(why: str) -> int:
@@ -465,7 +474,7 @@ def main(args) -> int:
           f"training: {args.train_scenes} scenes per source (recipe {recipe}, {n_cand}, {time.time() - t0:.0f} s), "
           f"{args.epochs} epochs, features v{version}, network {args.hidden or T.tuning.HIDDEN} channels / "
           f"{args.units or T.tuning.UNITS} units{f' x {args.ensemble} seeds' if getattr(args, 'ensemble', 1) > 1 else ''}{f', training seed {args.seed}' if getattr(args, 'seed', 0) else ''}; test: {args.test_scenes} scenes x {args.duration:.0f} s per source and condition, "
-          f"{len(S.NUISANCES)} clips without strokes per source; F1 at +-20 ms"
+          f"{len(S.NUISANCES)} clips without strokes per source; F1 at +-20 ms, min_prob {threshold_of(args):g}"
           f"{f'; click gate at {CLICK_GATE:g} dB' if CLICK_GATE is not None else ''}"
           f"{f' and {CLICK_GATE_OVER:g} dB over the background' if CLICK_GATE is not None and CLICK_GATE_OVER < np.inf else ''}",
           flush=True)
@@ -478,9 +487,10 @@ def main(args) -> int:
         import pickle
 
         with open(args.save, "wb") as f:
-            pickle.dump({"results": results, "calibrating": calibrating, "thresholds": thresholds}, f)
+            pickle.dump({"results": results, "calibrating": calibrating, "thresholds": thresholds,
+                         "threshold": threshold_of(args)}, f)
         print(f"  the folds' tallies saved to {args.save} (bench_onsets.py --merge FILE ... reports several together)")
-    code = summarize(results, [n for n in installed if n in results], calibrating, thresholds)
+    code = summarize(results, [n for n in installed if n in results], calibrating, thresholds, threshold_of(args))
     if getattr(args, "fresh", False):
         # what a user has today on such a drum: the shipped model has heard none of its files either
         from zrob_imrl.audio.onset_model import default_model
@@ -505,19 +515,22 @@ def merge(paths: list[str]) -> int:
             with open(path, "rb") as f:
                 saved = pickle.load(f)
             results.update(saved["results"])
-            kinds.add((saved["calibrating"], saved["thresholds"]))
+            # runs saved before --threshold scored their main table at 0.5
+            kinds.add((saved["calibrating"], saved["thresholds"], saved.get("threshold", M.DEFAULT_MIN_PROB)))
         except (OSError, pickle.UnpicklingError, EOFError, KeyError, TypeError) as exc:
             return _refuse(f"--merge: {path} is not a file that --save wrote ({type(exc).__name__}: {exc})")
     if len(kinds) != 1:
-        return _refuse("--merge needs runs made alike (all with --calibrate or none, the same --min-prob)")
-    calibrating, thresholds = kinds.pop()
+        return _refuse("--merge needs runs made alike (all with --calibrate or none, the same --threshold and --min-prob)")
+    calibrating, thresholds, threshold = kinds.pop()
     order = [n for n in S.SOURCES if n in results] + sorted(n for n in results if n not in S.SOURCES)
     print(f"bench_onsets: {len(order)} folds merged from {len(paths)} runs")
-    return summarize(results, order, calibrating, thresholds)
+    return summarize(results, order, calibrating, thresholds, threshold)
 
 
-def summarize(results: dict[str, dict], left_out: list[str], calibrating: bool, thresholds: tuple) -> int:
-    """The report of the folds' tallies (``_fold``'s), merged in ``left_out``'s order."""
+def summarize(results: dict[str, dict], left_out: list[str], calibrating: bool, thresholds: tuple,
+              threshold: float = M.DEFAULT_MIN_PROB) -> int:
+    """The report of the folds' tallies (``_fold``'s), merged in ``left_out``'s order; the main
+    table's were detected at ``threshold``, the others' at ``thresholds``."""
     per: dict[tuple[str, str], Tally] = {}
     nuis: dict[str, int] = {k: 0 for k in S.NUISANCES}
     nuis_fold: dict[str, int] = {}  # the same per source left out
@@ -566,16 +579,15 @@ def summarize(results: dict[str, dict], left_out: list[str], calibrating: bool, 
               f"F1 under reverb {rev.f1:.3f}, detections without strokes {sum(on.values())}, bins "
               + " ".join(f"{b[0] / max(1, b[1]):.2f}" for b in total.bins))
     if others:
-        held_out({M.DEFAULT_MIN_PROB: (per, nuis_fold), **others}, left_out)
+        held_out({threshold: (per, nuis_fold), **others}, left_out, threshold)
     return code
 
 
-def held_out(by_q: dict[float, tuple[dict, dict]], names: list[str]) -> Tally:
+def held_out(by_q: dict[float, tuple[dict, dict]], names: list[str], q0: float = M.DEFAULT_MIN_PROB) -> Tally:
     """Each source scored at the threshold that the *other* sources' folds give the best F1
     (ties: the one nearest the default), so that no source's own scenes choose its threshold.
     ``by_q``: threshold -> (tallies by (source, condition), detections without strokes by
     source).  Prints one line; returns the merged tally."""
-    q0 = M.DEFAULT_MIN_PROB  # the fold models' own (they record no threshold)
 
     def f1_without(name: str, q: float) -> float:
         t = Tally()

@@ -42,8 +42,9 @@ from zrob_imrl.audio import onsets as O  # noqa: E402
 from zrob_imrl.config import OnsetConfig  # noqa: E402
 
 SR = 44100
-RECIPE = 7  # onset_scenes.make_training_scene's recipe (the shipped model's since 2026-12-23)
-FEATURES = 1  # the feature version the model reads (onset_model.LAYOUTS)
+RECIPE = 10  # onset_scenes.make_training_scene's recipe (the shipped model's since 2026-12-24)
+FEATURES = 4  # the feature version the model reads (onset_model.LAYOUTS)
+MIN_PROB = 0.3  # the decision threshold stored with the model (--min-prob; docs/onsets.md, rule 13)
 
 
 def candidates(y: np.ndarray, p: OnsetConfig, version: int = FEATURES):
@@ -113,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--features", type=int, default=FEATURES, choices=sorted(M.LAYOUTS), help="feature version")
     ap.add_argument("--hidden", type=int, default=tuning.HIDDEN, help="channels of the three convolutions")
     ap.add_argument("--units", type=int, default=tuning.UNITS, help="units of the dense layer")
-    ap.add_argument("--min-prob", type=float, default=M.DEFAULT_MIN_PROB,
+    ap.add_argument("--min-prob", type=float, default=MIN_PROB,
                     help="the decision threshold stored with the model (onsets.min_prob empty uses it)")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--out", type=Path, default=ROOT / "src" / "zrob_imrl" / "audio" / M.MODEL_FILE)

@@ -214,8 +214,11 @@ def test_every_shipped_model_is_named_and_an_unknown_name_is_refused(tmp_path, c
                                              shipped_name)
     from zrob_imrl.cli import main
 
-    assert SHIPPED["shipped:2"] == MODEL_FILE and model_for("shipped:2") is default_model() is model_for("")
-    assert int(default_model().weights["recipe"]) == 7 and "recipe" not in model_for("shipped:1").weights
+    assert SHIPPED["shipped:3"] == MODEL_FILE and model_for("shipped:3") is default_model() is model_for("")
+    newest = default_model()
+    assert (int(newest.weights["recipe"]), newest.version, newest.min_prob) == (10, 4, 0.3)
+    assert int(model_for("shipped:2").weights["recipe"]) == 7 and model_for("shipped:2").min_prob == 0.5
+    assert "recipe" not in model_for("shipped:1").weights
     for name, file in SHIPPED.items():
         digest = hashlib.sha256(resources.files("zrob_imrl.audio").joinpath(file).read_bytes()).hexdigest()
         assert model_digest(name) == digest and shipped_name(digest) == name
@@ -228,7 +231,7 @@ def test_every_shipped_model_is_named_and_an_unknown_name_is_refused(tmp_path, c
     code = main(["train", "--midi", str(Path(__file__).resolve().parents[1] / "midi" / "straight_eighths.mid"), "--episodes", "1", "--steps", "2",
                  "--quiet", "--set", "onsets.model=shipped:9", "--set", f"train.runs_dir={tmp_path / 'runs'}"])
     err = capsys.readouterr().err
-    assert code == 2 and err.count("\n") == 1 and "shipped:1, shipped:2" in err
+    assert code == 2 and err.count("\n") == 1 and "shipped:1, shipped:2, shipped:3" in err
     assert not any((tmp_path / "runs").glob("*/*"))                 # no run was made
 
 
@@ -355,7 +358,8 @@ def test_training_script_makes_a_model_that_loads(tmp_path):
 
     y = hits_audio([(0.3, 10.0), (0.7, 8.0)])
     env, P, bg, n_fft, hop = O.onset_envelope(y, 44100, LEARNED)
-    idx, _, _, f = O.candidates(len(y), env, P, bg, n_fft, hop, LEARNED)
+    idx, _, _, f = O.candidates(len(y), env, P, bg, n_fft, hop, LEARNED, model.version, y=y, sr=44100)
+    assert model.version == 4 and model.min_prob == 0.3  # the script's defaults: the shipped model's
     prob, offset = model.predict(f)
     assert len(idx) >= 2 and prob.shape == offset.shape == (len(idx),) and np.all((prob >= 0) & (prob <= 1))
 

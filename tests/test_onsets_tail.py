@@ -28,25 +28,24 @@ BENCH_HITS = ["snare-opaque-2mics_normal-shot1.flac", "snare-opaque-normal-mic-n
               "snare-opaque-normal-mic-normal_shot3.flac"] + [f"Snare-{k}.wav" for k in range(5)] + [
     "snare1.flac", "snare3.flac"] + [f"jsnare_0{k}.flac" for k in range(2, 6)] + [
     f"rsnare_0{k}.flac" for k in range(2, 6)] + [f"PearlSnare-{v}.wav" for v in ("Hard", "Hardest", "Med", "Soft", "Softest")]
-# What the shipped model (training recipe 7, docs/onsets.md "The shipped model since
-# 2026-12-23") does not get right yet.  These clips are placed in digital silence, so the
-# detector hears them over its noise floor (docs/onsets.md, "Digital silence"; before the
-# floor, 7 / 16 / 9 of the 23 passed the three tests, now 8 / 20 / 10).  A rebound 3 dB under
-# the tail, 40 and 55 ms after the stroke, is not found on 15 of the 23 (on the fast-decaying
-# Forzee and Black Pearl snares that puts it at 8-33 % of the primary's amplitude); the model
-# shipped before found it on 12 without the floor (retrained alike, recipe 1 finds it on 8-9,
-# recipe 7 on 6-7: seeds 0-2).
-REBOUND_MISSED = {"snare-opaque-2mics_normal-shot1.flac", "snare-opaque-normal-mic-normal_shot2.flac",
-                  "snare-opaque-normal-mic-normal_shot3.flac", "Snare-0.wav", "Snare-1.wav", "Snare-2.wav",
-                  "Snare-3.wav", "Snare-4.wav", "snare3.flac", "rsnare_03.flac",
-                  "PearlSnare-Hard.wav", "PearlSnare-Hardest.wav", "PearlSnare-Med.wav", "PearlSnare-Soft.wav",
-                  "PearlSnare-Softest.wav"}
-# a second onset 33-44 ms after a single stroke: the long-sustain Millo snares, whose tails rise again
-SINGLE_EXTRA = {"jsnare_02.flac", "jsnare_03.flac", "jsnare_04.flac"}
+# What the shipped model (training recipe 10, feature version 4 at its threshold 0.3,
+# docs/onsets.md "The shipped model since 2026-12-24") does not get right yet.  These clips
+# are placed in digital silence, so the detector hears them over its noise floor (docs/onsets.md,
+# "Digital silence").  9 / 18 / 10 of the 23 pass the three tests (recipe 7, shipped until
+# 2026-12-24: 8 / 20 / 10; 7 / 16 / 9 before the floor).  A rebound 3 dB under the tail, 40 and
+# 55 ms after the stroke, is not found on 14 of the 23 (on the fast-decaying Forzee and Black
+# Pearl snares that puts it at 8-33 % of the primary's amplitude).
+REBOUND_MISSED = {"snare-opaque-normal-mic-normal_shot2.flac", "snare-opaque-normal-mic-normal_shot3.flac",
+                  "Snare-0.wav", "Snare-1.wav", "Snare-2.wav", "Snare-3.wav", "Snare-4.wav", "snare3.flac",
+                  "rsnare_03.flac", "PearlSnare-Hard.wav", "PearlSnare-Hardest.wav", "PearlSnare-Med.wav",
+                  "PearlSnare-Soft.wav", "PearlSnare-Softest.wav"}
+# a second onset 33-44 ms after a single stroke: the long-sustain Millo snares, whose tails rise
+# again, and two others
+SINGLE_EXTRA = {"snare1.flac", "jsnare_02.flac", "jsnare_03.flac", "jsnare_04.flac", "rsnare_03.flac"}
 # in a room (RT60 0.5 s): more than one onset, on all but ten hits
-REVERB_EXTRA = set(BENCH_HITS) - {"Snare-0.wav", "Snare-1.wav", "Snare-2.wav", "Snare-3.wav", "Snare-4.wav",
-                                  "rsnare_02.flac", "rsnare_03.flac", "rsnare_04.flac", "PearlSnare-Hardest.wav",
-                                  "PearlSnare-Softest.wav"}
+REVERB_EXTRA = set(BENCH_HITS) - {"snare-opaque-2mics_normal-shot1.flac", "snare-opaque-normal-mic-normal_shot3.flac",
+                                  "Snare-2.wav", "Snare-4.wav", "snare3.flac", "rsnare_02.flac", "rsnare_04.flac",
+                                  "PearlSnare-Hardest.wav", "PearlSnare-Soft.wav", "PearlSnare-Softest.wav"}
 
 
 def cases(known_wrong: set[str]):

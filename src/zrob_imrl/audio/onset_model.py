@@ -10,10 +10,11 @@ stroke's time; votes closer than ``GROUP`` are one onset.  So the several peaks 
 slowly building hit raises fall together into one onset, and a rebound 35 ms later
 keeps its own.
 
-The weights (``onset_model.npz``, 26 946 numbers) were trained by
-``scripts/train_onset_model.py`` on scenes made from recorded snare hits that the
-benchmark does not use; ``docs/onsets.md`` gives the training set and the figures.  The
-model shipped before it stays in the package as ``onset_model_1.npz`` (``SHIPPED``).
+The weights (``onset_model.npz``, 29 506 numbers: training recipe 10, feature version 4,
+threshold 0.3, since 2026-12-24) were trained by ``scripts/train_onset_model.py`` on scenes
+made from recorded snare hits that the benchmark does not use; ``docs/onsets.md`` gives the
+training set and the figures.  The models shipped before it stay in the package as
+``onset_model_1.npz`` and ``onset_model_2.npz`` (``SHIPPED``).
 Inference is numpy (the convolutions' operands laid out by the compiled copies of
 ``kernels.py``): no torch at import or run time.
 """
@@ -43,12 +44,12 @@ AFTER = 12     # frames after it (35 ms)
 # strokes the tail was read from and the candidate's strength against the stroke's.
 # 4: version 1's and each band group's phase deviation (``onsets.phase_deviation``: how much of
 # the spectrum the frame before, its phase advanced, did not predict; docs/onsets.md, "The phase
-# of the tail": not shipped).
+# of the tail"; the shipped model's since 2026-12-24).
 LAYOUTS = {1: (BANDS + 1, BANDS + 6), 2: (2 * BANDS + 1, 2 * BANDS + 6), 3: (2 * BANDS + 1, BANDS + 9),
            4: (2 * BANDS + 1, BANDS + 6)}
 # version 4's deviation is clipped to this range (dB): under it a mode is predicted, over it noise
 DEVIATION_DB = (-40.0, 20.0)
-FEATURE_VERSION = 1  # the shipped model's
+FEATURE_VERSION = 4  # the shipped model's
 N_SCALARS = LAYOUTS[FEATURE_VERSION][1]
 # the tail's decay is fitted from its band's highest level in the patch up to the reference
 # frame, over at least this many frames (9 ms); over fewer the tail is taken as flat
@@ -70,9 +71,11 @@ MODEL_FILE = "onset_model.npz"
 #: the models shipped with the package, by the name ``onsets.model`` gives them (``""`` is the
 #: newest, ``MODEL_FILE``).  An older one stays so that a run made with it resumes and is
 #: evaluated with the detector that gave its rewards (``train.Run.cfg``): 1 is training recipe 1
-#: (shipped until 2026-12-23), 2 recipe 7, which has also heard servo clicks alone; both read
-#: feature version 1 (docs/onsets.md, "The shipped model since 2026-12-23").
-SHIPPED: dict[str, str] = {"shipped:1": "onset_model_1.npz", "shipped:2": MODEL_FILE}
+#: (shipped until 2026-12-23), 2 recipe 7, which has also heard servo clicks alone (until
+#: 2026-12-24), both feature version 1 at 0.5; 3 recipe 10 (drums no kit has, too) with feature
+#: version 4 (the phase deviation) at its threshold 0.3 (docs/onsets.md, "The shipped model
+#: since 2026-12-24").
+SHIPPED: dict[str, str] = {"shipped:1": "onset_model_1.npz", "shipped:2": "onset_model_2.npz", "shipped:3": MODEL_FILE}
 
 
 class Features(NamedTuple):
