@@ -72,11 +72,13 @@ def fold_model(blocks: dict, left_out: str, epochs: int, version: int, seed: int
 
 class Ensemble:
     """Several fold models as one: their probabilities and offsets averaged per candidate
-    (``--ensemble K``: K training seeds), with ``OnsetModel``'s ``version`` and ``predict``."""
+    (``--ensemble K``: K training seeds), with ``OnsetModel``'s ``version``, ``min_prob`` (their
+    mean threshold: the models of one recipe share one) and ``predict``."""
 
     def __init__(self, models: list[M.OnsetModel]):
         self.models = models
         self.version = models[0].version
+        self.min_prob = float(np.mean([m.min_prob for m in models]))
 
     def predict(self, f, plain: bool = False) -> tuple[np.ndarray, np.ndarray]:
         outs = [m.predict(f, plain) for m in self.models]

@@ -395,7 +395,7 @@ def test_an_ensemble_averages_its_models_probabilities_and_offsets():
     assert ens.version == shipped.version
     assert np.array_equal(L.detect_with(ens, y)[0], L.detect_with(shipped, y)[0])
     env, P, bg, n_fft, hop = O.onset_envelope(y, L.SR, L.OnsetConfig())
-    _, _, _, f = O.candidates(len(y), env, P, bg, n_fft, hop, L.OnsetConfig(), shipped.version)
+    _, _, _, f = O.candidates(len(y), env, P, bg, n_fft, hop, L.OnsetConfig(), shipped.version, y=y, sr=L.SR)
     w2 = dict(shipped.weights, f2_bias=shipped.weights["f2_bias"] + np.float32(1.0))
     other = M.OnsetModel(w2)
     (p1, o1), (p2, o2), (pe, oe) = shipped.predict(f), other.predict(f), L.Ensemble([shipped, other]).predict(f)

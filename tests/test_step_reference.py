@@ -227,8 +227,8 @@ def test_each_kernel_equals_the_form_it_replaces():
     for x in (e.power, e.power.sum(axis=0)):
         assert np.array_equal(O._window_max(x, idx, p.lag + 2), O._window_max(x, idx, p.lag + 2, plain=True))
     # the onset model on every batch size up to a take's candidates, and on shuffled ones
-    f = O.candidates(len(y), e.env, e.power, e.background, e.n_fft, e.hop, p)[3]
     model = M.default_model()
+    f = O.candidates(len(y), e.env, e.power, e.background, e.n_fft, e.hop, p, model.version, y=y, sr=sr)[3]
     order = np.random.default_rng(0).permutation(len(f.patch))
     batches = [M.Features(f.patch[:m], f.scalars[:m]) for m in range(1, len(f.patch) + 1)]
     batches.append(M.Features(f.patch[order], f.scalars[order]))
@@ -330,9 +330,10 @@ def _screen_agrees(y: np.ndarray, sr: int, p: OnsetConfig) -> int:
     assert _bits(screened) == _bits(detect_onsets(y, sr, every))
     e = O.onset_envelope(y, sr, p)
     version = default_model().version
-    idx, strengths, snr, f = O.candidates(len(y), e.env, e.power, e.background, e.n_fft, e.hop, p, version)
+    idx, strengths, snr, f = O.candidates(len(y), e.env, e.power, e.background, e.n_fft, e.hop, p, version,
+                                          y=y, sr=sr)
     s_idx, _, _, s_f = O.candidates(len(y), e.env, e.power, e.background, e.n_fft, e.hop, p, version,
-                                    screen=True)
+                                    screen=True, y=y, sr=sr)
     keep = snr >= p.min_snr
     assert np.array_equal(s_idx, idx[keep])
     if keep.any():
@@ -341,7 +342,8 @@ def _screen_agrees(y: np.ndarray, sr: int, p: OnsetConfig) -> int:
         strongest = int(np.argmax(strengths))
         q = dataclasses.replace(p, min_snr=float(np.nextafter(snr[strongest], np.inf)))
         keep = snr >= q.min_snr
-        s_f = O.candidates(len(y), e.env, e.power, e.background, e.n_fft, e.hop, q, version, screen=True)[3]
+        s_f = O.candidates(len(y), e.env, e.power, e.background, e.n_fft, e.hop, q, version, screen=True,
+                           y=y, sr=sr)[3]
         if keep.any():
             assert np.array_equal(s_f.scalars, f.scalars[keep])
     return len(screened)
