@@ -576,6 +576,12 @@ def test_version_4_phase_deviation_predicts_a_ringing_mode_and_sees_it_struck_ag
             need = M.patch_frames(some, len(env))
             assert need.any() and (len(some) > 1 or not need.all())
             assert np.array_equal(onsets.deviation_db(kept, need)[:, need], dy[:, need])
+            assert not onsets.deviation_db(kept, need)[:, ~need].any()  # 0 where not needed, as it was
+            # the group means are taken on every frame, then gathered: the gather-first means' bits
+            frames = np.clip(some[:, None] + np.arange(-M.BEFORE, M.AFTER + 1), 0, dy.shape[1] - 1)
+            first = np.stack([dy[:, frames][a:b].mean(axis=0) for a, b in zip(groups[:-1], groups[1:])], axis=1)
+            assert np.array_equal(M.deviation_patch(dy, some).view(np.uint32),
+                                  np.clip(first, *M.DEVIATION_DB).astype(np.float32).view(np.uint32))
             lazy = M.features(e.env, e.power, e.background, e.n_fft, some, np.ones(len(some)), np.ones(len(some)),
                               p.lag, 4, plain, deviation=onsets.deviation_db(kept, need))
             full = M.features(e.env, e.power, e.background, e.n_fft, some, np.ones(len(some)), np.ones(len(some)),

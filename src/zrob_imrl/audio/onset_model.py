@@ -173,10 +173,11 @@ def deviation_patch(deviation: np.ndarray, idx: np.ndarray) -> np.ndarray:
     group's mel bands (the groups of the level channels) and clipped.  Only the patches' frames
     are read (``patch_frames``)."""
     frames = np.clip(np.asarray(idx, dtype=int)[:, None] + np.arange(-BEFORE, AFTER + 1), 0, deviation.shape[1] - 1)
-    d = deviation[:, frames]                                       # (mel bands, n, T)
     edges = np.linspace(0, deviation.shape[0], BANDS + 1).astype(int)
-    g = np.stack([d[a:b].mean(axis=0) for a, b in zip(edges[:-1], edges[1:])], axis=1)
-    return np.ascontiguousarray(np.clip(g, *DEVIATION_DB), dtype=np.float32)
+    # each group's mean on every frame, then the patches' frames of it: the same means (each
+    # frame's own bands added in the same order) for a sixteenth of the gather
+    g = np.stack([deviation[a:b].mean(axis=0) for a, b in zip(edges[:-1], edges[1:])])  # (BANDS, frames)
+    return np.ascontiguousarray(np.clip(g[:, frames].transpose(1, 0, 2), *DEVIATION_DB), dtype=np.float32)
 
 
 def _features_compiled(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: int,

@@ -239,11 +239,9 @@ def deviation_db(sp: Spectra, needed: np.ndarray | None = None) -> np.ndarray:
     prev = np.zeros_like(dev)
     phase_deviation_mel(sp.Z, needed, sp.lo, sp.fb.indptr, sp.fb.indices, sp.fb.data, dev, prev)
     eps = np.float32(1e-10 * sp.n_fft)
-    if needed.all():
-        return 10.0 * np.log10((dev + eps) / (prev + eps))
-    out = np.zeros_like(dev)
-    out[:, needed] = 10.0 * np.log10((dev[:, needed] + eps) / (prev[:, needed] + eps))
-    return out
+    # on every frame at once: a frame not needed has dev = prev = 0, so its ratio is exactly 1
+    # and its value 0, as before; cheaper than gathering and scattering the needed ones
+    return 10.0 * np.log10((dev + eps) / (prev + eps))
 
 
 def _flux(L: np.ndarray, lag: int, top: float, plain: bool = False) -> np.ndarray:
