@@ -445,6 +445,8 @@ def main(args) -> int:
         return _refuse("--calibrate fine-tunes one fold model; it cannot be used with --ensemble")
     if calibrating and args.min_prob:
         return _refuse("--calibrate scores the default threshold only; leave out --min-prob")
+    if not 0.0 < threshold_of(args) < 1.0 or any(not 0.0 < q < 1.0 for q in args.min_prob or []):
+        return _refuse("--threshold and --min-prob are probabilities between 0 and 1")
     recipe = args.recipe if args.recipe is not None else T.RECIPE
     version = args.features if args.features is not None else T.FEATURES
     t0 = time.time()

@@ -627,7 +627,8 @@ def test_a_given_model_is_scored_on_the_fresh_drum_and_nothing_is_trained(capsys
     out = capsys.readouterr().out
     assert code in (0, 1) and "the model shipped:1, tested on Millo3" in out
     assert any(line.strip().startswith("Millo3") for line in out.splitlines())
-    for argv in (["--model", "shipped:1", *small], ["--fresh", "--model", "shipped:9", *small]):
+    for argv in (["--model", "shipped:1", *small], ["--fresh", "--model", "shipped:9", *small],
+                 ["--threshold", "1.5", *small], ["--min-prob", "0.3", "0", *small]):
         assert bench_onsets.main(argv) == 2
         out = capsys.readouterr().out
         assert out.count("\n") == 1 and out.startswith("bench_onsets: ")
