@@ -280,13 +280,30 @@ def _flat(tree: Any, prefix: str = "") -> dict[str, Any]:
     return {prefix.rstrip("."): tree}
 
 
+def _resolved_threshold(cfg):
+    """``cfg`` with ``onsets.min_prob`` empty read as the threshold it stands for, the onset
+    model's own: a run made before the threshold could be empty says 0.5, and a grid that pins
+    that run's model by name (``onsets.model=shipped:1``) asks for the same detector."""
+    from dataclasses import replace
+
+    if cfg.onsets.method != "learned" or cfg.onsets.min_prob is not None:
+        return cfg
+    from .audio.onset_model import model_for
+
+    try:
+        q = model_for(cfg.onsets.model).min_prob
+    except ZRobError:
+        return cfg  # a model file that is not there: compared as written
+    return replace(cfg, onsets=replace(cfg.onsets, min_prob=q))
+
+
 def _check_existing(spec: RunSpec) -> None:
     """A run directory already there must hold this very run (same config, same pattern)."""
     if run_state(spec.path) not in ("done", "resume"):
         return  # nothing there, or a half-made directory that is started afresh
     run = Run(spec.path)
-    want = _flat(to_dict(load_config(spec.config, spec.sets)))
-    have = _flat(to_dict(run.cfg))
+    want = _flat(to_dict(_resolved_threshold(load_config(spec.config, spec.sets))))
+    have = _flat(to_dict(_resolved_threshold(run.cfg)))
     diff = [k for k in want if want.get(k) != have.get(k)]
     if diff:
         k = diff[0]
