@@ -288,10 +288,10 @@ def _resolved_threshold(cfg):
 
     if cfg.onsets.method != "learned" or cfg.onsets.min_prob is not None:
         return cfg
-    from .audio.onset_model import model_for
+    from .audio.onset_model import decision_threshold, model_for
 
     try:
-        q = model_for(cfg.onsets.model).min_prob
+        q = decision_threshold(cfg.onsets.min_prob, model_for(cfg.onsets.model))
     except ZRobError:
         return cfg  # a model file that is not there: compared as written
     return replace(cfg, onsets=replace(cfg.onsets, min_prob=q))

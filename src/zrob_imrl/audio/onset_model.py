@@ -171,7 +171,7 @@ def deviation_patch(deviation: np.ndarray, idx: np.ndarray) -> np.ndarray:
     """Version 4's channels (n, BANDS, T): ``deviation`` on the patch's frames around ``idx`` (the
     edge frames standing in beyond the signal, as for the levels), averaged over each band
     group's mel bands (the groups of the level channels) and clipped.  Only the patches' frames
-    are read (``patch_frames``)."""
+    need to hold values (``patch_frames``); the others are averaged too but never gathered."""
     frames = np.clip(np.asarray(idx, dtype=int)[:, None] + np.arange(-BEFORE, AFTER + 1), 0, deviation.shape[1] - 1)
     edges = np.linspace(0, deviation.shape[0], BANDS + 1).astype(int)
     # each group's mean on every frame, then the patches' frames of it: the same means (each
@@ -501,6 +501,12 @@ def _file_digest(path: str, mtime_ns: int, size: int) -> str:
         return hashlib.sha256(Path(path).read_bytes()).hexdigest()
     except OSError as e:
         raise AudioError(f"onsets.model {path!r} cannot be read ({e.strerror or e})") from None
+
+
+def decision_threshold(min_prob: float | None, model: OnsetModel) -> float:
+    """The probability a candidate needs: ``onsets.min_prob`` if the config sets one, else the
+    model's own (``OnsetModel.min_prob``)."""
+    return model.min_prob if min_prob is None else min_prob
 
 
 def vote(times: np.ndarray, prob: np.ndarray, strengths: np.ndarray,

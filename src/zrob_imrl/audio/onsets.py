@@ -678,7 +678,7 @@ def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background:
     gives the exact sample where it is visible.  ``model``: the onset model (``detect_onsets``
     resolves the config's); ``deviation``: the ``Spectra`` the envelope kept for
     :func:`phase_deviation` (a version-4 model reads it)."""
-    from .onset_model import vote
+    from .onset_model import decision_threshold, vote
 
     # as in the rules: a stroke stands out of the stationary background (noise, hum); with
     # p.screen the network judges only the candidates that do
@@ -687,7 +687,7 @@ def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background:
     if len(idx) == 0:
         return np.zeros(0, dtype=int), np.zeros(0)
     prob, offset = model.predict(f, plain)
-    keep = (prob >= (model.min_prob if p.min_prob is None else p.min_prob)) & (snr >= p.min_snr)
+    keep = (prob >= decision_threshold(p.min_prob, model)) & (snr >= p.min_snr)
     if not keep.any():
         return np.zeros(0, dtype=int), np.zeros(0)
     times, votes, strengths = vote(idx[keep] * hop / sr + offset[keep], prob[keep], strengths[keep])
