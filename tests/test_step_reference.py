@@ -248,6 +248,61 @@ def test_each_kernel_equals_the_form_it_replaces():
 
 
 
+def _deviation_agrees(y: np.ndarray, sr: int, p: OnsetConfig, rng: np.random.Generator) -> int:
+    """Asserts ``kernels.phase_deviation_mel`` gives its numpy form's bits (``deviation_db``,
+    ``plain=True``) on ``y``'s spectra for masks of needed frames: the candidates' patches, every
+    frame (runs longer than the kernel's chunk of frames), a random third, runs that start at
+    the first, second and third frame (the frames without two before them), one frame at the end,
+    none; the number of frames compared."""
+    from zrob_imrl.audio import onset_model as M
+    from zrob_imrl.audio import onsets as O
+
+    (env, _, _, _, _), kept = O._envelope(y, sr, p, deviation=True)
+    n = len(env)
+    masks = [M.patch_frames(O._peaks(env, 1, p.candidate_threshold), n), np.ones(n, bool), rng.random(n) < 0.3]
+    for first in (0, 1, 2):
+        m = np.zeros(n, bool)
+        m[first:first + 70] = True
+        masks.append(m)
+    masks += [np.arange(n) == n - 1, np.zeros(n, bool)]
+    compared = 0
+    for need in masks:
+        fast, plain = O.deviation_db(kept, need), O.deviation_db(kept, need, plain=True)
+        assert fast.dtype == plain.dtype == np.float32
+        assert np.array_equal(fast.view(np.uint32), plain.view(np.uint32)), int(need.sum())
+        compared += int(need.sum())
+    return compared
+
+
+def test_the_compiled_phase_deviation_equals_its_numpy_form():
+    """Feature version 4's deviation (the shipped model's): on simulated takes, and on recorded
+    snares (the benchmark's scenes, every hit alone at 44.1, 22.05 and 48 kHz, whose spectra
+    have other numbers of bins)."""
+    rng = np.random.default_rng(6)
+    compared = 0
+    for midi, overrides, seed in CASES[:2]:
+        cfg = load_config(overrides=[*overrides, f"seed={seed + 300}"])
+        env = DrumEnv(cfg, midi=ROOT / "midi" / midi)
+        env.reset()
+        for a in ACTIONS[1:3]:
+            take = env.step(np.array(a, np.float32))[4]["take"]
+            compared += _deviation_agrees(take.audio, take.sr, cfg.onsets, rng)
+        env.close()
+    assert compared > 4000
+    onset_scenes = pytest.importorskip("onset_scenes")
+    require_system("hydrogen")
+    for cond in onset_scenes.CONDITIONS:
+        sc = onset_scenes.make_scene(7400, cond, duration=1.5)
+        compared += _deviation_agrees(sc.audio, sc.sr, OnsetConfig(), rng)
+    for sr in (44100, 22050, 48000):
+        smp = onset_scenes.load_samples(sr)
+        y = np.zeros(int(sr * (0.3 * len(smp) + 0.7)), np.float32)
+        for i, s in enumerate(smp):
+            start = int((0.1 + 0.3 * i) * sr)
+            y[start:start + len(s.audio)] += 0.5 * s.audio
+        compared += _deviation_agrees(y, sr, OnsetConfig(), rng)
+
+
 def _features_agree(y: np.ndarray, sr: int, p: OnsetConfig, rng: np.random.Generator) -> int:
     """Asserts ``onset_model.features`` compiled equals its numpy form, bit for bit, both
     feature versions, on a take's real candidates: all, one, a shuffled half, none;

@@ -444,27 +444,116 @@ def feature_scalars(F, height, med, mad, spread, rel, snr):
 
 
 @njit(cache=True)
-def phase_deviation_mel(Z, needed, lo, indptr, indices, data, dev, prev):
-    """Feature version 4's deviation (``onsets.phase_deviation``; its only form) on the frames
-    ``needed`` (bool, one per frame; the others are left as they are): per frame ``f`` and bin,
+def deviation_groups(deviation, idx, edges, before, after, lo, hi, out, first):
+    """``onset_model.deviation_patch`` into ``out[:, first:first + groups]``: per candidate ``i``,
+    band group ``G`` (mel bands ``edges[G] .. edges[G + 1]``) and frame ``k`` of the window, the
+    group's mean of ``deviation`` on frame ``idx[i] + k - before`` (clamped to the signal) as
+    ``np.mean`` along the bands takes it (the first band's value, the others added in order, in
+    float32; divided by the count in float64, then rounded to float32), clipped to ``[lo, hi]``:
+    the same bits as the means on every frame, gathered (``tests/test_onsets.py``), for the
+    patches' frames only."""
+    n = deviation.shape[1]
+    width = before + after + 1
+    groups = len(edges) - 1
+    for i in range(len(idx)):
+        for g in range(groups):
+            a = edges[g]
+            b = edges[g + 1]
+            count = np.float64(b - a)
+            for k in range(width):
+                f = min(max(idx[i] + k - before, 0), n - 1)
+                s = deviation[a, f]
+                for band in range(a + 1, b):
+                    s += deviation[band, f]
+                v = np.float32(np.float64(s) / count)
+                out[i, first + g, k] = min(max(v, lo), hi)
+
+
+# frames of a run of needed frames whose deviation is filtered through the mel bank together
+DEVIATION_CHUNK = 64
+
+
+@njit(cache=True, inline="always")
+def _deviation_step(Z, g, a_r, a_i, p_r, p_i, u_r, u_i, d, r, out):
+    """Frame ``g`` of :func:`phase_deviation_mel`: with ``out``, its bins' ``|X_g - X^_g|^2`` into
+    ``d`` and the frame before's power into ``r``; then the state (the frame before ``a``, its
+    phase advance ``p``, its unit phasor ``u``) moves on to ``g``.  Every bin's operations are
+    the frame-by-frame form's; the loops have no branch on the bin, so they run in SIMD lanes."""
+    nb = Z.shape[1]
+    one = np.float32(1.0)
+    zero = np.float32(0.0)
+    if out and g >= 2:
+        for j in range(nb):
+            xr = Z[g, j].real
+            xi = Z[g, j].imag
+            ar = a_r[j]
+            ai = a_i[j]
+            pr = p_r[j]
+            pi = p_i[j]
+            er = xr - (ar * pr - ai * pi)
+            ei = xi - (ar * pi + ai * pr)
+            d[j] = er * er + ei * ei
+            r[j] = ar * ar + ai * ai
+    elif out:  # the signal's first two frames: their own power
+        for j in range(nb):
+            xr = Z[g, j].real
+            xi = Z[g, j].imag
+            m0 = xr * xr + xi * xi
+            d[j] = m0
+            r[j] = m0 if g == 0 else a_r[j] * a_r[j] + a_i[j] * a_i[j]
+    for j in range(nb):
+        xr = Z[g, j].real
+        xi = Z[g, j].imag
+        m0 = xr * xr + xi * xi
+        pos = m0 > zero
+        inv = one / np.sqrt(m0) if pos else zero
+        vr = xr * inv if pos else zero
+        vi = xi * inv if pos else zero
+        ur = u_r[j]
+        ui = u_i[j]
+        # the next frame's prediction: this frame at its phase advanced by u_g conj(u_{g-1})
+        p_r[j] = vr * ur + vi * ui
+        p_i[j] = vi * ur - vr * ui
+        u_r[j] = vr
+        u_i[j] = vi
+        a_r[j] = xr
+        a_i[j] = xi
+
+
+@njit(cache=True)
+def phase_deviation_mel(Z, needed, lo, indptr, indices, data, eps, out):
+    """Feature version 4's deviation (``onsets.phase_deviation``) on the frames ``needed`` (bool,
+    one per frame; the others are left as they are): per frame ``f`` and bin,
     ``|X_f - X^_f|^2`` with ``X^_f = X_{f-1} u_{f-1} conj(u_{f-2})``, ``u = X / |X|`` (the frame
     before at its phase advanced by one more step; ``u = 0`` where ``X`` is zero, ``|X_f|^2``
     itself for the first two frames), and the frame before's power ``|X_{f-1}|^2``, each
-    through the CSR filter bank into ``dev`` and ``prev`` (bands x frames).  ``Z``: the
+    through the CSR filter bank (``dev``, ``prev``), and into ``out`` their ratio
+    ``(dev + eps) / (prev + eps)``: bands x the needed frames only, in order.  ``Z``: the
     spectra's bins ``lo ..`` (those the bank reads), frames x bins.  Each run of needed frames
     starts two frames early, so every frame gets what one pass over all frames gives it.  In
-    real arithmetic (numba's complex product checks for infinities at every step)."""
+    real arithmetic (numba's complex product checks for infinities at every step).
+
+    The bins' values are computed frame by frame (``_deviation_step``), ``DEVIATION_CHUNK``
+    frames of a run at a time, then filtered with the frames side by side as ``mel_power``
+    does: each (band, frame) sum is still its bins' terms added in CSR order from zero, so the
+    values are ``onsets._deviation_sums_plain``'s bit for bit, and the ratio is numpy's float32
+    addition and division of them."""
     n_frames, nb = Z.shape
-    d = np.empty(nb, dtype=np.float32)  # one frame's, filtered before the next (it stays in the cache)
-    r = np.empty(nb, dtype=np.float32)
+    chunk = DEVIATION_CHUNK
+    dt = np.empty((chunk, nb), dtype=np.float32)  # a chunk's frames x bins, then bins x frames
+    rt = np.empty((chunk, nb), dtype=np.float32)
+    D = np.empty((nb, chunk), dtype=np.float32)
+    R = np.empty((nb, chunk), dtype=np.float32)
     a_r = np.empty(nb, dtype=np.float32)  # the frame before
     a_i = np.empty(nb, dtype=np.float32)
     p_r = np.empty(nb, dtype=np.float32)  # its unit phasor times the conjugate of the one before's
     p_i = np.empty(nb, dtype=np.float32)
     u_r = np.empty(nb, dtype=np.float32)  # the frame before's unit phasor
     u_i = np.empty(nb, dtype=np.float32)
-    one = np.float32(1.0)
+    acc_d = np.empty(chunk, dtype=np.float32)
+    acc_r = np.empty(chunk, dtype=np.float32)
     zero = np.float32(0.0)
+    column = 0  # out's column of the run's first frame
     f = 0
     while f < n_frames:
         if not needed[f]:
@@ -479,41 +568,28 @@ def phase_deviation_mel(Z, needed, lo, indptr, indices, data, dev, prev):
         p_i[:] = zero
         u_r[:] = zero
         u_i[:] = zero
-        for g in range(max(0, f - 2), end):
+        for g in range(max(0, f - 2), f):  # the frames that only start the run
+            _deviation_step(Z, g, a_r, a_i, p_r, p_i, u_r, u_i, dt[0], rt[0], False)
+        for first in range(f, end, chunk):
+            count = min(chunk, end - first)
+            for k in range(count):
+                _deviation_step(Z, first + k, a_r, a_i, p_r, p_i, u_r, u_i, dt[k], rt[k], True)
             for j in range(nb):
-                x = Z[g, j]
-                xr = x.real
-                xi = x.imag
-                m0 = xr * xr + xi * xi
-                if g < 2:
-                    d[j] = m0
-                else:
-                    er = xr - (a_r[j] * p_r[j] - a_i[j] * p_i[j])
-                    ei = xi - (a_r[j] * p_i[j] + a_i[j] * p_r[j])
-                    d[j] = er * er + ei * ei
-                r[j] = m0 if g == 0 else a_r[j] * a_r[j] + a_i[j] * a_i[j]
-                if m0 > 0.0:
-                    inv = one / np.sqrt(m0)
-                    vr = xr * inv
-                    vi = xi * inv
-                else:
-                    vr = zero
-                    vi = zero
-                # the next frame's prediction: this frame at its phase advanced by u_g conj(u_{g-1})
-                p_r[j] = vr * u_r[j] + vi * u_i[j]
-                p_i[j] = vi * u_r[j] - vr * u_i[j]
-                u_r[j] = vr
-                u_i[j] = vi
-                a_r[j] = xr
-                a_i[j] = xi
-            if g < f:
-                continue  # a frame that only starts the run
-            for b in range(dev.shape[0]):
-                acc_d = zero
-                acc_r = zero
+                for k in range(count):
+                    D[j, k] = dt[k, j]
+                    R[j, k] = rt[k, j]
+            for b in range(out.shape[0]):
+                acc_d[:count] = zero
+                acc_r[:count] = zero
                 for jj in range(indptr[b], indptr[b + 1]):
-                    acc_d += data[jj] * d[indices[jj] - lo]
-                    acc_r += data[jj] * r[indices[jj] - lo]
-                dev[b, g] = acc_d
-                prev[b, g] = acc_r
+                    w = data[jj]
+                    sd = D[indices[jj] - lo]
+                    sr = R[indices[jj] - lo]
+                    for k in range(count):
+                        acc_d[k] += w * sd[k]
+                        acc_r[k] += w * sr[k]
+                row = out[b, column + first - f:column + first - f + count]
+                for k in range(count):
+                    row[k] = (acc_d[k] + eps) / (acc_r[k] + eps)
+        column += end - f
         f = end

@@ -117,7 +117,16 @@ def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: 
         if deviation is None:
             raise AudioError("feature version 4 needs the signal's phase deviation (onsets.phase_deviation)")
         base = features(env, power, background, n_fft, idx, strengths, snr, lag, 1, plain, strongest)
-        return Features(np.concatenate([base.patch, deviation_patch(deviation, idx)], axis=1), base.scalars)
+        if plain:
+            return Features(np.concatenate([base.patch, deviation_patch(deviation, idx)], axis=1), base.scalars)
+        from .kernels import deviation_groups
+
+        patch = np.empty((len(idx), LAYOUTS[4][0], BEFORE + AFTER + 1), dtype=np.float32)
+        patch[:, :BANDS + 1] = base.patch
+        edges = np.linspace(0, deviation.shape[0], BANDS + 1).astype(np.int64)
+        deviation_groups(deviation, np.asarray(idx, dtype=np.int64), edges, BEFORE, AFTER,
+                         np.float32(DEVIATION_DB[0]), np.float32(DEVIATION_DB[1]), patch, BANDS + 1)
+        return Features(patch, base.scalars)
     if not plain:
         return _features_compiled(env, power, background, n_fft, idx, strengths, snr, lag, version, strongest)
     edges = np.linspace(0, power.shape[0], BANDS + 1).astype(int)[:-1]

@@ -200,7 +200,7 @@ def _mel_power(y: np.ndarray, n_fft: int, hop: int, fb, window: np.ndarray, plai
     return np.asarray(fb @ power.T)
 
 
-def phase_deviation(y: np.ndarray, sr: int, p: OnsetConfig) -> np.ndarray:
+def phase_deviation(y: np.ndarray, sr: int, p: OnsetConfig, plain: bool = False) -> np.ndarray:
     """Per mel band and frame, how much of the spectrum its phase and level did not predict,
     in dB against the frame before: ``10 log10(sum |X_n - X^_n|^2 / sum |X_{n-1}|^2)``, with
     ``X^_n = |X_{n-1}| exp(j (2 phi_{n-1} - phi_{n-2}))`` (the complex-domain onset measure of
@@ -211,11 +211,12 @@ def phase_deviation(y: np.ndarray, sr: int, p: OnsetConfig) -> np.ndarray:
     the frames overlap by seven eighths); a new stroke starts the drum's modes again at a
     phase of their own, a rebound too when it is under the tail's level (feature version 4,
     docs/onsets.md, "The phase of the tail").  The same frames as ``onset_envelope``'s, from
-    the same float32 spectra (``kernels.phase_deviation_mel``); only version-4 models read it."""
+    the same float32 spectra (``kernels.phase_deviation_mel``; ``plain=True``: numpy's
+    reference form, the same bits); only version-4 models read it."""
     n_fft, hop, fb, window = _frame_setup(int(sr), p.frame, p.hop, p.n_mels, p.fmin, p.fmax)
     keep: list = []
-    _mel_power(y, n_fft, hop, fb, window, keep=keep)
-    return deviation_db(keep[0])
+    _mel_power(y, n_fft, hop, fb, window, plain, keep=keep)
+    return deviation_db(keep[0], plain=plain)
 
 
 class Spectra(NamedTuple):
@@ -227,21 +228,69 @@ class Spectra(NamedTuple):
     n_fft: int
 
 
-def deviation_db(sp: Spectra, needed: np.ndarray | None = None) -> np.ndarray:
+def deviation_db(sp: Spectra, needed: np.ndarray | None = None, plain: bool = False) -> np.ndarray:
     """:func:`phase_deviation` (mel bands x frames, dB) from kept spectra, on the frames ``needed``
     (bool per frame; every frame if None; the others are 0): a version-4 model reads only the
-    frames of its candidates' patches (``onset_model.patch_frames``), about half of a take's."""
-    from .kernels import phase_deviation_mel
-
+    frames of its candidates' patches (``onset_model.patch_frames``), about half of a take's.
+    ``plain=True``: the sums by :func:`_deviation_sums_plain` instead of the compiled kernel."""
     n = sp.Z.shape[0]
     needed = np.ones(n, dtype=bool) if needed is None else needed
-    dev = np.zeros((sp.fb.shape[0], n), dtype=np.float32)
-    prev = np.zeros_like(dev)
-    phase_deviation_mel(sp.Z, needed, sp.lo, sp.fb.indptr, sp.fb.indices, sp.fb.data, dev, prev)
     eps = np.float32(1e-10 * sp.n_fft)
-    # on every frame at once: a frame not needed has dev = prev = 0, so its ratio is exactly 1
-    # and its value 0, as before; cheaper than gathering and scattering the needed ones
-    return 10.0 * np.log10((dev + eps) / (prev + eps))
+    if plain:
+        dev, prev = _deviation_sums_plain(sp.Z, needed, sp.lo, sp.fb)
+        # on every frame at once: a frame not needed has dev = prev = 0, so its ratio is
+        # exactly 1 and its value 0; cheaper than gathering and scattering the needed ones
+        return 10.0 * np.log10((dev + eps) / (prev + eps))
+    from .kernels import phase_deviation_mel
+
+    # the kernel writes the same ratio, on the needed frames only (a contiguous array, as the
+    # plain form's); numpy's log10 of it, as there, and 0 on the other frames
+    ratio = np.empty((sp.fb.shape[0], int(np.count_nonzero(needed))), dtype=np.float32)
+    phase_deviation_mel(sp.Z, needed, sp.lo, sp.fb.indptr, sp.fb.indices, sp.fb.data, eps, ratio)
+    np.log10(ratio, out=ratio)
+    np.multiply(ratio, 10.0, out=ratio)
+    if ratio.shape[1] == n:
+        return ratio
+    out = np.zeros((sp.fb.shape[0], n), dtype=np.float32)
+    out[:, needed] = ratio
+    return out
+
+
+def _deviation_sums_plain(Z: np.ndarray, needed: np.ndarray, lo: int, fb) -> tuple[np.ndarray, np.ndarray]:
+    """The reference form of ``kernels.phase_deviation_mel`` in numpy: frame by frame over each
+    run of needed frames (started two frames early), every bin at once in float32, then the
+    run's bins through the filter bank (scipy's CSR product, which adds each band's terms in CSR
+    order from zero).  Returns ``(dev, prev)``, bands x frames, 0 on the frames not needed."""
+    n, nb = Z.shape
+    dev = np.zeros((fb.shape[0], n), dtype=np.float32)
+    prev = np.zeros_like(dev)
+    xr_all, xi_all = np.ascontiguousarray(Z.real), np.ascontiguousarray(Z.imag)
+    zero, one = np.float32(0.0), np.float32(1.0)
+    runs = np.flatnonzero(np.diff(np.concatenate([[0], needed.astype(np.int8), [0]])))
+    for f, end in zip(runs[::2], runs[1::2]):
+        a_r = a_i = p_r = p_i = u_r = u_i = np.zeros(nb, dtype=np.float32)
+        D = np.zeros((end - f, fb.shape[1]), dtype=np.float32)
+        R = np.zeros_like(D)
+        for g in range(max(0, f - 2), end):
+            xr, xi = xr_all[g], xi_all[g]
+            m0 = xr * xr + xi * xi
+            if g >= f:
+                if g >= 2:
+                    er = xr - (a_r * p_r - a_i * p_i)
+                    ei = xi - (a_r * p_i + a_i * p_r)
+                    D[g - f, lo:lo + nb] = er * er + ei * ei
+                else:
+                    D[g - f, lo:lo + nb] = m0
+                R[g - f, lo:lo + nb] = m0 if g == 0 else a_r * a_r + a_i * a_i
+            pos = m0 > zero
+            with np.errstate(divide="ignore", invalid="ignore"):
+                inv = np.where(pos, one / np.sqrt(m0), zero)
+                vr, vi = np.where(pos, xr * inv, zero), np.where(pos, xi * inv, zero)
+            p_r, p_i = vr * u_r + vi * u_i, vi * u_r - vr * u_i
+            u_r, u_i, a_r, a_i = vr, vi, xr, xi
+        dev[:, f:end] = np.asarray(fb @ D.T)
+        prev[:, f:end] = np.asarray(fb @ R.T)
+    return dev, prev
 
 
 def _flux(L: np.ndarray, lag: int, top: float, plain: bool = False) -> np.ndarray:
@@ -660,11 +709,11 @@ def candidates(n: int, env: np.ndarray, P: np.ndarray, background: np.ndarray, n
         if deviation is None:
             if y is None or sr is None:
                 raise AudioError("feature version 4 reads the signal itself: give candidates() y and sr")
-            deviation = phase_deviation(y, sr, p)
+            deviation = phase_deviation(y, sr, p, plain)
         elif isinstance(deviation, Spectra):
             from .onset_model import patch_frames
 
-            deviation = deviation_db(deviation, patch_frames(idx, len(env)))
+            deviation = deviation_db(deviation, patch_frames(idx, len(env)), plain)
     f = (features(env, P, background, n_fft, idx, strengths, snr, p.lag, version, plain, strongest, deviation)
          if len(idx) else None)
     return idx, strengths, snr, f
