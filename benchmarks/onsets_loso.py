@@ -70,22 +70,6 @@ def fold_model(blocks: dict, left_out: str, epochs: int, version: int, seed: int
                              bands=M.BANDS, before=M.BEFORE, after=M.AFTER, n_scalars=M.LAYOUTS[version][1]))
 
 
-class Ensemble:
-    """Several fold models as one: their probabilities and offsets averaged per candidate
-    (``--ensemble K``: K training seeds), with ``OnsetModel``'s ``version``, ``min_prob`` (their
-    mean threshold: the models of one recipe share one) and ``predict``."""
-
-    def __init__(self, models: list[M.OnsetModel]):
-        self.models = models
-        self.version = models[0].version
-        self.min_prob = float(np.mean([m.min_prob for m in models]))
-
-    def predict(self, f, plain: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        outs = [m.predict(f, plain) for m in self.models]
-        return (np.mean([o[0] for o in outs], axis=0, dtype=np.float32),
-                np.mean([o[1] for o in outs], axis=0, dtype=np.float32))
-
-
 def stroke_group(name: str, instruments: dict[str, str] | None = None) -> str:
     """Which drum a recording is: its instrument in the kit's ``drumkit.xml`` (``instruments``,
     file name -> instrument, ``onset_scenes.kit_instruments``), or else the file's stem without a
@@ -320,7 +304,7 @@ def _fold(name: str, blocks, args, version: int, installed: list[str], calibrati
     get = blocks if callable(blocks) else (lambda: blocks)
     models = [given] if given is not None else [cached_fold_model(get, name, args, version, j, keys[i] if keys else None)
                                                 for i, j in enumerate(fold_seeds(args))]
-    model = models[0] if len(models) == 1 else Ensemble(models)
+    model = models[0] if len(models) == 1 else M.OnsetModel.combine(models)
     samples = S.source_samples(name, SR)
     out = {"name": name, "per": {}, "per_cal": {}, "cpu": [], "cpu_cal": [], "heard": "",
            "nuis": {kind: 0 for kind in S.NUISANCES}, "nuis_cal": {kind: 0 for kind in S.NUISANCES},

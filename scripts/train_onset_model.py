@@ -45,6 +45,7 @@ SR = 44100
 RECIPE = 10  # onset_scenes.make_training_scene's recipe (the shipped model's since 2026-12-24)
 FEATURES = 4  # the feature version the model reads (onset_model.LAYOUTS)
 MIN_PROB = 0.3  # the decision threshold stored with the model (--min-prob; docs/onsets.md, rule 13)
+MEMBERS = 1  # networks of successive seeds in the model (--members; their mean)
 
 
 def candidates(y: np.ndarray, p: OnsetConfig, version: int = FEATURES):
@@ -110,6 +111,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenes", type=int, default=3200)
     ap.add_argument("--epochs", type=int, default=15)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--members", type=int, default=MEMBERS, metavar="K",
+                    help="networks trained with seeds SEED .. SEED+K-1 on the same candidates, one model (their mean)")
     ap.add_argument("--recipe", type=int, default=RECIPE, help="onset_scenes.make_training_scene's recipe")
     ap.add_argument("--features", type=int, default=FEATURES, choices=sorted(M.LAYOUTS), help="feature version")
     ap.add_argument("--hidden", type=int, default=tuning.HIDDEN, help="channels of the three convolutions")
@@ -119,6 +122,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--out", type=Path, default=ROOT / "src" / "zrob_imrl" / "audio" / M.MODEL_FILE)
     args = ap.parse_args(argv)
+    if args.members < 1:
+        print(f"train_onset_model: --members must be at least 1, got {args.members}")
+        return 2
     if not 0.0 < args.min_prob < 1.0:
         print(f"train_onset_model: --min-prob must lie between 0 and 1, got {args.min_prob}")
         return 2
@@ -141,13 +147,18 @@ def main(argv: list[str] | None = None) -> int:
     X, S, Y, D = build(args.scenes, args.workers, args.recipe, args.features)
     X, S = select(X, S, args.features)
     print(f"  {len(Y)} candidates, {int(Y.sum())} of them strokes' ({time.time() - t0:.0f} s)", flush=True)
-    weights, patch_scale, s_mean, s_std = train(X, S, Y, D, args.epochs, args.seed, args.hidden, args.units)
-    np.savez(args.out, **weights, patch_scale=np.float32(patch_scale), scalar_mean=s_mean.astype(np.float32),
-             scalar_std=s_std.astype(np.float32), offset_scale=np.float32(OFFSET_SCALE),
-             feature_version=args.features, bands=M.BANDS, before=M.BEFORE, after=M.AFTER,
-             n_scalars=M.LAYOUTS[args.features][1], recipe=args.recipe, scenes=args.scenes, epochs=args.epochs, seed=args.seed,
-             min_prob=np.float64(args.min_prob), training_hits=np.array(sorted(s.name for s in hits)))
-    n = sum(v.size for v in weights.values())
+    models = []
+    for seed in range(args.seed, args.seed + args.members):
+        weights, patch_scale, s_mean, s_std = train(X, S, Y, D, args.epochs, seed, args.hidden, args.units)
+        models.append(M.OnsetModel(dict(
+            weights, patch_scale=np.float32(patch_scale), scalar_mean=s_mean.astype(np.float32),
+            scalar_std=s_std.astype(np.float32), offset_scale=np.float32(OFFSET_SCALE),
+            feature_version=args.features, bands=M.BANDS, before=M.BEFORE, after=M.AFTER,
+            n_scalars=M.LAYOUTS[args.features][1], recipe=args.recipe, scenes=args.scenes, epochs=args.epochs, seed=seed,
+            min_prob=np.float64(args.min_prob), training_hits=np.array(sorted(s.name for s in hits)))))
+    model = models[0] if len(models) == 1 else M.OnsetModel.combine(models)
+    model.save(args.out)
+    n = sum(v.size for m in models for k, v in m.w.items() if M._member_key(k))
     print(f"train_onset_model: wrote {args.out} ({n} weights) in {time.time() - t0:.0f} s")
     return 0
 

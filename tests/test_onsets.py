@@ -341,6 +341,51 @@ def test_a_model_carries_its_own_threshold_and_the_config_overrides_it(tmp_path)
             OnsetModel.load(tmp_path / "bad.npz")
 
 
+def test_a_model_of_two_members_is_their_mean_and_saves_as_one_file(tmp_path):
+    """``OnsetModel.combine``: per candidate the members' mean probability and offset (numpy's
+    float32 mean of the two), on the same features; the file holds both networks and reads back
+    to the same model; a member is the model it came from; a calibration's fine-tune tunes each
+    member and keeps one model of two at the base's threshold; models of other feature versions
+    are not combined, and a file that claims members it does not hold is refused."""
+    import dataclasses
+
+    from zrob_imrl.audio import onset_tuning
+    from zrob_imrl.audio import onsets as O
+    from zrob_imrl.audio.onset_model import OnsetModel, model_for
+
+    a = model_for("shipped:3")
+    b = OnsetModel(dict(a.weights, f2_bias=a.weights["f2_bias"] + np.float32(0.7),
+                        c1_weight=a.weights["c1_weight"] * np.float32(0.9)))
+    both = OnsetModel.combine([a, b])
+    assert len(both.members) == 2 and both.version == 4 and both.min_prob == a.min_prob == 0.3
+    y = hits_audio([(0.2, 10.0), (0.24, 2.0), (0.5, 8.0), (0.8, 6.0)], seed=4)
+    y = y + np.random.default_rng(1).normal(0, 0.004, len(y)).astype(np.float32)
+    env, P, bg, n_fft, hop = O.onset_envelope(y, 44100, LEARNED)
+    _, _, _, f = O.candidates(len(y), env, P, bg, n_fft, hop, LEARNED, 4, y=y, sr=44100)
+    (pa, oa), (pb, ob), (p2, o2) = a.predict(f), b.predict(f), both.predict(f)
+    assert len(p2) > 3 and not np.array_equal(pa, pb)
+    assert np.array_equal(p2, np.mean([pa, pb], axis=0, dtype=np.float32))
+    assert np.array_equal(o2, np.mean([oa, ob], axis=0, dtype=np.float32))
+    path = both.save(tmp_path / "two.npz")
+    again = OnsetModel.load(path)
+    assert np.array_equal(again.predict(f)[0], p2) and again.min_prob == 0.3
+    assert np.array_equal(again.member(1).predict(f)[0], pb) and np.array_equal(again.member(0).predict(f)[0], pa)
+    np.testing.assert_array_equal(detect_onsets(y, 44100, dataclasses.replace(LEARNED, model=str(path))).times,
+                                  O.detect_onsets(y, 44100, LEARNED, model=both).times)
+    labels = (np.arange(len(f.patch)) % 2).astype(np.float32)
+    tuned = onset_tuning.fine_tune(both, f.patch, f.scalars, labels, np.zeros(len(labels), np.float32),
+                                   epochs=1, lr=1e-4)
+    alone = onset_tuning.fine_tune(b, f.patch, f.scalars, labels, np.zeros(len(labels), np.float32),
+                                   epochs=1, lr=1e-4, seed=1)
+    assert len(tuned.members) == 2 and tuned.min_prob == 0.3
+    assert np.array_equal(tuned.member(1).predict(f)[0], alone.predict(f)[0])
+    with pytest.raises(AudioError, match="feature versions"):
+        OnsetModel.combine([a, model_for("shipped:2")])
+    np.savez(tmp_path / "bad.npz", **dict(a.weights, members=np.int64(2)))
+    with pytest.raises(AudioError, match="members"):
+        OnsetModel.load(tmp_path / "bad.npz")
+
+
 def test_training_script_makes_a_model_that_loads(tmp_path):
     """scripts/train_onset_model.py end to end on a few scenes (the shipped model used 3200)."""
     pytest.importorskip("onset_scenes")  # benchmarks/ on the path
@@ -362,6 +407,14 @@ def test_training_script_makes_a_model_that_loads(tmp_path):
     assert model.version == 4 and model.min_prob == 0.3  # the script's defaults: the shipped model's
     prob, offset = model.predict(f)
     assert len(idx) >= 2 and prob.shape == offset.shape == (len(idx),) and np.all((prob >= 0) & (prob <= 1))
+    # --members 2: seeds 0 and 1 on the same candidates, one file; its first member is seed 0's model
+    two = tmp_path / "two.npz"
+    assert main(["--scenes", "6", "--epochs", "1", "--workers", "1", "--members", "2", "--out", str(two)]) == 0
+    pair = OnsetModel.load(two)
+    assert len(pair.members) == 2 and list(pair.weights["member_seeds"]) == [0, 1]
+    assert np.array_equal(pair.member(0).predict(f)[0], prob)
+    assert not np.array_equal(pair.member(1).predict(f)[0], prob)
+    assert main(["--members", "0", "--out", str(tmp_path / "none.npz")]) == 2
 
 
 def test_onset_model_on_held_out_scenes_beats_the_rules():

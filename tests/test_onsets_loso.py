@@ -379,29 +379,20 @@ def test_each_source_gets_the_threshold_the_other_sources_folds_choose(capsys):
     assert "(A 0.4, B 0.4, C 0.5): F1 0.700" in out and "detections without strokes 3" in out
 
 
-def test_an_ensemble_averages_its_models_probabilities_and_offsets():
-    """bench_onsets --ensemble K: the fold's detector is the mean of K models; two copies of
-    the shipped model detect what it detects."""
+def test_an_ensemble_is_a_model_of_its_members():
+    """bench_onsets --ensemble K: the fold's detector is the K models as one
+    (``OnsetModel.combine``); two copies of the shipped model detect what it detects."""
     pytest.importorskip("onset_scenes")
     import onsets_loso as L
 
     from zrob_imrl.audio import onset_model as M
-    from zrob_imrl.audio import onsets as O
 
     shipped = M.default_model()
-    ens = L.Ensemble([shipped, shipped])
+    ens = M.OnsetModel.combine([shipped, shipped])
     y = np.zeros(44100, np.float32)
     y[11025:11025 + 2000] = np.exp(-np.arange(2000) / 300.0) * np.sin(np.arange(2000) * 0.7)
-    assert ens.version == shipped.version
-    assert np.array_equal(L.detect_with(ens, y)[0], L.detect_with(shipped, y)[0])
-    env, P, bg, n_fft, hop = O.onset_envelope(y, L.SR, L.OnsetConfig())
-    _, _, _, f = O.candidates(len(y), env, P, bg, n_fft, hop, L.OnsetConfig(), shipped.version, y=y, sr=L.SR)
-    w2 = dict(shipped.weights, f2_bias=shipped.weights["f2_bias"] + np.float32(1.0))
-    other = M.OnsetModel(w2)
-    (p1, o1), (p2, o2), (pe, oe) = shipped.predict(f), other.predict(f), L.Ensemble([shipped, other]).predict(f)
-    assert len(pe) == len(p1) > 0
-    np.testing.assert_allclose(pe, (p1 + p2) / 2, rtol=1e-6)
-    np.testing.assert_allclose(oe, (o1 + o2) / 2, rtol=1e-6)
+    assert ens.version == shipped.version and ens.min_prob == shipped.min_prob
+    assert len(L.detect_with(shipped, y)[0]) and np.array_equal(L.detect_with(ens, y)[0], L.detect_with(shipped, y)[0])
 
 
 def test_calibration_is_on_one_recording_of_a_drum_and_scored_on_its_other_recordings():

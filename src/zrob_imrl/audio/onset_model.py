@@ -343,8 +343,21 @@ def _einsum_is_one_matmul() -> bool:
     return hasattr(einsumfunc, "bmm_einsum")
 
 
+# what each member of a model has of its own: the network's parameters and the input normalisation
+MEMBER_KEYS = ("patch_scale", "scalar_mean", "scalar_std")
+
+
+def _member_key(name: str) -> bool:
+    return name in MEMBER_KEYS or name[:3] in ("c1_", "c2_", "c3_", "f1_", "f2_")
+
+
 class OnsetModel:
-    """The trained network: ``predict(features) -> (probability, offset in s)`` per candidate."""
+    """The trained network: ``predict(features) -> (probability, offset in s)`` per candidate.
+
+    A model may be several networks trained alike with other seeds (``members``; a file holds
+    member ``i``'s arrays as ``m{i}.NAME``, ``combine`` makes one): its probability and offset
+    are then their means per candidate, on the same features (docs/onsets.md, "Two seeds as one
+    model")."""
 
     def __init__(self, weights: dict[str, np.ndarray]):
         layout = (int(weights["feature_version"]), int(weights["bands"]), int(weights["before"]),
@@ -356,8 +369,15 @@ class OnsetModel:
                              "retrain it with scripts/train_onset_model.py")
         self.version = version
         self.channels, self.n_scalars = LAYOUTS[version]
-        self.w = {k: np.asarray(v, dtype=np.float32) for k, v in weights.items()
-                  if np.issubdtype(np.asarray(v).dtype, np.number)}
+        count = int(weights.get("members", 1))
+        if count < 1 or (count > 1 and any(f"m{i}.c1_weight" not in weights for i in range(count))):
+            raise AudioError(f"onset model says it has {count} members but does not hold their weights")
+        prefixes = [""] if "members" not in weights else [f"m{i}." for i in range(count)]
+        #: each member's network and input normalisation (float32 arrays by the names ``_predict`` reads)
+        self.members = [{k[len(pre):]: np.asarray(v, dtype=np.float32) for k, v in weights.items()
+                         if k.startswith(pre) and (pre or "." not in k) and np.issubdtype(np.asarray(v).dtype, np.number)}
+                        for pre in prefixes]
+        self.w = self.members[0]
         self.offset_scale = float(weights["offset_scale"])
         # the probability a candidate needs to be kept, chosen with the model (its folds'
         # held-out threshold); ``onsets.min_prob`` set in the config overrides it
@@ -398,8 +418,39 @@ class OnsetModel:
         with _blas().limit(limits=1, user_api="blas"):
             return self._predict(f, plain)
 
+    @classmethod
+    def combine(cls, models: list["OnsetModel"]) -> "OnsetModel":
+        """One model of several trained alike (the same features, other seeds): each keeps its
+        network and input normalisation (``MEMBER_KEYS``); the threshold is their mean (a
+        recipe's seeds share one), the other records are the first's, the seeds all of theirs."""
+        if not models:
+            raise AudioError("combine needs at least one onset model")
+        if len({(m.version, m.offset_scale) for m in models}) > 1:
+            raise AudioError("onset models of other feature versions or offset scales cannot be combined")
+        members = [{k: v for k, v in w.items() if _member_key(k)} for m in models for w in m.members]
+        out = {k: v for k, v in models[0].weights.items() if "." not in k and not _member_key(k)}
+        out.update(members=np.int64(len(members)), min_prob=np.float64(np.mean([m.min_prob for m in models])))
+        if all("seed" in m.weights for m in models):
+            out["member_seeds"] = np.concatenate([np.atleast_1d(m.weights.get("member_seeds", m.weights["seed"]))
+                                                  for m in models]).astype(np.int64)
+        for i, w in enumerate(members):
+            out.update({f"m{i}.{k}": v for k, v in w.items()})
+        return cls(out)
+
+    def member(self, i: int) -> "OnsetModel":
+        """Member ``i`` as a model of its own (its network; this model's layout and threshold)."""
+        meta = {k: v for k, v in self.weights.items()
+                if "." not in k and not _member_key(k) and k not in ("members", "member_seeds")}
+        return OnsetModel(dict(meta, **{k: v for k, v in self.members[i].items() if _member_key(k)}))
+
     def _predict(self, f: Features, plain: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        w = self.w
+        if len(self.members) == 1:
+            return self._predict_member(self.w, f, plain)
+        outs = [self._predict_member(w, f, plain) for w in self.members]
+        return (np.mean([o[0] for o in outs], axis=0, dtype=np.float32),
+                np.mean([o[1] for o in outs], axis=0, dtype=np.float32))
+
+    def _predict_member(self, w: dict[str, np.ndarray], f: Features, plain: bool) -> tuple[np.ndarray, np.ndarray]:
         x = f.patch[:, :self.channels] / w["patch_scale"]
         z = (f.scalars[:, :self.n_scalars] - w["scalar_mean"]) / w["scalar_std"]
         conv = _conv if plain or not _einsum_is_one_matmul() else _conv_compiled

@@ -127,9 +127,14 @@ def fine_tune(model: M.OnsetModel, X: np.ndarray, S: np.ndarray, Y: np.ndarray, 
               **meta) -> M.OnsetModel:
     """``model`` trained further on the candidates ``(X, S)`` with labels ``Y`` and offsets ``D``
     (s), keeping its input normalisation (so what it learnt of other drums stays in the same
-    coordinates).  Deterministic for a given seed and thread count."""
+    coordinates).  Deterministic for a given seed and thread count.  A model of several members
+    (``OnsetModel.combine``) has each fine-tuned so (member ``i`` with ``seed + i``), and stays one."""
     import torch
 
+    if len(model.members) > 1:
+        tuned = [fine_tune(model.member(i), X, S, Y, D, epochs, lr, seed + i, log, **meta)
+                 for i in range(len(model.members))]
+        return M.OnsetModel.combine(tuned)
     torch.manual_seed(seed)
     w = model.w
     X, S = X[:, :model.channels], S[:, :model.n_scalars]
