@@ -397,7 +397,7 @@ def test_training_script_makes_a_model_that_loads(tmp_path):
     script = Path(__file__).resolve().parent.parent / "scripts" / "train_onset_model.py"
     main = runpy.run_path(str(script))["main"]
     out = tmp_path / "m.npz"
-    assert main(["--scenes", "6", "--epochs", "1", "--workers", "1", "--out", str(out)]) == 0
+    assert main(["--scenes", "6", "--epochs", "1", "--workers", "1", "--members", "1", "--out", str(out)]) == 0
     model = OnsetModel.load(out)
     from zrob_imrl.audio import onsets as O
 
@@ -413,6 +413,9 @@ def test_training_script_makes_a_model_that_loads(tmp_path):
     pair = OnsetModel.load(two)
     assert len(pair.members) == 2 and list(pair.weights["member_seeds"]) == [0, 1]
     assert np.array_equal(pair.member(0).predict(f)[0], prob)
+    one = tmp_path / "one.npz"  # and its second is seed 1's alone
+    assert main(["--scenes", "6", "--epochs", "1", "--workers", "1", "--members", "1", "--seed", "1", "--out", str(one)]) == 0
+    assert np.array_equal(pair.member(1).predict(f)[0], OnsetModel.load(one).predict(f)[0])
     assert not np.array_equal(pair.member(1).predict(f)[0], prob)
     assert main(["--members", "0", "--out", str(tmp_path / "none.npz")]) == 2
 
