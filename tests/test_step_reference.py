@@ -248,6 +248,27 @@ def test_each_kernel_equals_the_form_it_replaces():
 
 
 
+def _simulated_takes(cases: int, seed_offset: int):
+    """The takes of two actions on each of the first ``cases`` CASES, seeded ``seed + seed_offset``."""
+    for midi, overrides, seed in CASES[:cases]:
+        cfg = load_config(overrides=[*overrides, f"seed={seed + seed_offset}"])
+        env = DrumEnv(cfg, midi=ROOT / "midi" / midi)
+        env.reset()
+        for a in ACTIONS[1:3]:
+            yield env.step(np.array(a, np.float32))[4]["take"], cfg.onsets
+        env.close()
+
+
+def _hits_in_a_row(onset_scenes, sr: int) -> np.ndarray:
+    """Every recorded benchmark hit at ``sr``, 0.3 s apart, at half its level."""
+    smp = onset_scenes.load_samples(sr)
+    y = np.zeros(int(sr * (0.3 * len(smp) + 0.7)), np.float32)
+    for i, s in enumerate(smp):
+        start = int((0.1 + 0.3 * i) * sr)
+        y[start:start + len(s.audio)] += 0.5 * s.audio
+    return y
+
+
 def _deviation_agrees(y: np.ndarray, sr: int, p: OnsetConfig, rng: np.random.Generator) -> int:
     """Asserts ``kernels.phase_deviation_mel`` gives its numpy form's bits (``deviation_db``,
     ``plain=True``) on ``y``'s spectra for masks of needed frames: the candidates' patches, every
@@ -279,15 +300,7 @@ def test_the_compiled_phase_deviation_equals_its_numpy_form():
     snares (the benchmark's scenes, every hit alone at 44.1, 22.05 and 48 kHz, whose spectra
     have other numbers of bins)."""
     rng = np.random.default_rng(6)
-    compared = 0
-    for midi, overrides, seed in CASES[:2]:
-        cfg = load_config(overrides=[*overrides, f"seed={seed + 300}"])
-        env = DrumEnv(cfg, midi=ROOT / "midi" / midi)
-        env.reset()
-        for a in ACTIONS[1:3]:
-            take = env.step(np.array(a, np.float32))[4]["take"]
-            compared += _deviation_agrees(take.audio, take.sr, cfg.onsets, rng)
-        env.close()
+    compared = sum(_deviation_agrees(take.audio, take.sr, p, rng) for take, p in _simulated_takes(2, 300))
     assert compared > 4000
     onset_scenes = pytest.importorskip("onset_scenes")
     require_system("hydrogen")
@@ -295,12 +308,7 @@ def test_the_compiled_phase_deviation_equals_its_numpy_form():
         sc = onset_scenes.make_scene(7400, cond, duration=1.5)
         compared += _deviation_agrees(sc.audio, sc.sr, OnsetConfig(), rng)
     for sr in (44100, 22050, 48000):
-        smp = onset_scenes.load_samples(sr)
-        y = np.zeros(int(sr * (0.3 * len(smp) + 0.7)), np.float32)
-        for i, s in enumerate(smp):
-            start = int((0.1 + 0.3 * i) * sr)
-            y[start:start + len(s.audio)] += 0.5 * s.audio
-        compared += _deviation_agrees(y, sr, OnsetConfig(), rng)
+        compared += _deviation_agrees(_hits_in_a_row(onset_scenes, sr), sr, OnsetConfig(), rng)
 
 
 def _features_agree(y: np.ndarray, sr: int, p: OnsetConfig, rng: np.random.Generator) -> int:
@@ -342,15 +350,7 @@ def test_compiled_features_equal_the_plain_features_on_simulated_takes():
         edges = np.linspace(0, rows, M.BANDS + 1).astype(np.int64)[:-1]
         for a in (x, np.broadcast_to(x[:, :1], x.shape)):
             assert np.array_equal(K.group_sums(a, edges), np.add.reduceat(a, edges, axis=0)), rows
-    compared = 0
-    for midi, overrides, seed in CASES[:3]:
-        cfg = load_config(overrides=[*overrides, f"seed={seed + 200}"])
-        env = DrumEnv(cfg, midi=ROOT / "midi" / midi)
-        env.reset()
-        for a in ACTIONS[1:3]:
-            take = env.step(np.array(a, np.float32))[4]["take"]
-            compared += _features_agree(take.audio, take.sr, cfg.onsets, rng)
-        env.close()
+    compared = sum(_features_agree(take.audio, take.sr, p, rng) for take, p in _simulated_takes(3, 200))
     assert compared > 300
 
 
@@ -364,12 +364,7 @@ def test_compiled_features_equal_the_plain_features_on_recorded_snares():
         sc = onset_scenes.make_scene(7300, cond, duration=1.5)
         compared += _features_agree(sc.audio, sc.sr, OnsetConfig(), rng)
     for sr in (44100, 22050):
-        smp = onset_scenes.load_samples(sr)
-        y = np.zeros(int(sr * (0.3 * len(smp) + 0.7)), np.float32)
-        for i, s in enumerate(smp):
-            start = int((0.1 + 0.3 * i) * sr)
-            y[start:start + len(s.audio)] += 0.5 * s.audio
-        compared += _features_agree(y, sr, OnsetConfig(), rng)
+        compared += _features_agree(_hits_in_a_row(onset_scenes, sr), sr, OnsetConfig(), rng)
     assert compared > 300
 
 
