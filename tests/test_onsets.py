@@ -381,9 +381,10 @@ def test_a_model_of_two_members_is_their_mean_and_saves_as_one_file(tmp_path):
     assert np.array_equal(tuned.member(1).predict(f)[0], alone.predict(f)[0])
     with pytest.raises(AudioError, match="feature versions"):
         OnsetModel.combine([a, model_for("shipped:2")])
-    np.savez(tmp_path / "bad.npz", **dict(a.weights, members=np.int64(2)))
-    with pytest.raises(AudioError, match="members"):
-        OnsetModel.load(tmp_path / "bad.npz")
+    for count in (0, 1, 2):
+        np.savez(tmp_path / "bad.npz", **dict(a.weights, members=np.int64(count)))
+        with pytest.raises(AudioError, match="members"):
+            OnsetModel.load(tmp_path / "bad.npz")
 
 
 def test_training_script_makes_a_model_that_loads(tmp_path):
@@ -412,6 +413,7 @@ def test_training_script_makes_a_model_that_loads(tmp_path):
     assert main(["--scenes", "6", "--epochs", "1", "--workers", "1", "--members", "2", "--out", str(two)]) == 0
     pair = OnsetModel.load(two)
     assert len(pair.members) == 2 and list(pair.weights["member_seeds"]) == [0, 1]
+    assert [int(pair.member(i).weights["seed"]) for i in (0, 1)] == [0, 1]
     assert np.array_equal(pair.member(0).predict(f)[0], prob)
     one = tmp_path / "one.npz"  # and its second is seed 1's alone
     assert main(["--scenes", "6", "--epochs", "1", "--workers", "1", "--members", "1", "--seed", "1", "--out", str(one)]) == 0

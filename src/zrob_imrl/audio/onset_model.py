@@ -370,7 +370,7 @@ class OnsetModel:
         self.version = version
         self.channels, self.n_scalars = LAYOUTS[version]
         count = int(weights.get("members", 1))
-        if count < 1 or (count > 1 and any(f"m{i}.c1_weight" not in weights for i in range(count))):
+        if count < 1 or ("members" in weights and any(f"m{i}.c1_weight" not in weights for i in range(count))):
             raise AudioError(f"onset model says it has {count} members but does not hold their weights")
         prefixes = [""] if "members" not in weights else [f"m{i}." for i in range(count)]
         #: each member's network and input normalisation (float32 arrays by the names ``_predict`` reads)
@@ -441,6 +441,8 @@ class OnsetModel:
         """Member ``i`` as a model of its own (its network; this model's layout and threshold)."""
         meta = {k: v for k, v in self.weights.items()
                 if "." not in k and not _member_key(k) and k not in ("members", "member_seeds")}
+        if "member_seeds" in self.weights:
+            meta["seed"] = self.weights["member_seeds"][i]
         return OnsetModel(dict(meta, **{k: v for k, v in self.members[i].items() if _member_key(k)}))
 
     def _predict(self, f: Features, plain: bool = False) -> tuple[np.ndarray, np.ndarray]:
