@@ -147,9 +147,10 @@ def main(argv: list[str] | None = None) -> int:
     X, S, Y, D = build(args.scenes, args.workers, args.recipe, args.features)
     X, S = select(X, S, args.features)
     print(f"  {len(Y)} candidates, {int(Y.sum())} of them strokes' ({time.time() - t0:.0f} s)", flush=True)
-    models = []
+    models, n = [], 0
     for seed in range(args.seed, args.seed + args.members):
         weights, patch_scale, s_mean, s_std = train(X, S, Y, D, args.epochs, seed, args.hidden, args.units)
+        n += sum(v.size for v in weights.values())
         models.append(M.OnsetModel(dict(
             weights, patch_scale=np.float32(patch_scale), scalar_mean=s_mean.astype(np.float32),
             scalar_std=s_std.astype(np.float32), offset_scale=np.float32(OFFSET_SCALE),
@@ -158,7 +159,6 @@ def main(argv: list[str] | None = None) -> int:
             min_prob=np.float64(args.min_prob), training_hits=np.array(sorted(s.name for s in hits)))))
     model = models[0] if len(models) == 1 else M.OnsetModel.combine(models)
     model.save(args.out)
-    n = sum(v.size for m in models for k, v in m.w.items() if M._member_key(k))
     print(f"train_onset_model: wrote {args.out} ({n} weights) in {time.time() - t0:.0f} s")
     return 0
 

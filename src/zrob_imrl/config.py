@@ -264,7 +264,7 @@ class OnsetConfig:
     candidate_threshold: float = fld(0.4, 0.0, 60.0, "dB", "learned: envelope peaks the model looks at")
     min_prob: float | None = fld(None, 0.0, 1.0, "", "learned: probability a peak belongs to a stroke that keeps it; empty = the onset model's own (0.5 for models that record none; docs/onsets.md)")
     screen: bool = fld(True, doc="learned: the model judges only the peaks that pass min_snr (the rest are dropped either way); false: the model judges every peak, as before the screen (the same onsets but for a rounding at min_prob, docs/performance.md)")
-    model: str = fld("", doc="learned: onset model file calibrated on this drum by zrob calibrate --onsets (relative to the config file); empty = the shipped model; shipped:1, shipped:2 = the ones shipped until 2026-12-23 and 2026-12-24 (docs/onsets.md)")
+    model: str = fld("", doc="learned: onset model file calibrated on this drum by zrob calibrate --onsets (relative to the config file); empty = the shipped model (also named shipped:3); shipped:1, shipped:2 = the ones shipped until 2026-12-23 and 2026-12-24 (docs/onsets.md)")
 
     frame: float = fld(0.0232, 0.002, 0.1, "s", "analysis window (rounded to a power of two in samples)")
     hop: float = fld(0.0029, 0.0005, 0.05, "s", "hop between frames")

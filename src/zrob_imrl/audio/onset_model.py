@@ -180,7 +180,9 @@ def deviation_patch(deviation: np.ndarray, idx: np.ndarray) -> np.ndarray:
     """Version 4's channels (n, BANDS, T): ``deviation`` on the patch's frames around ``idx`` (the
     edge frames standing in beyond the signal, as for the levels), averaged over each band
     group's mel bands (the groups of the level channels) and clipped.  Only the patches' frames
-    need to hold values (``patch_frames``); the others are averaged too but never gathered."""
+    need to hold values (``patch_frames``); the others are averaged too but never gathered.
+    The reference form (``features(plain=True)``) of ``kernels.deviation_groups``, which
+    averages the patches' frames alone, with the same bits."""
     frames = np.clip(np.asarray(idx, dtype=int)[:, None] + np.arange(-BEFORE, AFTER + 1), 0, deviation.shape[1] - 1)
     edges = np.linspace(0, deviation.shape[0], BANDS + 1).astype(int)
     # each group's mean on every frame, then the patches' frames of it: the same means (each
