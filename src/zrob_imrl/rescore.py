@@ -67,6 +67,7 @@ def rescore(run_path: str | Path, config: str | Path | None = None, overrides: I
     from .audio.onsets import detect_onsets
     from .config import load_config
     from .errors import AudioError
+    from .memory import hold_freed_memory
     from .reward import extrinsic_reward, match_onsets
     from .score import load_midi
     from .train import Run
@@ -80,6 +81,7 @@ def rescore(run_path: str | Path, config: str | Path | None = None, overrides: I
     rows = table.to_pylist()
     intrinsic = bool(run.info["intrinsic"])
     torch.set_num_threads(cfg.train.threads)
+    hold_freed_memory()  # each take's detection reuses the last one's pages (memory.py)
 
     a_cfg = cfg.agent
     cur = None

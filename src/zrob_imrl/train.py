@@ -61,6 +61,7 @@ import numpy as np
 from .config import Config, config_from_dict, load_config, save_config, with_overrides
 from .errors import ZRobError
 from .fsio import atomic_write_bytes, atomic_write_text, file_error, make_dir, read_text
+from .memory import hold_freed_memory
 from .score import load_midi
 
 try:
@@ -558,6 +559,7 @@ class Trainer:
         # the same run on the main thread) and more CPU time; a group's seeds run here on
         # threads of their own (tests/test_group.py)
         torch.set_num_threads(self.cfg.train.threads)
+        hold_freed_memory()  # a take's arrays reuse the last take's pages (memory.py)
         N, T = self.cfg.train.episodes, self.cfg.train.steps
         total = N * T
         done = self.episode * T + self.step
