@@ -65,6 +65,11 @@ def main(argv: list[str] | None = None) -> int:
 
     p = OnsetConfig(method=args.method)
     has_plain = "plain" in inspect.signature(detect_onsets).parameters
+    try:  # as in a training run and every zrob command: freed arrays stay for the next take
+        from zrob_imrl.memory import hold_freed_memory
+        hold_freed_memory()
+    except ImportError:  # an older source tree on PYTHONPATH
+        pass
     takes = sim_takes(args.takes)
     if args.models:
         paths = {m: (OnsetConfig(model=m), {}) for m in args.models}

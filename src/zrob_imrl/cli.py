@@ -19,6 +19,7 @@ import numpy as np
 from . import __version__
 from .config import Config, load_config
 from .errors import ZRobError, ZRobWarning
+from .memory import hold_freed_memory
 
 
 class _Parser(argparse.ArgumentParser):
@@ -770,6 +771,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    hold_freed_memory()  # every command that loops over takes reuses their pages (memory.py)
     try:
         with _one_line_warnings(args.command):
             return int(args.func(args) or 0)

@@ -36,8 +36,9 @@ _done = False
 def hold_freed_memory() -> bool:
     """Set glibc's mmap and trim thresholds for this process, once; True if they are set.
 
-    Called where a process starts to train, rescore or detect many takes (``Trainer.train``).
-    Returns False (and changes nothing) where the C library is not glibc.
+    Called where a process starts to loop over takes: every ``zrob`` command, ``Trainer.train``
+    and ``rescore`` (a notebook that detects many takes itself may call it too).  Returns False
+    (and changes nothing) where the C library is not glibc.
     """
     global _done
     if _done:
