@@ -27,7 +27,7 @@ import numpy as np
 
 from zrob_imrl.audio.onset_tuning import servo_click  # noqa: F401 - the scenes' clicks are the package's
 # recipes 4 and 5's swelling tails are the package's too (the calibration's scenes use them)
-from zrob_imrl.audio.onset_tuning import as_drum, new_drum
+from zrob_imrl.audio.onset_tuning import as_drum, new_drum, new_synth_snare, synth_snare
 from zrob_imrl.audio.onset_tuning import band_swells as _band_swells
 from zrob_imrl.audio.onset_tuning import swell_band as _swell_band  # noqa: F401 - pinned by the tests
 from zrob_imrl.audio.onset_tuning import tail_swells as _tail_swells
@@ -332,6 +332,7 @@ RECIPES: dict[int, frozenset[str]] = {
     9: frozenset({"alone", "heard"}),
     10: frozenset({"alone", "drums"}),
     11: frozenset({"alone", "drums", "recorded decay"}),
+    12: frozenset({"alone", "drums", "synth"}),
 }
 
 
@@ -363,6 +364,9 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, sampl
     with two thirds of the stroke groups played on a drum no kit has (``onset_tuning.as_drum``:
     resampled, the tail's decay changed, a body resonance), every stroke of a group on the same one.
     Recipe 11: recipe 10's drums with their tails' decay as recorded (the same scenes otherwise).
+    Recipe 12: recipe 10 with a quarter of the stroke groups (drawn before its drum) played on an
+    electronic snare (``onset_tuning.synth_snare``: a falling tone and band-passed noise), every
+    stroke of the group a new hit of the same snare.
     """
     if recipe not in RECIPES:
         raise ValueError(f"no training recipe {recipe} (recipes: {', '.join(map(str, RECIPES))})")
@@ -384,14 +388,23 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, sampl
         size = int(rng.choice([1, 2, 3]))
         level = rng.uniform(0.2, 1.0)
         tt, lv = t, level
+        # recipe 12: a quarter of the groups played on an electronic snare, every stroke a new hit of it
+        synth = new_synth_snare(rng) if "synth" in has and rng.random() < 0.25 else None
         # recipe 10: two thirds of the groups played on a drum no kit has, all its strokes alike
-        drum = (new_drum(rng, decay="recorded decay" not in has) if "drums" in has and rng.random() < 2 / 3
-                else None)
+        drum = (new_drum(rng, decay="recorded decay" not in has)
+                if synth is None and "drums" in has and rng.random() < 2 / 3 else None)
         for k in range(size):
             a, pre = samples[i].audio, samples[i].pre
             if k:
                 tt += rng.uniform(0.025, 0.090) if "wide" in has else rng.uniform(0.030, 0.085)
                 lv = level * (rng.uniform(0.15, 0.70) if "wide" in has else rng.uniform(0.30, 0.70))
+            if synth is not None:
+                a, pre = synth_snare(synth, rng, sr)
+                start = int(round(tt * sr)) - pre
+                y[start: start + len(a)] += lv * a[: len(y) - start]
+                times.append(tt)
+                continue
+            if k:
                 u = rng.random()
                 if u < 0.4:
                     other = same[int(rng.integers(len(same)))]

@@ -272,6 +272,64 @@ def as_drum(a: np.ndarray, pre: int, drum: Drum, sr: int = 44100) -> tuple[np.nd
     return (b / np.abs(b).max()).astype(np.float32), pre
 
 
+class SynthSnare(NamedTuple):
+    """An electronic snare (training recipe 12): a tone whose pitch falls, and band-passed noise."""
+
+    f0: float           # the tone's final pitch (Hz)
+    sweep: float        # how far above it the tone starts (a fraction of f0)
+    sweep_tau: float    # the pitch's fall time constant (s)
+    tone_tau: float     # the tone's decay time constant (s)
+    noise_lo: float     # the noise's band (Hz)
+    noise_hi: float
+    noise_tau: float    # the noise's decay time constant (s)
+    noise_db: float     # the noise's peak against the tone's (dB)
+    attack: float       # rise time of both (s)
+
+
+SYNTH_LENGTH = 0.6  # s, as the recorded hits are cut (onset_scenes.load_samples' max_len)
+SYNTH_PRE = 0.002   # s before the onset, as the recorded hits are cut
+
+
+def new_synth_snare(rng: np.random.Generator) -> SynthSnare:
+    """A random :class:`SynthSnare`: tone 150-400 Hz from 0-100 % above, falling in 3-30 ms and
+    decaying in 15-150 ms; noise from 1-4 kHz to 6-14 kHz decaying in 20-250 ms, -12..+12 dB
+    against the tone; a 0.1-2 ms attack (log-uniform where a range spans a decade)."""
+    def log_u(lo: float, hi: float) -> float:
+        return float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
+
+    return SynthSnare(log_u(150.0, 400.0), float(rng.uniform(0.0, 1.0)), log_u(0.003, 0.030),
+                      log_u(0.015, 0.150), log_u(1000.0, 4000.0), log_u(6000.0, 14000.0),
+                      log_u(0.020, 0.250), float(rng.uniform(-12.0, 12.0)), log_u(0.0001, 0.002))
+
+
+def synth_snare(snare: SynthSnare, rng: np.random.Generator, sr: int = 44100) -> tuple[np.ndarray, int]:
+    """One hit of ``snare``: ``(audio, pre)``, its onset at sample ``pre``, peak normalised to 1.
+
+    Each call is another hit of the same drum: the noise and the tone's phase are new.  The
+    tone's pitch falls from ``f0 * (1 + sweep)`` to ``f0`` (exponentially, ``sweep_tau``), as a
+    drum machine's snare or a tight head's first cycles do; the noise is white noise through a
+    4th-order Butterworth band-pass.  Both rise over ``attack`` (a raised cosine) and decay
+    exponentially; the last 50 ms fade out, as the recorded hits are cut."""
+    import scipy.signal as ss
+
+    n, pre = int(SYNTH_LENGTH * sr), int(SYNTH_PRE * sr)
+    t = (np.arange(n) - pre) / sr
+    on = t >= 0
+    tt = np.maximum(t, 0.0)
+    rise = np.where(tt < snare.attack, 0.5 - 0.5 * np.cos(np.pi * tt / snare.attack), 1.0) * on
+    f = snare.f0 * (1.0 + snare.sweep * np.exp(-tt / snare.sweep_tau))
+    phase = 2 * np.pi * np.cumsum(f) / sr + rng.uniform(0, 2 * np.pi)
+    tone = np.sin(phase) * np.exp(-tt / snare.tone_tau)
+    hi = min(snare.noise_hi, 0.45 * sr)
+    sos = ss.butter(2, [snare.noise_lo, hi], btype="bandpass", fs=sr, output="sos")
+    noise = ss.sosfilt(sos, rng.standard_normal(n)) * np.exp(-tt / snare.noise_tau)
+    noise *= 10.0 ** (snare.noise_db / 20.0) / max(float(np.abs(noise[on]).max()), 1e-12)
+    y = (tone + noise) * rise
+    fade = int(0.05 * sr)  # faded out over its last 50 ms, as the recorded hits are cut
+    y[-fade:] *= np.linspace(1.0, 0.0, fade)
+    return (y / np.abs(y).max()).astype(np.float32), pre
+
+
 def _add_at(y: np.ndarray, start: int, a: np.ndarray) -> None:
     """``y[start:start + len(a)] += a``, cut at both ends of ``y``."""
     if start < 0:
