@@ -274,6 +274,48 @@ def test_recipe_11_is_recipe_10_with_the_tails_decay_as_recorded():
         assert len(t10) == 0 or not np.array_equal(y10, y11)
 
 
+def test_a_synthesized_snare_starts_at_its_onset_decays_and_each_hit_is_another():
+    """Recipe 12's electronic snare: silent until 2 ms in (where the scenes place the onset),
+    peak 1, its tail at least 8 dB under its attack 300 ms on and faded to nothing at the end;
+    a second hit of the same snare is other audio at about the same level (each is peak-normalised,
+    as the recorded hits are, so the noise's own peaks move it by a few dB)."""
+    from zrob_imrl.audio.onset_tuning import SYNTH_LENGTH, new_synth_snare, synth_snare
+
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        snare = new_synth_snare(rng)
+        a, pre = synth_snare(snare, rng, SR)
+        b, pre_b = synth_snare(snare, rng, SR)
+        assert pre == pre_b == int(0.002 * SR) and len(a) == len(b) == int(SYNTH_LENGTH * SR)
+        assert a.dtype == np.float32 and np.all(a[:pre] == 0) and np.abs(a).max() == 1.0 and a[-1] == 0
+
+        def db(x, t0, t1):
+            return 10 * np.log10(np.mean(x[pre + int(t0 * SR): pre + int(t1 * SR)] ** 2))
+
+        assert db(a, 0.300, 0.350) < db(a, 0.0, 0.020) - 8
+        assert not np.array_equal(a, b) and abs(db(a, 0.0, 0.020) - db(b, 0.0, 0.020)) < 6
+
+
+def test_recipe_12_is_recipe_10_with_a_quarter_of_the_groups_on_an_electronic_snare(monkeypatch):
+    """Recipe 12's scenes: about a quarter of the strokes are synthesized hits (every stroke of
+    such a group), the rest as recipe 10 plays them; reproducible from their seed."""
+    onset_scenes = pytest.importorskip("onset_scenes")
+    if not onset_scenes.available():
+        pytest.skip("hydrogen-drumkits not installed")
+    assert onset_scenes.RECIPES[12] == onset_scenes.RECIPES[10] | {"synth"}
+    hits = onset_scenes.training_samples(SR)
+    played = []
+    real = onset_scenes.synth_snare
+    monkeypatch.setattr(onset_scenes, "synth_snare", lambda *a, **k: played.append(1) or real(*a, **k))
+    n = 0
+    for seed in range(30):
+        y, t = onset_scenes.make_training_scene(seed, SR, samples=hits, recipe=12)
+        y2, t2 = onset_scenes.make_training_scene(seed, SR, samples=hits, recipe=12)
+        assert np.array_equal(y, y2) and np.array_equal(t, t2)
+        n += len(t)
+    assert n > 200 and 0.15 < len(played) / (2 * n) < 0.35
+
+
 def _zero_run(y: np.ndarray) -> int:
     """The longest run of exact zeros in ``y`` (digital silence)."""
     z = np.concatenate([[0], (y == 0).astype(np.int8), [0]])
