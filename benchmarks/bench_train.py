@@ -15,7 +15,8 @@ paper-scale run on one core (with fewer episodes than 200 the per-take and
 per-episode costs are scaled to 5000 takes and 200 checkpoints, and the line says so;
 each stage's first call, which loads what a process loads once, is kept out of its
 per-call figure and counted once with the start-up);
-and what twice the one-core rate would be (2 cores, one run per core, if two runs at once
+the process's minor page faults per take (memory freed and faulted in again every take shows
+there: ``zrob_imrl.memory``); and what twice the one-core rate would be (2 cores, one run per core, if two runs at once
 did not slow each other: ``--machine`` runs one per core at the same time and prints the
 runs per hour so measured).  ``docs/performance.md`` has the
 figures and what changed.  To compare two versions fairly on a shared machine, run
@@ -106,6 +107,15 @@ def _children_cpu() -> float:
     r = resource.getrusage(resource.RUSAGE_CHILDREN)
     return r.ru_utime + r.ru_stime
 
+def _page_faults() -> int:
+    """The process's minor page faults so far (0 where ``resource`` is missing)."""
+    try:
+        import resource
+    except ImportError:  # pragma: no cover - not Unix
+        return 0
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=PAPER_EPISODES)
@@ -146,10 +156,11 @@ def main(argv: list[str] | None = None) -> int:
 
     with tempfile.TemporaryDirectory() as tmp:
         t, c, c_main = time.perf_counter(), time.process_time(), time.thread_time()
-        kids = _children_cpu()
+        kids, faults = _children_cpu(), _page_faults()
         run = train_mod.train(midi=args.midi, intrinsic=True, episodes=args.episodes, steps=args.steps,
                               seed=0, quiet=True, overrides=[f"train.runs_dir={tmp}", *args.set])
         wall, cpu, cpu_main = time.perf_counter() - t, time.process_time() - c, time.thread_time() - c_main
+        faults = _page_faults() - faults
         cpu += _children_cpu() - kids   # the take recorder's writer process, waited for at the run's end
         n = len(run.metrics())
     try:
@@ -187,6 +198,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  other threads and processes (take recording): {1e3 * per_take_threads:.2f} CPU ms/take; "
           f"start-up and the rest: {rest:.2f} CPU s, once per process (of it the first take and "
           f"checkpoint: {first:.2f}; first onset detection {FIRST.get('onset detection', 0.0):.2f})")
+    # memory given back to the kernel and faulted in again every take shows here (memory.py)
+    print(f"  minor page faults of the process, its start-up included: {faults / max(1, n):.1f} per take")
     how = (f"scaled from this run's {n} takes and {episodes} checkpoints to 5000 and 201"
            if scaled else "measured")
     print(f"  paper-scale run (N = 200, T = 25) on one core: {paper:6.1f} CPU s ({how}); "
