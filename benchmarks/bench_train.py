@@ -107,12 +107,11 @@ def _children_cpu() -> float:
     r = resource.getrusage(resource.RUSAGE_CHILDREN)
     return r.ru_utime + r.ru_stime
 
+
 def _page_faults() -> int:
-    """The process's minor page faults so far (0 where ``resource`` is missing)."""
-    try:
-        import resource
-    except ImportError:  # pragma: no cover - not Unix
-        return 0
+    """The process's minor page faults so far (Unix, as ``_children_cpu``)."""
+    import resource
+
     return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
 
 
