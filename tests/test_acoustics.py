@@ -79,6 +79,41 @@ def test_hit_before_the_window_contributes_its_tail():
     assert abs(x[0]) < peak(render([(0.0, 10.0)], 0.3, params=replace(QUIET, latency=0.0)))
 
 
+def plain_render(hits, duration, sr, params, seed, t_start):
+    """The microphone signal as numpy computes it, pass by pass: zeros, plus the normals times
+    the noise level, plus the hum, plus the hits, clipped (what ``render`` did before its noise
+    and hum were one compiled pass)."""
+    from zrob_imrl.sim import acoustics
+
+    n = int(round(duration * sr))
+    rng = np.random.default_rng(seed)
+    out = np.zeros(n, dtype=np.float32)
+    if params.noise_level > 0:
+        out += rng.standard_normal(n, dtype=np.float32) * np.float32(params.noise_level)
+    if params.hum_level > 0 and params.hum_harmonics > 0:
+        offset = int(rng.integers(sr))
+        buf = acoustics._hum_buffer(params, sr)
+        out += buf[offset:offset + n] if offset + n <= buf.size else acoustics._hum(params, sr, offset, n)
+    times, vels = acoustics._hit_arrays(hits)
+    if times.size:
+        acoustics._add_hits(out, times, vels, sr, params, rng, t_start)
+    np.clip(out, -1.0, 1.0, out=out)
+    return out
+
+
+@pytest.mark.parametrize("params", [AcousticParams(), AcousticParams(noise_level=0.0),
+                                    AcousticParams(hum_level=0.0), QUIET, AcousticParams(noise_level=0.3)],
+                         ids=["default", "hum only", "noise only", "quiet", "loud noise, clipped"])
+def test_render_is_the_plain_numpy_signal_bit_for_bit(params):
+    hits = [(0.05, 4.0), (0.3, 9.0), (0.34, 2.5), (0.9, 14.0)]
+    for seed, duration, sr, t_start in ((0, 1.8, 44100, -0.3), (7, 4.7, 44100, 0.0), (3, 0.5, 48000, 0.1),
+                                        (11, 0.0, 44100, 0.0)):
+        # 4.7 s runs past the hum's 4 s buffer at most offsets: the hum computed for the take
+        a = render(hits, duration, sr=sr, params=params, seed=seed, t_start=t_start)
+        b = plain_render(hits, duration, sr, params, seed, t_start)
+        assert a.dtype == np.float32 and a.tobytes() == b.tobytes(), (seed, duration, sr)
+
+
 def test_head_tone_and_motor_hum_are_where_they_should_be():
     sr = 44100
     hum_only = render([], 1.0, sr=sr, params=AcousticParams(noise_level=0.0))

@@ -113,17 +113,23 @@ def render(hits: Iterable | np.ndarray | None, duration: float, sr: int = 44100,
     params.validate(sr)
     n = int(round(duration * sr))
     rng = np.random.default_rng(seed)
-    out = np.zeros(n, dtype=np.float32)
+    hum = None
     if params.noise_level > 0:
-        out += standard_normal_f32(rng, n) * np.float32(params.noise_level)
+        out = standard_normal_f32(rng, n)
+    else:
+        out = np.zeros(n, dtype=np.float32)
     if params.hum_level > 0 and params.hum_harmonics > 0:
         offset = int(rng.integers(sr))
         buf = _hum_buffer(params, sr)
-        out += buf[offset:offset + n] if offset + n <= buf.size else _hum(params, sr, offset, n)
+        hum = buf[offset:offset + n] if offset + n <= buf.size else _hum(params, sr, offset, n)
+    if params.noise_level > 0:
+        _noise_and_hum(out, np.float32(params.noise_level), hum)
+    elif hum is not None:
+        out += hum
     times, vels = _hit_arrays(hits)
     if times.size:
         _add_hits(out, times, vels, sr, params, rng, t_start)
-    np.clip(out, -1.0, 1.0, out=out)
+    _clip(out)
     return out
 
 
@@ -137,6 +143,31 @@ def _add_hits(out: np.ndarray, times: np.ndarray, vels: np.ndarray, sr: int,
     amps = params.amplitude(vels).astype(np.float32)
     which = rng.integers(templates.shape[0], size=times.size)
     _add_templates(out, templates, starts, amps, which)
+
+
+@njit(cache=True)
+def _noise_and_hum(out, level, hum):
+    """``out`` (the take's normal samples) becomes ``0 + out * level (+ hum)``, in place: what
+    ``zeros(n) += normals * level; += hum`` gives in float32, sample by sample, in one pass
+    (the 0 + keeps a -0.0 product +0.0, as the addition to zeros does)."""
+    zero = np.float32(0.0)
+    if hum is None:
+        for i in range(out.shape[0]):
+            out[i] = zero + out[i] * level
+    else:
+        for i in range(out.shape[0]):
+            out[i] = (zero + out[i] * level) + hum[i]
+
+
+@njit(cache=True)
+def _clip(out):
+    """``np.clip(out, -1.0, 1.0, out=out)`` without its call's overhead (NaN stays NaN, -0.0 stays)."""
+    for i in range(out.shape[0]):
+        v = out[i]
+        if v > 1.0:
+            out[i] = 1.0
+        elif v < -1.0:
+            out[i] = -1.0
 
 
 @njit(cache=True)
