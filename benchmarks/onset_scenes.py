@@ -399,12 +399,8 @@ def make_training_scene(seed: int, sr: int = 44100, duration: float = 3.0, sampl
                 tt += rng.uniform(0.025, 0.090) if "wide" in has else rng.uniform(0.030, 0.085)
                 lv = level * (rng.uniform(0.15, 0.70) if "wide" in has else rng.uniform(0.30, 0.70))
             if synth is not None:
-                a, pre = synth_snare(synth, rng, sr)
-                start = int(round(tt * sr)) - pre
-                y[start: start + len(a)] += lv * a[: len(y) - start]
-                times.append(tt)
-                continue
-            if k:
+                a, pre = synth_snare(synth, rng, sr)  # every stroke a new hit (no kit sample varied)
+            elif k:
                 u = rng.random()
                 if u < 0.4:
                     other = same[int(rng.integers(len(same)))]
