@@ -22,6 +22,10 @@ the drum's odd velocity layers as a rig's drum sounds at each loudness (``one``:
 middle of them) and both are scored on its even layers (``onsets_loso.layered_split``).
 ``--only A B --save a.pkl`` beside ``--only C D --save
 b.pkl`` runs the folds in two processes; ``--merge a.pkl b.pkl`` reports them as one run.
+``--across-seeds s2.pkl s3.pkl ...`` reports the runs of one recipe saved with several training
+seeds (``--seed S --save sS.pkl``): each seed's figures and, over the seeds, each target's mean,
+SD, 95 % interval and a t-test against it (a recipe's figure on drums never heard is a spread
+over its training seeds).
 ``--models DIR`` keeps each fold's trained model there and reads it back when the same fold
 is asked for again, so a rerun that changes only the calibration (``--calibration-seed``,
 ``--calibration-swells``, ``--calibration-layers``) or the scoring trains nothing.
@@ -143,7 +147,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--merge", nargs="+", metavar="FILE",
                     help="report the folds saved by several runs (--save) together, e.g. the sources split "
                          "between two processes with --only; trains nothing")
+    ap.add_argument("--across-seeds", nargs="+", metavar="FILE",
+                    help="the runs saved (--save) of one recipe with several training seeds: each seed's figures, "
+                         "then each target's mean, SD, 95 %% interval and t-test over the seeds; trains nothing")
     args = ap.parse_args(argv)
+    if args.across_seeds:
+        from onsets_loso import across_seeds
+
+        return across_seeds(args.across_seeds)
     if args.merge:
         from onsets_loso import merge
 

@@ -476,7 +476,8 @@ def main(args) -> int:
 
         with open(args.save, "wb") as f:
             pickle.dump({"results": results, "calibrating": calibrating, "thresholds": thresholds,
-                         "threshold": threshold_of(args)}, f)
+                         "threshold": threshold_of(args), "seed": getattr(args, "seed", 0) or 0,
+                         "ensemble": max(1, getattr(args, "ensemble", 1) or 1)}, f)
         print(f"  the folds' tallies saved to {args.save} (bench_onsets.py --merge FILE ... reports several together)")
     code = summarize(results, [n for n in installed if n in results], calibrating, thresholds, threshold_of(args))
     if getattr(args, "fresh", False):
@@ -513,6 +514,97 @@ def merge(paths: list[str]) -> int:
     order = [n for n in S.SOURCES if n in results] + sorted(n for n in results if n not in S.SOURCES)
     print(f"bench_onsets: {len(order)} folds merged from {len(paths)} runs")
     return summarize(results, order, calibrating, thresholds, threshold)
+
+
+def _load_saved(path: str) -> dict:
+    import pickle
+
+    with open(path, "rb") as f:
+        saved = pickle.load(f)
+    if not isinstance(saved, dict) or not isinstance(saved.get("results"), dict):
+        raise TypeError("no folds' results in it")
+    return saved
+
+
+def run_totals(results: dict[str, dict]) -> dict[str, float]:
+    """One run's figures over all its folds (the main table's, uncalibrated): F1, rebound recall,
+    F1 under reverb, detections on clips without strokes, CPU ms per s of audio (median),
+    median timing error (ms)."""
+    total, rev, cpu, nuisance = Tally(), Tally(), [], 0
+    for out in results.values():
+        for (_, cond), t in out["per"].items():
+            total.merge(t)
+            if cond == "reverb":
+                rev.merge(t)
+        cpu += out["cpu"]
+        nuisance += sum(out["nuis"].values())
+    return {"f1": total.f1, "rebound": _r(total.reb), "reverb": rev.f1, "nuisance": nuisance,
+            "ms_per_s": float(np.median(cpu)) if cpu else float("nan"),
+            "median_ms": float(np.median(total.errs)) * 1e3 if total.errs else float("nan")}
+
+
+def across_seeds(paths: list[str]) -> int:
+    """``--across-seeds``: each file one whole run (``--save``) of the same recipe with another
+    training seed; per seed its figures, then over the seeds each target's mean, SD, 95 %
+    t-interval and a two-sided one-sample t-test against the target (what a recipe gives on
+    drums it has never heard is a distribution over training seeds, not one seed's draw).
+    Exit status 0 only if every mean meets its target."""
+    import pickle
+
+    from scipy import stats
+
+    runs = []
+    for path in paths:
+        try:
+            saved = _load_saved(path)
+        except (OSError, EOFError, TypeError, AttributeError, ImportError, pickle.UnpicklingError) as exc:
+            return _refuse(f"--across-seeds: {path} is not a file that --save wrote ({type(exc).__name__}: {exc})")
+        runs.append((path, saved))
+    kinds = {(frozenset(s["results"]), s.get("calibrating"), s.get("threshold", M.DEFAULT_MIN_PROB)) for _, s in runs}
+    if len(kinds) != 1:
+        return _refuse("--across-seeds needs whole runs made alike: the same sources left out, the same --threshold, "
+                       "all with --calibrate or none (runs split with --only: --merge them first by running them whole)")
+    seeds = [s.get("seed") for _, s in runs]
+    if None not in seeds and len(set(seeds)) != len(seeds):
+        return _refuse(f"--across-seeds: training seed given twice ({sorted(seeds)})")
+    names = [n for n in S.SOURCES if n in runs[0][1]["results"]] + sorted(n for n in runs[0][1]["results"]
+                                                                          if n not in S.SOURCES)
+    print(f"bench_onsets: {len(runs)} training seeds, {len(names)} sources left out one at a time, "
+          f"at min_prob {runs[0][1].get('threshold', M.DEFAULT_MIN_PROB)}")
+    cols = (("f1", "F1"), ("rebound", "rebounds"), ("reverb", "reverb F1"), ("nuisance", "no-stroke"),
+            ("ms_per_s", "ms/s"), ("median_ms", "med err"))
+    print(f"  {'seed':>6s} " + " ".join(f"{c[1]:>10s}" for c in cols) + "  file")
+    figures = []
+    for (path, saved), seed in zip(runs, seeds):
+        t = run_totals(saved["results"])
+        figures.append(t)
+        label = "?" if seed is None else str(seed)
+        print(f"  {label:>6s} " + " ".join(f"{t[k]:10d}" if k == "nuisance" else f"{t[k]:10.4f}" for k, _ in cols)
+              + f"  {path}")
+    n = len(figures)
+    print(f"\n  {'over the seeds':15s} {'mean':>8s} {'SD':>7s} {'95 % interval':>17s} {'target':>8s} "
+          f"{'met by':>7s} {'t':>7s} {'p':>7s}")
+    ok = True
+    for key, label, sign in (("f1", "F1 at +-20 ms", 1), ("rebound", "rebound recall", 1),
+                             ("reverb", "F1 under reverb", 1), ("nuisance", "no-stroke dets", -1),
+                             ("ms_per_s", "CPU ms per s", -1), ("median_ms", "median err, ms", -1)):
+        v = np.array([f[key] for f in figures], dtype=float)
+        target = float(TARGETS[key])
+        mean = float(v.mean())
+        met = int(np.sum(v >= target) if sign > 0 else np.sum(v <= target))
+        ok &= mean >= target if sign > 0 else mean <= target
+        if n >= 2 and v.std(ddof=1) > 0:
+            sd = float(v.std(ddof=1))
+            half = float(stats.t.ppf(0.975, n - 1)) * sd / np.sqrt(n)
+            res = stats.ttest_1samp(v, target)
+            tail = f"[{mean - half:.4f}, {mean + half:.4f}] {target:8g} {met:3d}/{n:<3d} {res.statistic:7.2f} {res.pvalue:7.3f}"
+        else:
+            sd = float(v.std(ddof=1)) if n >= 2 else float("nan")
+            tail = f"{'-':>17s} {target:8g} {met:3d}/{n:<3d} {'-':>7s} {'-':>7s}"
+        print(f"  {label:15s} {mean:8.4f} {sd:7.4f} {tail}")
+    print("  (a two-sided one-sample t-test of the seeds' figures against the target: a mean on the wrong "
+          "side of it with p < 0.05 is a recipe that misses it; p >= 0.05, the seeds cannot tell)")
+    return 0 if ok else 1
 
 
 def summarize(results: dict[str, dict], left_out: list[str], calibrating: bool, thresholds: tuple,

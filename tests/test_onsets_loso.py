@@ -706,3 +706,57 @@ def test_the_click_gate_drops_a_click_and_keeps_every_recorded_stroke():
     with mock.patch.object(L, "CLICK_GATE", 100.0), mock.patch.object(L, "CLICK_GATE_OVER", np.inf):
         assert len(L.detect_with(model, y)[0]) == 0
     assert len(L.not_clicks(y, np.zeros(0), -30.0)) == 0
+
+
+def test_runs_of_several_training_seeds_are_summarised_with_a_t_test(tmp_path, capsys):
+    """bench_onsets --across-seeds: each saved run's figures over its folds, then per target the
+    seeds' mean, SD, 95 % interval and scipy's one-sample t-test against the target; status 0
+    only if every mean meets its target, 2 and one line for runs not made alike."""
+    pytest.importorskip("onset_scenes")
+    import pickle
+
+    from scipy import stats
+
+    import onsets_loso as L
+
+    def tally(n: int, est: int, tp: int, reb: tuple[int, int]) -> "L.Tally":
+        t = L.Tally()
+        t.n_ref, t.n_est, t.tp, t.reb = n, est, tp, list(reb)
+        t.errs = [0.0004, 0.0006]
+        return t
+
+    def save(path, seed, clean_tp, reverb_tp, clicks=0, sources=("A", "B")):
+        results = {name: {"per": {(name, "clean"): tally(100, 100, clean_tp, (45, 50)),
+                                  (name, "reverb"): tally(100, 100, reverb_tp, (46, 50))},
+                          "cpu": [3.0, 4.0], "nuis": {"clicks": clicks}} for name in sources}
+        with open(path, "wb") as f:
+            pickle.dump({"results": results, "calibrating": False, "thresholds": (), "threshold": 0.3,
+                         "seed": seed}, f)
+        return str(path)
+
+    # F1 per seed: (clean_tp + reverb_tp) / 200, the same for both sources
+    files = [save(tmp_path / "a.pkl", 2, 96, 94), save(tmp_path / "b.pkl", 3, 95, 93),
+             save(tmp_path / "c.pkl", 4, 97, 96)]
+    f1 = np.array([0.95, 0.94, 0.965])
+    assert L.across_seeds(files) == 0  # every mean meets its target
+    out = capsys.readouterr().out
+    res = stats.ttest_1samp(f1, 0.95)
+    line = next(x for x in out.splitlines() if x.strip().startswith("F1 at +-20 ms"))
+    assert f"{f1.mean():8.4f} {f1.std(ddof=1):7.4f}" in line and f"{res.statistic:7.2f} {res.pvalue:7.3f}" in line
+    assert "  2/3" in line  # seeds 2 and 4 reach 0.95
+    half = stats.t.ppf(0.975, 2) * f1.std(ddof=1) / np.sqrt(3)
+    assert f"[{f1.mean() - half:.4f}, {f1.mean() + half:.4f}]" in line
+    # rebounds (45 + 46) / 100 = 0.91 on every seed: no spread, no test
+    reb = next(x for x in out.splitlines() if x.strip().startswith("rebound recall"))
+    assert "  0.9100  0.0000" in reb and reb.rstrip().endswith("-")
+    assert "0.9500     0.9100" in out and str(tmp_path / "b.pkl") in out
+    # a seed that calls a click a stroke: the mean of the detections without strokes misses 0
+    assert L.across_seeds(files[:2] + [save(tmp_path / "d.pkl", 5, 97, 96, clicks=1)]) == 1
+    capsys.readouterr()
+    # runs not made alike (another set of sources left out), a seed given twice, a file not saved by it
+    assert L.across_seeds(files[:2] + [save(tmp_path / "e.pkl", 6, 97, 96, sources=("A",))]) == 2
+    assert L.across_seeds(files[:2] + [save(tmp_path / "f.pkl", 2, 97, 96)]) == 2
+    (tmp_path / "g.pkl").write_text("not a pickle")
+    assert L.across_seeds(files[:2] + [str(tmp_path / "g.pkl")]) == 2
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 3 and all(x.startswith("bench_onsets: --across-seeds") for x in lines)
