@@ -560,10 +560,11 @@ def across_seeds(paths: list[str]) -> int:
         except (OSError, EOFError, TypeError, AttributeError, ImportError, pickle.UnpicklingError) as exc:
             return _refuse(f"--across-seeds: {path} is not a file that --save wrote ({type(exc).__name__}: {exc})")
         runs.append((path, saved))
-    kinds = {(frozenset(s["results"]), s.get("calibrating"), s.get("threshold", M.DEFAULT_MIN_PROB)) for _, s in runs}
+    kinds = {(frozenset(s["results"]), s.get("calibrating"), s.get("threshold", M.DEFAULT_MIN_PROB),
+              s.get("ensemble", 1)) for _, s in runs}
     if len(kinds) != 1:
-        return _refuse("--across-seeds needs whole runs made alike: the same sources left out, the same --threshold, "
-                       "all with --calibrate or none (runs split with --only: --merge them first by running them whole)")
+        return _refuse("--across-seeds needs whole runs made alike: the same sources left out, the same --threshold "
+                       "and --ensemble, all with --calibrate or none (not runs split with --only)")
     seeds = [s.get("seed") for _, s in runs]
     if None not in seeds and len(set(seeds)) != len(seeds):
         return _refuse(f"--across-seeds: training seed given twice ({sorted(seeds)})")

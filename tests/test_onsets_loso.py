@@ -725,13 +725,13 @@ def test_runs_of_several_training_seeds_are_summarised_with_a_t_test(tmp_path, c
         t.errs = [0.0004, 0.0006]
         return t
 
-    def save(path, seed, clean_tp, reverb_tp, clicks=0, sources=("A", "B")):
+    def save(path, seed, clean_tp, reverb_tp, clicks=0, sources=("A", "B"), ensemble=1):
         results = {name: {"per": {(name, "clean"): tally(100, 100, clean_tp, (45, 50)),
                                   (name, "reverb"): tally(100, 100, reverb_tp, (46, 50))},
                           "cpu": [3.0, 4.0], "nuis": {"clicks": clicks}} for name in sources}
         with open(path, "wb") as f:
             pickle.dump({"results": results, "calibrating": False, "thresholds": (), "threshold": 0.3,
-                         "seed": seed}, f)
+                         "seed": seed, "ensemble": ensemble}, f)
         return str(path)
 
     # F1 per seed: (clean_tp + reverb_tp) / 200, the same for both sources
@@ -753,10 +753,12 @@ def test_runs_of_several_training_seeds_are_summarised_with_a_t_test(tmp_path, c
     # a seed that calls a click a stroke: the mean of the detections without strokes misses 0
     assert L.across_seeds(files[:2] + [save(tmp_path / "d.pkl", 5, 97, 96, clicks=1)]) == 1
     capsys.readouterr()
-    # runs not made alike (another set of sources left out), a seed given twice, a file not saved by it
+    # runs not made alike (another set of sources left out, an ensemble among single models), a seed
+    # given twice, a file not saved by it
     assert L.across_seeds(files[:2] + [save(tmp_path / "e.pkl", 6, 97, 96, sources=("A",))]) == 2
+    assert L.across_seeds(files[:2] + [save(tmp_path / "h.pkl", 7, 97, 96, ensemble=3)]) == 2
     assert L.across_seeds(files[:2] + [save(tmp_path / "f.pkl", 2, 97, 96)]) == 2
     (tmp_path / "g.pkl").write_text("not a pickle")
     assert L.across_seeds(files[:2] + [str(tmp_path / "g.pkl")]) == 2
     lines = capsys.readouterr().out.splitlines()
-    assert len(lines) == 3 and all(x.startswith("bench_onsets: --across-seeds") for x in lines)
+    assert len(lines) == 4 and all(x.startswith("bench_onsets: --across-seeds") for x in lines)
