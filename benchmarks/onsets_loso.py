@@ -492,6 +492,16 @@ def main(args) -> int:
     return code
 
 
+def _load_saved(path: str) -> dict:
+    import pickle
+
+    with open(path, "rb") as f:
+        saved = pickle.load(f)
+    if not isinstance(saved, dict) or not isinstance(saved.get("results"), dict):
+        raise TypeError("no folds' results in it")
+    return saved
+
+
 def merge(paths: list[str]) -> int:
     """``--merge``: one report of the folds saved by several runs (``--save``; e.g. the sources
     split between two processes with ``--only``), in the sources' order."""
@@ -501,8 +511,7 @@ def merge(paths: list[str]) -> int:
     kinds = set()
     for path in paths:
         try:
-            with open(path, "rb") as f:
-                saved = pickle.load(f)
+            saved = _load_saved(path)
             results.update(saved["results"])
             # runs saved before --threshold scored their main table at 0.5
             kinds.add((saved["calibrating"], saved["thresholds"], saved.get("threshold", M.DEFAULT_MIN_PROB)))
@@ -514,16 +523,6 @@ def merge(paths: list[str]) -> int:
     order = [n for n in S.SOURCES if n in results] + sorted(n for n in results if n not in S.SOURCES)
     print(f"bench_onsets: {len(order)} folds merged from {len(paths)} runs")
     return summarize(results, order, calibrating, thresholds, threshold)
-
-
-def _load_saved(path: str) -> dict:
-    import pickle
-
-    with open(path, "rb") as f:
-        saved = pickle.load(f)
-    if not isinstance(saved, dict) or not isinstance(saved.get("results"), dict):
-        raise TypeError("no folds' results in it")
-    return saved
 
 
 def run_totals(results: dict[str, dict]) -> dict[str, float]:
@@ -568,9 +567,7 @@ def across_seeds(paths: list[str]) -> int:
     seeds = [s.get("seed") for _, s in runs]
     if None not in seeds and len(set(seeds)) != len(seeds):
         return _refuse(f"--across-seeds: training seed given twice ({sorted(seeds)})")
-    names = [n for n in S.SOURCES if n in runs[0][1]["results"]] + sorted(n for n in runs[0][1]["results"]
-                                                                          if n not in S.SOURCES)
-    print(f"bench_onsets: {len(runs)} training seeds, {len(names)} sources left out one at a time, "
+    print(f"bench_onsets: {len(runs)} training seeds, {len(runs[0][1]['results'])} sources left out one at a time, "
           f"at min_prob {runs[0][1].get('threshold', M.DEFAULT_MIN_PROB)}")
     cols = (("f1", "F1"), ("rebound", "rebounds"), ("reverb", "reverb F1"), ("nuisance", "no-stroke"),
             ("ms_per_s", "ms/s"), ("median_ms", "med err"))
