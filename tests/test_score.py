@@ -114,7 +114,11 @@ def test_unmapped_alternate_and_error(tmp_path):
     (lambda: midi(0, 96, [(0, b"\xff\x01\x03abc"), (96, END)]), "no playable notes"),
     (lambda: midi(0, 96, [(0, b"\x99\x26\x64"), (96 * 8, END)]), "longer than the window"),
     (lambda: midi(2, 96, [(0, b"\x99\x26\x64"), (96, END)]), "format 2"),
-    (lambda: b"", "not a MIDI file|truncated|not a readable"),
+    (lambda: b"", "is empty"),
+    (lambda: b"garbage", r"not a MIDI file \(no MThd header\)"),
+    (lambda: b"MTh", "not a MIDI file"),
+    (lambda: b"RIFF\x10\x00\x00\x00RMIDdata", "RIFF file"),
+    (lambda: b"MThd\x00\x00", "truncated"),
 ])
 def test_bad_files_give_one_clear_error(tmp_path, cfg, make, match):
     with pytest.raises(MidiError, match=match):

@@ -79,6 +79,19 @@ def _read(path: Path) -> mido.MidiFile:
     if path.is_dir():
         raise MidiError(f"{str(path)!r} is a directory, not a MIDI file")
     try:
+        with open(path, "rb") as f:
+            head = f.read(4)
+    except OSError as exc:
+        raise MidiError(f"cannot read MIDI file {str(path)!r}: {exc.strerror or exc}") from None
+    # mido reports a file shorter than a header as truncated; say what it is instead
+    if not head:
+        raise MidiError(f"{str(path)!r} is empty (0 bytes), not a MIDI file")
+    if head == b"RIFF":
+        raise MidiError(f"{str(path)!r} is a RIFF file (an .rmi or a WAV), not a standard MIDI file; "
+                        "save it as a .mid")
+    if head != b"MThd":
+        raise MidiError(f"{str(path)!r} is not a MIDI file (no MThd header)")
+    try:
         mid = mido.MidiFile(str(path))
     except EOFError:
         raise MidiError(f"{str(path)!r} is truncated (the file ends inside a track)") from None
