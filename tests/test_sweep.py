@@ -439,6 +439,26 @@ def test_the_shipped_experiment_grids_are_the_protocols(name, seeds, tmp_path):
     assert len(specs) == 5 * 12 * 10 and not (tmp_path / "sweep").exists()
 
 
+def test_the_replication_grid_differs_from_the_experiments_only_as_registered(tmp_path):
+    """docs/experiments.md, "Replication with the detector of 2026-12-24": three of the
+    experiment's settings as they are, fresh seeds 200-209 and the detector shipped:3."""
+    from zrob_imrl.sweep import baselines, load_grid, plan
+
+    fresh = load_grid(ROOT / "configs" / "sweeps" / "intrinsic-fresh.yaml")
+    rep = load_grid(ROOT / "configs" / "sweeps" / "intrinsic-replication.yaml")
+    assert rep.name == "intrinsic-replication" and rep.seeds == list(range(200, 210))
+    assert not set(rep.seeds) & set(fresh.seeds) and not set(rep.seeds) & set(range(10))
+    same = {s.name: s for s in fresh.settings}
+    assert [s.name for s in rep.settings] == ["ext", "surprise", "norm-1"]
+    assert all((s.sets, s.intrinsic) == (same[s.name].sets, same[s.name].intrinsic) for s in rep.settings)
+    assert set(rep.sets) ^ set(fresh.sets) == {"onsets.model=shipped:1", "onsets.model=shipped:3"}
+    assert [p.name for p in rep.patterns] == [p.name for p in fresh.patterns]
+    assert (rep.episodes, rep.steps, rep.takes) == (fresh.episodes, fresh.steps, fresh.takes)
+    names = [s.name for s in rep.settings]
+    assert baselines(names, {s.name: s.baseline for s in rep.settings}) == {"surprise": "ext", "norm-1": "ext"}
+    assert len(plan(rep, tmp_path / "sweep")) == 150
+
+
 def test_the_kept_experiment_is_still_the_grids_under_the_newer_detector():
     """The 600 kept runs of results/intrinsic-fresh were made with the detector shipped then
     (their config says ``onsets.model: ""``, their run.json its SHA-256). The grid pins that
