@@ -436,7 +436,13 @@ def readme_block(out: Path, readme: Path, settings: list[dict], comps: list[dict
     figures of the chosen comparison, and the commands that make it all again."""
     import os
 
-    rel = Path(os.path.relpath(out.resolve(), readme.resolve().parent)).as_posix()
+    # links are read from the file's own folder; the commands are typed where this report is made
+    # (the repository root), so a block in docs/ links ../results/... and still says results/...
+    here = readme.resolve().parent
+    rel = Path(os.path.relpath(out.resolve(), here)).as_posix()
+    protocol = Path(os.path.relpath(Path.cwd() / "docs" / "experiments.md", here)).as_posix()
+    out_cmd = Path(os.path.relpath(out.resolve(), Path.cwd())).as_posix()
+    readme_cmd = Path(os.path.relpath(readme.resolve(), Path.cwd())).as_posix()
     by = {c["setting"]: c for c in comps}
     all_seeds = sorted({r["seed"] for r in rows})
     seed_text = f"seeds {all_seeds[0]}-{all_seeds[-1]}" if all_seeds == list(range(all_seeds[0], all_seeds[-1] + 1)) \
@@ -444,7 +450,7 @@ def readme_block(out: Path, readme: Path, settings: list[dict], comps: list[dict
     window = ", ".join(f"±{1e3 * w:.0f} ms" for w in sorted(windows)) or "the reward's window"
     n_patterns = len({r["pattern"] for r in rows})
     lines = [f"{len(rows)} runs: {n_patterns} patterns x {len(settings)} settings x {len(all_seeds)} {seed_text} "
-             f"(`{rel}`); the protocol is [docs/experiments.md](docs/experiments.md). Per setting the mean "
+             f"(`{out_cmd}`); the protocol is [docs/experiments.md]({protocol}). Per setting the mean "
              f"± SD over its runs of each run's mean over {takes} take{'s' * (takes != 1)} of its final policy; onsets matched to the "
              f"notes at {window}.", "", *_verdict_lines(settings, comps, verdicts, rows), ""]
     head = ["setting", "baseline", "finished", "recall", "F1", "extra strokes / take",
@@ -480,8 +486,8 @@ def readme_block(out: Path, readme: Path, settings: list[dict], comps: list[dict
     # text, not console: the docs' tests run console blocks, and the first line trains for hours
     lines += ["", "Made again by (from the repository root):", "", "```text"]
     if grid:
-        lines.append(f"zrob sweep {grid} --out {rel}     # trains the runs not finished yet")
-    lines += [f"zrob sweep --report {rel} --readme {readme.name}", "```"]
+        lines.append(f"zrob sweep {grid} --out {out_cmd}     # trains the runs not finished yet")
+    lines += [f"zrob sweep --report {out_cmd} --readme {readme_cmd}", "```"]
     return "\n".join(lines) + "\n"
 
 
