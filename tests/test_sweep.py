@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -215,12 +216,29 @@ def test_the_verdict_is_the_protocols_claim():
     assert "`e` has no intrinsic reward, yet passes the same test" in text
 
 
+def test_a_block_in_docs_links_from_there_and_its_commands_run_from_the_root(reference, tmp_path):
+    """docs/experiments.md holds a sweep's block too: its links are read from docs/, its
+    commands are typed at the repository's root, as the README's are."""
+    out = tmp_path / "results" / "sweep"
+    shutil.copytree(reference[0], out)
+    (tmp_path / "docs").mkdir()
+    page = tmp_path / "docs" / "page.md"
+    page.write_text("# x\n<!-- experiment:start -->\n<!-- experiment:end -->\n")
+    rep = sweep("--report", "results/sweep", "--readme", "docs/page.md", cwd=tmp_path)
+    assert rep.returncode == 0, rep.stderr
+    text = page.read_text()
+    assert "\nzrob sweep --report results/sweep --readme docs/page.md\n" in text
+    assert "(`results/sweep`)" in text and "the protocol is [docs/experiments.md](experiments.md)" in text
+    links = re.findall(r"\]\(([^)]+\.png)\)", text)
+    assert links and all(l.startswith("../results/sweep/fig") and (page.parent / l).is_file() for l in links)
+
+
 def test_the_readme_gets_the_verdict_the_table_and_the_figures(reference, tmp_path):
     out = tmp_path / "sweep"
     shutil.copytree(reference[0], out)
     readme = tmp_path / "README.md"
     readme.write_text("# x\n\nbefore\n<!-- experiment:start -->\nold\n<!-- experiment:end -->\nafter\n")
-    rep = sweep("--report", out, "--readme", readme)
+    rep = sweep("--report", out, "--readme", readme, cwd=tmp_path)     # from the repository's root
     assert rep.returncode == 0, rep.stderr
     text = readme.read_text()
     assert text.startswith("# x\n\nbefore\n<!-- experiment:start -->\n") and text.endswith("<!-- experiment:end -->\nafter\n")
@@ -409,8 +427,6 @@ def test_an_address_where_no_cluster_answers_starts_nothing(tmp_path):
 
 def _protocol_settings() -> dict[str, list[str]]:
     """Name -> overrides of the settings table in docs/experiments.md."""
-    import re
-
     table = {}
     for line in (ROOT / "docs" / "experiments.md").read_text().splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
@@ -457,6 +473,20 @@ def test_the_replication_grid_differs_from_the_experiments_only_as_registered(tm
     names = [s.name for s in rep.settings]
     assert baselines(names, {s.name: s.baseline for s in rep.settings}) == {"surprise": "ext", "norm-1": "ext"}
     assert len(plan(rep, tmp_path / "sweep")) == 150
+
+
+def test_the_kept_replication_is_its_grids_150_runs_made_with_shipped_3():
+    """results/intrinsic-replication (docs/experiments.md): every run of the grid finished,
+    each made with the detector the replication is about."""
+    from zrob_imrl.audio.onset_model import model_digest
+    from zrob_imrl.sweep import load_grid, plan, run_state
+    from zrob_imrl.train import Run
+
+    specs = plan(load_grid(ROOT / "configs" / "sweeps" / "intrinsic-replication.yaml"),
+                 ROOT / "results" / "intrinsic-replication")
+    assert len(specs) == 150 and all(run_state(s.path) == "done" for s in specs)
+    digests = {Run(s.path).info["onset_model"]["sha256"] for s in specs[::7]}
+    assert digests == {model_digest("shipped:3")} and model_digest("shipped:3") != model_digest("shipped:1")
 
 
 def test_the_kept_experiment_is_still_the_grids_under_the_newer_detector():
