@@ -96,10 +96,7 @@ def _read(path: Path) -> mido.MidiFile:
     except EOFError:
         raise MidiError(f"{str(path)!r} is truncated (the file ends inside a track)") from None
     except (OSError, ValueError, KeyError, IndexError, TypeError) as exc:
-        text = str(exc)
-        if "MThd" in text:
-            raise MidiError(f"{str(path)!r} is not a MIDI file (no MThd header)") from None
-        raise MidiError(f"{str(path)!r} is not a readable MIDI file: {text}") from None
+        raise MidiError(f"{str(path)!r} is not a readable MIDI file: {exc}") from None
     if mid.type == 2:
         raise MidiError(f"{str(path)!r} is a format 2 MIDI file (independent sequences); "
                         "save it as format 0 or 1")
