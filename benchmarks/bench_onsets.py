@@ -88,7 +88,8 @@ def score(ref: np.ndarray, est: np.ndarray) -> tuple[float, float, list[float]]:
     return f20, f50, [abs(ref[i] - est[j]) for i, j in pairs]
 
 
-def main(argv: list[str] | None = None) -> int:
+def parser() -> argparse.ArgumentParser:
+    """The benchmark's options (``onsets_patch_pair.py`` takes its settings from the same defaults)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--shipped", action="store_true", help="the shipped model on the benchmark kits, against librosa")
     ap.add_argument("--scenes", type=int, default=20, help="--shipped: scenes per condition")
@@ -150,7 +151,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--across-seeds", nargs="+", metavar="FILE",
                     help="the runs saved (--save) of one recipe with several training seeds: each seed's figures, "
                          "then each target's mean, SD, 95 %% interval and t-test over the seeds; trains nothing")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
     if args.across_seeds:
         from onsets_loso import across_seeds
 

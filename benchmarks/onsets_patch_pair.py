@@ -60,15 +60,14 @@ class Pair:
         if self.long is None:
             return pb, ob
         pa, oa = self.long.predict(f, plain)
-        two = np.float32(2)
-        return ((pa + pb) / two).astype(np.float32), ((oa + ob) / two).astype(np.float32)
+        two = np.float32(2)  # float32 in, float32 out, as a model's own mean of its members
+        return (pa + pb) / two, (oa + ob) / two
 
 
-def fold_file(folder: str, name: str) -> str:
+def fold_file(folder: str, name: str) -> str | None:
+    """The one fold model of ``name`` in a ``--models DIR``, or None."""
     found = glob.glob(str(Path(folder) / f"{name}-*.npz"))
-    if len(found) != 1:
-        raise SystemExit(f"onsets_patch_pair: {folder} holds {len(found)} fold models of {name}, not one")
-    return found[0]
+    return found[0] if len(found) == 1 else None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -83,16 +82,19 @@ def main(argv: list[str] | None = None) -> int:
         print(f"onsets_patch_pair: run from a tree whose onset_model.BEFORE is {LONG} (this one's is {M.BEFORE})")
         return 2
     # the benchmark's own settings for everything else (test scenes, duration, sources)
-    captured: dict = {}
-    L.main = lambda args: captured.setdefault("args", args) and 0
-    bench_onsets.main(["--exclude", "FluidR3", "--threshold", str(THRESHOLD)])
-    args = captured["args"]
+    args = bench_onsets.parser().parse_args(["--exclude", "FluidR3", "--threshold", str(THRESHOLD)])
     installed = S.sources(L.SR)
     names = [n for n in installed if n != "FluidR3"]
+    files = {(d, n): fold_file(d, n) for d in (own.short, own.long) for n in names}
+    missing = sorted({f"{d} ({n})" for (d, n), f in files.items() if f is None and (d == own.short or not own.only_short)})
+    if missing:
+        print(f"onsets_patch_pair: not exactly one fold model in {missing[0]}"
+              f"{f' and {len(missing) - 1} more' if len(missing) > 1 else ''}")
+        return 2
     results = {}
     for name in names:
-        short = load(fold_file(own.short, name), SHORT)
-        long = None if own.only_short else load(fold_file(own.long, name), LONG)
+        short = load(files[own.short, name], SHORT)
+        long = None if own.only_short else load(files[own.long, name], LONG)
         results[name] = L._fold(name, None, args, short.version, installed, False, (), None, given=Pair(long, short))
         print(f"  {name} done", flush=True)
     with open(own.save, "wb") as f:
