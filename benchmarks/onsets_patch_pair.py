@@ -11,8 +11,9 @@ worktree whose ``onset_model.BEFORE`` is 48, the only change:
 
 The features are then the 48-frame patch; the 24-frame network reads its last 37 frames, which are
 the 24-frame patch exactly (``--only-short`` gives the 24-frame fold models' own tallies). Their
-probabilities and offsets are averaged per candidate and kept at 0.3; the report is
-``bench_onsets.py``'s, and ``--save`` writes what ``bench_onsets.py --across-seeds`` reads.
+probabilities and offsets are averaged per candidate and kept at ``--threshold`` (0.3, rules 20-21;
+rule 22 chose its own with ``--min-prob``, which scores further thresholds with the same networks);
+the report is ``bench_onsets.py``'s, and ``--save`` writes what ``bench_onsets.py --across-seeds`` reads.
 """
 
 from __future__ import annotations
@@ -48,9 +49,9 @@ def load(path: str, before: int) -> M.OnsetModel:
 class Pair:
     """The two networks as one: the 24-frame one on the last frames of the 48-frame features."""
 
-    def __init__(self, long: M.OnsetModel | None, short: M.OnsetModel):
+    def __init__(self, long: M.OnsetModel | None, short: M.OnsetModel, min_prob: float = THRESHOLD):
         self.long, self.short, self.cut = long, short, LONG - SHORT
-        self.version, self.min_prob = short.version, THRESHOLD
+        self.version, self.min_prob = short.version, min_prob
 
     def _short(self, f: M.Features, plain: bool) -> tuple[np.ndarray, np.ndarray]:
         return self.short.predict(M.Features(np.ascontiguousarray(f.patch[:, :, self.cut:]), f.scalars), plain)
@@ -77,12 +78,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, required=True, help="their training seed (recorded in --save)")
     ap.add_argument("--save", required=True, metavar="FILE")
     ap.add_argument("--only-short", action="store_true", help="the 24-frame models alone (a check of the patch)")
+    ap.add_argument("--threshold", type=float, default=THRESHOLD, help="the main table's min_prob (default %(default)s)")
+    ap.add_argument("--min-prob", type=float, nargs="+", default=(), metavar="Q",
+                    help="also score these min_prob with the same networks (one line each, kept in --save)")
     own = ap.parse_args(argv)
+    thresholds = tuple(own.min_prob)
+    if not all(0.0 < q < 1.0 for q in (own.threshold, *thresholds)):
+        print("onsets_patch_pair: --threshold and --min-prob must lie between 0 and 1")
+        return 2
     if M.BEFORE != LONG:
         print(f"onsets_patch_pair: run from a tree whose onset_model.BEFORE is {LONG} (this one's is {M.BEFORE})")
         return 2
     # the benchmark's own settings for everything else (test scenes, duration, sources)
-    args = bench_onsets.parser().parse_args(["--exclude", "FluidR3", "--threshold", str(THRESHOLD)])
+    args = bench_onsets.parser().parse_args(["--exclude", "FluidR3", "--threshold", str(own.threshold)])
     installed = S.sources(L.SR)
     names = [n for n in installed if n != "FluidR3"]
     files = {(d, n): fold_file(d, n) for d in (own.short, own.long) for n in names}
@@ -95,12 +103,13 @@ def main(argv: list[str] | None = None) -> int:
     for name in names:
         short = load(files[own.short, name], SHORT)
         long = None if own.only_short else load(files[own.long, name], LONG)
-        results[name] = L._fold(name, None, args, short.version, installed, False, (), None, given=Pair(long, short))
+        results[name] = L._fold(name, None, args, short.version, installed, False, thresholds, None,
+                                given=Pair(long, short, own.threshold))
         print(f"  {name} done", flush=True)
     with open(own.save, "wb") as f:
-        pickle.dump({"results": results, "calibrating": False, "thresholds": (), "threshold": THRESHOLD,
+        pickle.dump({"results": results, "calibrating": False, "thresholds": thresholds, "threshold": own.threshold,
                      "seed": own.seed, "ensemble": 1 if own.only_short else 2}, f)
-    return L.summarize(results, names, False, (), THRESHOLD)
+    return L.summarize(results, names, False, thresholds, own.threshold)
 
 
 if __name__ == "__main__":
