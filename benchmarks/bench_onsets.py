@@ -101,6 +101,9 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--test-scenes", type=int, default=4, help="test scenes per source and condition")
     ap.add_argument("--recipe", type=int, default=None, help="training scenes' recipe (default: the training script's)")
     ap.add_argument("--features", type=int, default=None, help="feature version (default: the training script's)")
+    ap.add_argument("--before", type=int, default=None, metavar="FRAMES",
+                    help="how far back the fold models' patch reaches (default: onset_model.BEFORE, 24 frames; "
+                         "48: 140 ms, docs/onsets.md rule 19)")
     ap.add_argument("--threshold", type=float, default=None, metavar="Q",
                     help="the fold models' onsets.min_prob for the main table (default: the training script's, "
                          "MIN_PROB: the shipped model's)")

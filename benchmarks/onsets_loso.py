@@ -34,16 +34,16 @@ BIN_NAMES = ("< -5 dB", "-5..0", "0..+5", "+5..+10", "> +10 dB")
 TARGETS = {"f1": 0.95, "rebound": 0.9, "reverb": 0.9, "nuisance": 0, "ms_per_s": 10.0, "median_ms": 1.0}
 
 
-def source_block(job: tuple[str, range, int, int]):
-    """Training candidates (patch, scalars, labels, offsets; features of ``version``) of ``seeds``
-    scenes of one source."""
-    name, seeds, recipe, version = job
+def source_block(job: tuple[str, range, int, int, int]):
+    """Training candidates (patch, scalars, labels, offsets; features of ``version`` reaching
+    ``before`` frames back) of ``seeds`` scenes of one source."""
+    name, seeds, recipe, version, before = job
     samples = S.drum_samples(name, SR)
     p = OnsetConfig()
     X, Sc, Y, D = [], [], [], []
     for seed in seeds:
         y, truth = S.make_training_scene(seed, SR, samples=samples, recipe=recipe)
-        idx, hop, f = T.candidates(y, p, version)
+        idx, hop, f = T.candidates(y, p, version, before)
         if f is None:
             continue
         lab, off = T.labels(idx * hop / SR, truth)
@@ -52,7 +52,7 @@ def source_block(job: tuple[str, range, int, int]):
 
 
 def fold_model(blocks: dict, left_out: str, epochs: int, version: int, seed: int = 0,
-               hidden: int | None = None, units: int | None = None) -> M.OnsetModel:
+               hidden: int | None = None, units: int | None = None, before: int = M.BEFORE) -> M.OnsetModel:
     """The onset model (reading feature ``version``) trained on every source's candidates but ``left_out``'s."""
     parts = [b for name, b in blocks.items() if name != left_out]
     X, Sc, Y, D = (np.concatenate([p[k] for p in parts]) for k in range(4))
@@ -67,7 +67,7 @@ def fold_model(blocks: dict, left_out: str, epochs: int, version: int, seed: int
                                                        units or T.tuning.UNITS)
     return M.OnsetModel(dict(weights, patch_scale=np.float32(patch_scale), scalar_mean=s_mean, scalar_std=s_std,
                              offset_scale=np.float32(T.OFFSET_SCALE), feature_version=version,
-                             bands=M.BANDS, before=M.BEFORE, after=M.AFTER, n_scalars=M.LAYOUTS[version][1]))
+                             bands=M.BANDS, before=np.int64(before), after=M.AFTER, n_scalars=M.LAYOUTS[version][1]))
 
 
 def stroke_group(name: str, instruments: dict[str, str] | None = None) -> str:
@@ -276,8 +276,10 @@ def model_key(left_out: str, drums: list[str], args, recipe: int, version: int, 
     (the training is deterministic for these, so a file of this name is that model)."""
     import hashlib
 
-    what = repr((left_out, sorted(drums), recipe, version, args.train_scenes, args.epochs, args.hidden,
-                 args.units, seed))
+    what = (left_out, sorted(drums), recipe, version, args.train_scenes, args.epochs, args.hidden, args.units, seed)
+    if before_of(args) != M.BEFORE:  # the files of the shipped look-back keep the names they had
+        what += (before_of(args),)
+    what = repr(what)
     return f"{left_out}-{hashlib.sha256(what.encode()).hexdigest()[:12]}.npz"
 
 
@@ -286,7 +288,8 @@ def cached_fold_model(blocks, name: str, args, version: int, seed: int, key: str
     path = Path(args.models) / key if getattr(args, "models", None) and key else None
     if path is not None and path.exists():
         return M.OnsetModel.load(path)
-    model = fold_model(blocks(), name, args.epochs, version, seed=seed, hidden=args.hidden, units=args.units)
+    model = fold_model(blocks(), name, args.epochs, version, seed=seed, hidden=args.hidden, units=args.units,
+                       before=before_of(args))
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         model.save(path)
@@ -369,6 +372,12 @@ def _fold(name: str, blocks, args, version: int, installed: list[str], calibrati
     return out
 
 
+def before_of(args) -> int:
+    """The fold models' look-back (``--before``; default ``onset_model.BEFORE``)."""
+    before = getattr(args, "before", None)
+    return M.BEFORE if before is None else before
+
+
 def threshold_of(args) -> float:
     """The fold models' ``onsets.min_prob`` for the main table: ``--threshold``, or the training
     script's (``MIN_PROB``: the shipped model's own; fold models record none)."""
@@ -431,6 +440,8 @@ def main(args) -> int:
         return _refuse("--calibrate scores the default threshold only; leave out --min-prob")
     if not 0.0 < threshold_of(args) < 1.0 or any(not 0.0 < q < 1.0 for q in args.min_prob or []):
         return _refuse("--threshold and --min-prob are probabilities between 0 and 1")
+    if not 1 <= before_of(args) <= M.MAX_BEFORE:
+        return _refuse(f"--before is a number of frames from 1 to {M.MAX_BEFORE}")
     recipe = args.recipe if args.recipe is not None else T.RECIPE
     version = args.features if args.features is not None else T.FEATURES
     t0 = time.time()
@@ -439,7 +450,8 @@ def main(args) -> int:
     extra = S.extra_drums(SR) if getattr(args, "extra_drums", False) else []
     drums = names + extra
     seed0 = {n: installed.index(n) for n in names} | {n: len(S.SOURCES) + j for j, n in enumerate(extra)}
-    jobs = [(n, range(seed0[n] * 10000, seed0[n] * 10000 + args.train_scenes), recipe, version) for n in drums]
+    jobs = [(n, range(seed0[n] * 10000, seed0[n] * 10000 + args.train_scenes), recipe, version, before_of(args))
+            for n in drums]
     keys = {n: [model_key(n, drums, args, recipe, version, j) for j in fold_seeds(args)] for n in left_out}
     made: dict = {}
 
@@ -460,7 +472,7 @@ def main(args) -> int:
             else "leave one source out")
     print(f"bench_onsets: {mode}, {len(names)} sources ({', '.join(f'{n} {len(S.source_samples(n))}' for n in names)} hits{also}); "
           f"training: {args.train_scenes} scenes per source (recipe {recipe}, {n_cand}, {time.time() - t0:.0f} s), "
-          f"{args.epochs} epochs, features v{version}, network {args.hidden or T.tuning.HIDDEN} channels / "
+          f"{args.epochs} epochs, features v{version}{f' ({before_of(args)} frames back)' if before_of(args) != M.BEFORE else ''}, network {args.hidden or T.tuning.HIDDEN} channels / "
           f"{args.units or T.tuning.UNITS} units{f' x {args.ensemble} seeds' if getattr(args, 'ensemble', 1) > 1 else ''}{f', training seed {args.seed}' if getattr(args, 'seed', 0) else ''}; test: {args.test_scenes} scenes x {args.duration:.0f} s per source and condition, "
           f"{len(S.NUISANCES)} clips without strokes per source; F1 at +-20 ms, min_prob {threshold_of(args):g}"
           f"{f'; click gate at {CLICK_GATE:g} dB' if CLICK_GATE is not None else ''}"

@@ -48,23 +48,23 @@ MIN_PROB = 0.3  # the decision threshold stored with the model (--min-prob; docs
 MEMBERS = 1  # networks of successive seeds in the model (--members; their mean)
 
 
-def candidates(y: np.ndarray, p: OnsetConfig, version: int = FEATURES):
-    """The candidate frames of one take and their features (of ``version``), exactly as
-    ``detect_onsets`` makes them, except that a
+def candidates(y: np.ndarray, p: OnsetConfig, version: int = FEATURES, before: int = M.BEFORE):
+    """The candidate frames of one take and their features (of ``version``, patches reaching
+    ``before`` frames back), exactly as ``detect_onsets`` makes them, except that a
     scene in digital silence is read as it is: every shipped model was trained so, and the
     detector hears such a take over a noise floor (``onsets.with_noise_floor``)."""
     env, P, bg, n_fft, hop = O.onset_envelope(y, SR, p)
-    idx, _, _, f = O.candidates(len(y), env, P, bg, n_fft, hop, p, version, y=y, sr=SR)
+    idx, _, _, f = O.candidates(len(y), env, P, bg, n_fft, hop, p, version, y=y, sr=SR, before=before)
     return idx, hop, f
 
 
-def scene_block(job: tuple[range, int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    seeds, recipe, version = job
+def scene_block(job: tuple[range, int, int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    seeds, recipe, version, before = job
     p = OnsetConfig()
     X, S, Y, D = [], [], [], []
     for seed in seeds:
         y, truth = onset_scenes.make_training_scene(seed, SR, recipe=recipe)
-        idx, hop, f = candidates(y, p, version)
+        idx, hop, f = candidates(y, p, version, before)
         if f is None:
             continue
         lab, off = labels(idx * hop / SR, truth)
@@ -72,8 +72,8 @@ def scene_block(job: tuple[range, int, int]) -> tuple[np.ndarray, np.ndarray, np
     return np.concatenate(X), np.concatenate(S), np.concatenate(Y), np.concatenate(D)
 
 
-def build(n: int, workers: int, recipe: int = RECIPE, version: int = FEATURES):
-    blocks = [(range(a, min(n, a + 100)), recipe, version) for a in range(0, n, 100)]
+def build(n: int, workers: int, recipe: int = RECIPE, version: int = FEATURES, before: int = M.BEFORE):
+    blocks = [(range(a, min(n, a + 100)), recipe, version, before) for a in range(0, n, 100)]
     if workers <= 1:
         parts = [scene_block(b) for b in blocks]
     else:
@@ -115,6 +115,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="networks trained with seeds SEED .. SEED+K-1 on the same candidates, one model (their mean)")
     ap.add_argument("--recipe", type=int, default=RECIPE, help="onset_scenes.make_training_scene's recipe")
     ap.add_argument("--features", type=int, default=FEATURES, choices=sorted(M.LAYOUTS), help="feature version")
+    ap.add_argument("--before", type=int, default=M.BEFORE, metavar="FRAMES",
+                    help="how far back the patch reaches (default %(default)s, 70 ms; 48: 140 ms, docs/onsets.md rule 19)")
     ap.add_argument("--hidden", type=int, default=tuning.HIDDEN, help="channels of the three convolutions")
     ap.add_argument("--units", type=int, default=tuning.UNITS, help="units of the dense layer")
     ap.add_argument("--min-prob", type=float, default=MIN_PROB,
@@ -127,6 +129,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if not 0.0 < args.min_prob < 1.0:
         print(f"train_onset_model: --min-prob must lie between 0 and 1, got {args.min_prob}")
+        return 2
+    if not 1 <= args.before <= M.MAX_BEFORE:
+        print(f"train_onset_model: --before must lie between 1 and {M.MAX_BEFORE} frames, got {args.before}")
         return 2
     if not onset_scenes.KITS.is_dir():
         print("train_onset_model: the hydrogen-drumkits samples are not installed (apt-get install hydrogen-drumkits)")
@@ -144,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.time()
     print(f"train_onset_model: {args.scenes} scenes of 3 s from {len(hits)} hits "
           f"(none of the benchmark's {len(bench)}), {args.workers} workers", flush=True)
-    X, S, Y, D = build(args.scenes, args.workers, args.recipe, args.features)
+    X, S, Y, D = build(args.scenes, args.workers, args.recipe, args.features, args.before)
     X, S = select(X, S, args.features)
     print(f"  {len(Y)} candidates, {int(Y.sum())} of them strokes' ({time.time() - t0:.0f} s)", flush=True)
     models, n = [], 0
@@ -154,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
         models.append(M.OnsetModel(dict(
             weights, patch_scale=np.float32(patch_scale), scalar_mean=s_mean.astype(np.float32),
             scalar_std=s_std.astype(np.float32), offset_scale=np.float32(OFFSET_SCALE),
-            feature_version=args.features, bands=M.BANDS, before=M.BEFORE, after=M.AFTER,
+            feature_version=args.features, bands=M.BANDS, before=np.int64(args.before), after=M.AFTER,
             n_scalars=M.LAYOUTS[args.features][1], recipe=args.recipe, scenes=args.scenes, epochs=args.epochs, seed=seed,
             min_prob=np.float64(args.min_prob), training_hits=np.array(sorted(s.name for s in hits)))))
     model = models[0] if len(models) == 1 else M.OnsetModel.combine(models)

@@ -387,6 +387,76 @@ def test_a_model_of_two_members_is_their_mean_and_saves_as_one_file(tmp_path):
             OnsetModel.load(tmp_path / "bad.npz")
 
 
+def test_a_member_that_looks_back_less_reads_the_last_frames_of_a_longer_patch(tmp_path):
+    """A model may look further back than ``BEFORE`` (its file's ``before``; 48 frames is rules
+    19-22's patch, docs/onsets.md): the 24-frame patch is the last frames of the 48-frame one for
+    feature versions 1, 3 and 4, plain and compiled, with the same scalars; a 24-frame and a 48-frame
+    network as one model (``combine``) give the float32 mean of each on its own patch; detection
+    makes the combined model's patch; the file, a member and a calibration's fine-tune keep each
+    member's look-back; a look-back out of range, a member that looks further back than the
+    features, version 2 (whose tail fit reads the whole patch) mixed, and features of another
+    length are refused."""
+    import dataclasses
+
+    from zrob_imrl.audio import onset_tuning
+    from zrob_imrl.audio import onsets as O
+    from zrob_imrl.audio.onset_model import OnsetModel, model_for
+
+    y = hits_audio([(0.2, 10.0), (0.24, 2.0), (0.5, 8.0), (0.53, 1.5), (0.8, 6.0)], seed=5)
+    y = y + np.random.default_rng(2).normal(0, 0.004, len(y)).astype(np.float32)
+    env, P, bg, n_fft, hop = O.onset_envelope(y, 44100, LEARNED)
+
+    def feats(version, before=None, plain=False):
+        return O.candidates(len(y), env, P, bg, n_fft, hop, LEARNED, version, plain, y=y, sr=44100, before=before)[3]
+
+    for version in (1, 3, 4):
+        for plain in (False, True):
+            short, long = feats(version, plain=plain), feats(version, 48, plain)
+            assert long.patch.shape[2] == 61 and short.patch.shape[2] == 37
+            assert np.array_equal(long.patch[:, :, 24:], short.patch) and np.array_equal(long.scalars, short.scalars)
+            assert not np.array_equal(long.patch[:, :, :24], short.patch[:, :, :24])  # it does see further back
+    f24, f48 = feats(4), feats(4, 48)
+    a = model_for("shipped:3")
+    import torch
+
+    torch.manual_seed(0)  # a network of the 48-frame layout (untrained: the slicing is what is tested)
+    net = onset_tuning.make_net(a.channels, 61, a.n_scalars)
+    b = OnsetModel(onset_tuning.model_weights(onset_tuning.net_weights(net), float(a.w["patch_scale"]),
+                                              a.w["scalar_mean"], a.w["scalar_std"], 4, before=48,
+                                              min_prob=np.float64(0.3)))
+    assert b.before == 48 and b.look_backs == [48]
+    both = OnsetModel.combine([a, b])
+    assert both.before == 48 and both.look_backs == [24, 48] and both.min_prob == 0.3
+    (pa, oa), (pb, ob), (p2, o2) = a.predict(f24), b.predict(f48), both.predict(f48)
+    assert len(p2) > 3 and not np.array_equal(pa, pb)
+    assert np.array_equal(p2, np.mean([pa, pb], axis=0, dtype=np.float32))
+    assert np.array_equal(o2, np.mean([oa, ob], axis=0, dtype=np.float32))
+    assert np.array_equal(both.predict(f48, plain=True)[0], p2)
+    again = OnsetModel.load(both.save(tmp_path / "mixed.npz"))
+    assert again.before == 48 and again.look_backs == [24, 48] and np.array_equal(again.predict(f48)[0], p2)
+    assert again.member(0).before == 24 and np.array_equal(again.member(0).predict(f24)[0], pa)
+    assert again.member(1).before == 48 and np.array_equal(again.member(1).predict(f48)[0], pb)
+    assert OnsetModel.combine([a, a]).before == 24 and "m0.look_back" not in OnsetModel.combine([a, a]).weights
+    np.testing.assert_array_equal(detect_onsets(y, 44100, dataclasses.replace(LEARNED, model=str(tmp_path / "mixed.npz"))).times,
+                                  O.detect_onsets(y, 44100, LEARNED, model=both).times)
+    labels = (np.arange(len(f48.patch)) % 2).astype(np.float32)
+    zeros = np.zeros(len(labels), np.float32)
+    tuned = onset_tuning.fine_tune(both, f48.patch, f48.scalars, labels, zeros, epochs=1, lr=1e-4)
+    alone = onset_tuning.fine_tune(a, f24.patch, f24.scalars, labels, zeros, epochs=1, lr=1e-4)
+    assert tuned.look_backs == [24, 48] and np.array_equal(tuned.member(0).predict(f24)[0], alone.predict(f24)[0])
+    with pytest.raises(AudioError, match="patches of 61 frames"):
+        both.predict(f24)
+    for bad in (0, 97):
+        with pytest.raises(AudioError, match="feature layout"):
+            OnsetModel(dict(a.weights, before=np.int64(bad)))
+    with pytest.raises(AudioError, match="look back"):
+        OnsetModel(dict(again.weights, **{"m0.look_back": np.int64(60)}))
+    v2 = dict(a.weights, feature_version=2, n_scalars=np.int64(38))
+    with pytest.raises(AudioError, match="version 2"):
+        OnsetModel(dict(v2, members=np.int64(2), **{f"m0.{k}": v for k, v in a.w.items()},
+                        **{f"m1.{k}": v for k, v in a.w.items()}, **{"m0.look_back": np.int64(12)}))
+
+
 def test_training_script_makes_a_model_that_loads(tmp_path):
     """scripts/train_onset_model.py end to end on a few scenes (the shipped model used 3200)."""
     pytest.importorskip("onset_scenes")  # benchmarks/ on the path
@@ -420,6 +490,15 @@ def test_training_script_makes_a_model_that_loads(tmp_path):
     assert np.array_equal(pair.member(1).predict(f)[0], OnsetModel.load(one).predict(f)[0])
     assert not np.array_equal(pair.member(1).predict(f)[0], prob)
     assert main(["--members", "0", "--out", str(tmp_path / "none.npz")]) == 2
+    # --before 48: a patch reaching 140 ms back; as one model with the 24-frame one, on its features
+    far = tmp_path / "far.npz"
+    assert main(["--scenes", "6", "--epochs", "1", "--workers", "1", "--before", "48", "--out", str(far)]) == 0
+    both = OnsetModel.combine([model, OnsetModel.load(far)])
+    assert both.look_backs == [24, 48]
+    f48 = O.candidates(len(y), env, P, bg, n_fft, hop, LEARNED, 4, y=y, sr=44100, before=48)[3]
+    assert np.array_equal(both.member(0).predict(f48._replace(patch=f48.patch[:, :, 24:]))[0], prob)
+    assert not np.array_equal(both.predict(f48)[0], prob)
+    assert main(["--before", "0", "--out", str(tmp_path / "none.npz")]) == 2
 
 
 def test_onset_model_on_held_out_scenes_beats_the_rules():

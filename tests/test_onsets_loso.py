@@ -70,7 +70,7 @@ def test_a_fold_model_trains_on_the_other_sources_and_detects(tmp_path):
     shipped = default_model()
     sc = L.S.make_source_scene(1, L.S.source_samples("Millo1", SR), "clean", SR, 1.0)
     for version in sorted(L.M.LAYOUTS):
-        blocks = dict(L.source_block((name, range(k * 10, k * 10 + 2), 3, version))
+        blocks = dict(L.source_block((name, range(k * 10, k * 10 + 2), 3, version, L.M.BEFORE))
                       for k, name in enumerate(["Millo1", "VariBreaks"]))
         assert all(b[0].shape[1] == L.M.LAYOUTS[version][0] for b in blocks.values())
         model = L.fold_model(blocks, "Millo1", 1, version)
@@ -82,6 +82,12 @@ def test_a_fold_model_trains_on_the_other_sources_and_detects(tmp_path):
     assert model.w["c1_weight"].shape[0] == 8 and model.w["f1_weight"].shape[0] == 12
     times, _ = L.detect_with(model, sc.audio)
     assert np.all(np.diff(times) > 0)
+    # a patch that reaches 48 frames back (--before 48): trained on it, detecting with it
+    long = dict(L.source_block((name, range(k * 10, k * 10 + 2), 3, 4, 48))
+                for k, name in enumerate(["Millo1", "VariBreaks"]))
+    assert all(b[0].shape[2] == 48 + L.M.AFTER + 1 for b in long.values())
+    model = L.fold_model(long, "Millo1", 1, 4, before=48)
+    assert model.before == 48 and np.all(np.diff(L.detect_with(model, sc.audio)[0]) > 0)
     # the shipped model is back afterwards
     assert default_model() is shipped
     assert len(detect_onsets(sc.audio, SR)) >= 1
@@ -568,6 +574,13 @@ def test_fold_models_kept_in_a_directory_are_read_back_and_give_the_same_report(
     assert not np.array_equal(a["c1_weight"], b["c1_weight"])
     assert list(L.fold_seeds(argparse.Namespace(seed=2, ensemble=3))) == [2, 3, 4]
     assert list(L.fold_seeds(argparse.Namespace(ensemble=1))) == [0]
+    # --before: another look-back is another file; the shipped one's keeps the name it always had
+    ns = argparse.Namespace(train_scenes=240, epochs=15, hidden=None, units=None)
+    key = L.model_key("Millo1", ["Millo1", "VariBreaks"], ns, 10, 4, 0)
+    assert key == "Millo1-" + __import__("hashlib").sha256(
+        repr(("Millo1", ["Millo1", "VariBreaks"], 10, 4, 240, 15, None, None, 0)).encode()).hexdigest()[:12] + ".npz"
+    assert L.model_key("Millo1", ["Millo1", "VariBreaks"], argparse.Namespace(**vars(ns), before=24), 10, 4, 0) == key
+    assert L.model_key("Millo1", ["Millo1", "VariBreaks"], argparse.Namespace(**vars(ns), before=48), 10, 4, 0) != key
 
 
 def test_the_fresh_drum_is_one_drum_of_seven_layers_held_apart_from_every_source():
@@ -762,3 +775,25 @@ def test_runs_of_several_training_seeds_are_summarised_with_a_t_test(tmp_path, c
     assert L.across_seeds(files[:2] + [str(tmp_path / "g.pkl")]) == 2
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == 4 and all(x.startswith("bench_onsets: --across-seeds") for x in lines)
+
+
+def test_the_patch_pair_refuses_missing_fold_models_and_bad_thresholds(tmp_path, capsys):
+    """``benchmarks/onsets_patch_pair.py`` (rules 20-22): a folder without one fold model a source,
+    or a threshold outside (0, 1), is one line and status 2; the pair of two fold models is one
+    model of both look-backs at the threshold asked for."""
+    pytest.importorskip("onset_scenes")
+    require_system("hydrogen")
+    import onsets_patch_pair as P
+
+    from zrob_imrl.audio.onset_model import default_model
+
+    empty = str(tmp_path)
+    assert P.main(["--long", empty, "--short", empty, "--seed", "0", "--save", str(tmp_path / "p.pkl")]) == 2
+    assert P.main(["--long", empty, "--short", empty, "--seed", "0", "--save", str(tmp_path / "p.pkl"),
+                   "--threshold", "1.5"]) == 2
+    out = capsys.readouterr().out.splitlines()
+    assert len(out) == 2 and "not exactly one fold model" in out[0] and "between 0 and 1" in out[1]
+    assert not (tmp_path / "p.pkl").exists()
+    shipped = default_model()
+    both = P.pair(shipped, shipped, 0.36)
+    assert both.min_prob == 0.36 and both.look_backs == [24, 24] and P.pair(None, shipped, 0.3).min_prob == 0.3

@@ -468,7 +468,8 @@ def record_strokes(rig, cfg, plans: list, search: float = 0.1, progress=None, mo
     return hits, noise, missed, bad, int(sum(flags))
 
 
-def drum_candidates(hits: list, noise: list, sr: int, p, version: int, scenes: int, seed: int):
+def drum_candidates(hits: list, noise: list, sr: int, p, version: int, scenes: int, seed: int,
+                    before: int | None = None):
     """Candidates (patch, scalars, labels, offsets) of ``scenes`` scenes of ``drum_scene``."""
     from .audio.onset_tuning import drum_scene, labels
     from .audio.onsets import candidates, onset_envelope
@@ -480,7 +481,7 @@ def drum_candidates(hits: list, noise: list, sr: int, p, version: int, scenes: i
         y, truth, _ = drum_scene(hits, pre, noise, rng, sr, reverb=REVERB, clicks=CLICKS, swells=SWELLS,
                                  by_level=BY_LEVEL)
         env, P, bg, n_fft, hop = onset_envelope(y, sr, p)
-        idx, _, _, f = candidates(len(y), env, P, bg, n_fft, hop, p, version, y=y, sr=sr)
+        idx, _, _, f = candidates(len(y), env, P, bg, n_fft, hop, p, version, y=y, sr=sr, before=before)
         if f is None:
             continue
         lab, off = labels(idx * hop / sr, truth)
@@ -564,7 +565,7 @@ def calibrate_onsets(rig, cfg, arm: str | None = None, soft: int = 16, loud: int
     check, train = hits[3::4], [h for i, h in enumerate(hits) if i % 4 != 3]
     say(f"{len(hits)} single strokes heard ({bounced} bounced, {missed} missed): {len(train)} to train on, {len(check)} to check; "
         f"building {scenes} scenes")
-    X, S, Y, D = drum_candidates(train, noise, sr, p, base.version, scenes, seed)
+    X, S, Y, D = drum_candidates(train, noise, sr, p, base.version, scenes, seed, base.before)
     say(f"{len(Y)} candidates, {int(Y.sum())} of them strokes'; fine-tuning {epochs} epochs")
     model = fine_tune(base, X, S, Y, D, epochs, lr, seed, log=progress,
                       calibrated_on=np.array(f"{len(train)} strokes of arm {arm}, {scenes} scenes, {epochs} epochs"))

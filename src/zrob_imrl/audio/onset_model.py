@@ -35,6 +35,9 @@ from ..errors import AudioError
 BANDS = 16     # groups of mel bands
 BEFORE = 24    # frames before the candidate peak in the patch (70 ms at a 2.9 ms hop)
 AFTER = 12     # frames after it (35 ms)
+# a model may look further back (``before`` in its file, 48: 140 ms; docs/onsets.md, rule 19);
+# its patch then begins earlier and ends at the same frame, so a shorter one is its last frames
+MAX_BEFORE = 96
 # per feature version: (patch channels, scalars) a model of that version reads; every version's
 # features begin with version 1's.  1: band levels, envelope; scalar context (the shipped model).
 # 2: and each band's level above the decay of the tail before the candidate (``tail_residual``),
@@ -88,12 +91,13 @@ class Features(NamedTuple):
 def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: int,
              idx: np.ndarray, strengths: np.ndarray, snr: np.ndarray, lag: int, version: int = 1,
              plain: bool = False, strongest: float | None = None,
-             deviation: np.ndarray | None = None) -> Features:
+             deviation: np.ndarray | None = None, before: int = BEFORE) -> Features:
     """The network's input (feature ``version``, ``LAYOUTS``) for the candidate frames ``idx``.
 
     ``patch``: each band group's level (percussive power over the stationary background,
-    dB) relative to its level ``lag`` frames before the candidate, from ``BEFORE`` frames
-    before to ``AFTER`` after, plus the onset envelope on the same frames.
+    dB) relative to its level ``lag`` frames before the candidate, from ``before`` frames
+    before (``BEFORE``, or a model's own look-back) to ``AFTER`` after, plus the onset envelope
+    on the same frames.
     ``scalars``: the background level of each group against that reference, the
     candidate's envelope height, the envelope's median and spread over the take, its
     strength relative to the take's strongest candidate (dB; ``strongest``, or the largest of
@@ -111,36 +115,36 @@ def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: 
     """
     if len(idx) == 0:
         channels, scalars = LAYOUTS[version]
-        return Features(np.zeros((0, channels, BEFORE + AFTER + 1), np.float32), np.zeros((0, scalars), np.float32))
+        return Features(np.zeros((0, channels, before + AFTER + 1), np.float32), np.zeros((0, scalars), np.float32))
     strongest = float(strengths.max()) if strongest is None else strongest
     if version == 4:
         if deviation is None:
             raise AudioError("feature version 4 needs the signal's phase deviation (onsets.phase_deviation)")
-        base = features(env, power, background, n_fft, idx, strengths, snr, lag, 1, plain, strongest)
+        base = features(env, power, background, n_fft, idx, strengths, snr, lag, 1, plain, strongest, before=before)
         if plain:
-            return Features(np.concatenate([base.patch, deviation_patch(deviation, idx)], axis=1), base.scalars)
+            return Features(np.concatenate([base.patch, deviation_patch(deviation, idx, before)], axis=1), base.scalars)
         from .kernels import deviation_groups
 
-        patch = np.empty((len(idx), LAYOUTS[4][0], BEFORE + AFTER + 1), dtype=np.float32)
+        patch = np.empty((len(idx), LAYOUTS[4][0], before + AFTER + 1), dtype=np.float32)
         patch[:, :BANDS + 1] = base.patch
         edges = np.linspace(0, deviation.shape[0], BANDS + 1).astype(np.int64)
-        deviation_groups(deviation, np.asarray(idx, dtype=np.int64), edges, BEFORE, AFTER,
+        deviation_groups(deviation, np.asarray(idx, dtype=np.int64), edges, before, AFTER,
                          np.float32(DEVIATION_DB[0]), np.float32(DEVIATION_DB[1]), patch, BANDS + 1)
         return Features(patch, base.scalars)
     if not plain:
-        return _features_compiled(env, power, background, n_fft, idx, strengths, snr, lag, version, strongest)
+        return _features_compiled(env, power, background, n_fft, idx, strengths, snr, lag, version, strongest, before)
     edges = np.linspace(0, power.shape[0], BANDS + 1).astype(int)[:-1]
     Pg = np.add.reduceat(power, edges, axis=0)
     Bg = np.add.reduceat(np.broadcast_to(background, power.shape), edges, axis=0)
     eps = 1e-10 * n_fft
     level = 10.0 * np.log10(Pg + Bg + eps)
     floor = 10.0 * np.log10(Bg + eps)
-    pad = BEFORE + lag + 1
+    pad = before + lag + 1
     level_p = np.pad(level, ((0, 0), (pad, AFTER + 1)), mode="edge")
     floor_p = np.pad(floor, ((0, 0), (pad, AFTER + 1)), mode="edge")
     env_p = np.pad(env, (pad, AFTER + 1))
     c = np.asarray(idx, dtype=int) + pad
-    win = np.arange(-BEFORE, AFTER + 1)
+    win = np.arange(-before, AFTER + 1)
     ref = level_p[:, c - lag]                                      # (BANDS, n)
     X = level_p[:, c[:, None] + win[None, :]] - ref[:, :, None]    # (BANDS, n, T)
     X = np.concatenate([np.transpose(X, (1, 0, 2)), env_p[c[:, None] + win[None, :]][:, None, :]], axis=1)
@@ -151,23 +155,23 @@ def features(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: 
     S = np.column_stack([(floor_p[:, c] - ref).T, height, np.full(len(idx), med), np.full(len(idx), mad),
                          rel, snr, (height - med) / (mad + 0.05)])
     if version == 2:
-        R, slope = tail_residual(level_p[:, c[:, None] + win[None, :]], BEFORE - lag)
+        R, slope = tail_residual(level_p[:, c[:, None] + win[None, :]], before - lag)
         X = np.concatenate([X, np.transpose(R, (1, 0, 2))], axis=1)
         S = np.column_stack([S, slope.T])
     if version == 3:
-        R, S3 = template_residual(level, np.asarray(idx, dtype=np.int64), rel)
+        R, S3 = template_residual(level, np.asarray(idx, dtype=np.int64), rel, before)
         X = np.concatenate([X, R], axis=1)
         S = np.column_stack([S, S3])
     return Features(X.astype(np.float32), S.astype(np.float32))
 
 
-def patch_frames(idx: np.ndarray, n: int) -> np.ndarray:
-    """Which of ``n`` frames the patches around ``idx`` read (bool per frame): ``BEFORE`` before
+def patch_frames(idx: np.ndarray, n: int, before: int = BEFORE) -> np.ndarray:
+    """Which of ``n`` frames the patches around ``idx`` read (bool per frame): ``before`` before
     to ``AFTER`` after each, and the first or last frame where a patch reaches past the signal
     (its edge frame stands in for the frames beyond)."""
     need = np.zeros(n, dtype=bool)
     for c in np.asarray(idx, dtype=int):
-        a, b = c - BEFORE, c + AFTER + 1
+        a, b = c - before, c + AFTER + 1
         need[max(a, 0):min(b, n)] = True
         if a < 0:
             need[0] = True
@@ -176,14 +180,14 @@ def patch_frames(idx: np.ndarray, n: int) -> np.ndarray:
     return need
 
 
-def deviation_patch(deviation: np.ndarray, idx: np.ndarray) -> np.ndarray:
+def deviation_patch(deviation: np.ndarray, idx: np.ndarray, before: int = BEFORE) -> np.ndarray:
     """Version 4's channels (n, BANDS, T): ``deviation`` on the patch's frames around ``idx`` (the
     edge frames standing in beyond the signal, as for the levels), averaged over each band
     group's mel bands (the groups of the level channels) and clipped.  Only the patches' frames
     need to hold values (``patch_frames``); the others are averaged too but never gathered.
     The reference form (``features(plain=True)``) of ``kernels.deviation_groups``, which
     averages the patches' frames alone, with the same bits."""
-    frames = np.clip(np.asarray(idx, dtype=int)[:, None] + np.arange(-BEFORE, AFTER + 1), 0, deviation.shape[1] - 1)
+    frames = np.clip(np.asarray(idx, dtype=int)[:, None] + np.arange(-before, AFTER + 1), 0, deviation.shape[1] - 1)
     edges = np.linspace(0, deviation.shape[0], BANDS + 1).astype(int)
     # each group's mean on every frame, then the patches' frames of it: the same means (each
     # frame's own bands added in the same order) for a sixteenth of the gather
@@ -193,7 +197,7 @@ def deviation_patch(deviation: np.ndarray, idx: np.ndarray) -> np.ndarray:
 
 def _features_compiled(env: np.ndarray, power: np.ndarray, background: np.ndarray, n_fft: int,
                        idx: np.ndarray, strengths: np.ndarray, snr: np.ndarray, lag: int,
-                       version: int, strongest: float) -> Features:
+                       version: int, strongest: float, before: int = BEFORE) -> Features:
     """:func:`features` by the compiled loops of ``kernels.py``: the band groups' sums (as
     ``reduceat`` adds them: first row plus numpy's pairwise sum of the rest), the patch's
     gathers and the scalars' arithmetic, one pass each, with the same float32 operations.
@@ -209,17 +213,17 @@ def _features_compiled(env: np.ndarray, power: np.ndarray, background: np.ndarra
     level = 10.0 * np.log10(Pg + Bg + eps)
     floor = 10.0 * np.log10(Bg + eps)
     idx = np.asarray(idx, dtype=np.int64)
-    X, F, W = feature_patches(level, floor, env, idx, lag, BEFORE, AFTER, version == 2)
+    X, F, W = feature_patches(level, floor, env, idx, lag, before, AFTER, version == 2)
     med = row_median(env[None, :])[0, 0]
     mad = 1.4826 * float(row_median(np.abs(env - med)[None, :])[0, 0])
     rel = 20.0 * np.log10(strengths / max(strongest, 1e-30) + 1e-9)
     S = feature_scalars(F, env[idx], med, np.float32(mad), np.float32(mad + 0.05), rel, snr)
     if version == 2:
-        R, slope = tail_residual(W, BEFORE - lag)
+        R, slope = tail_residual(W, before - lag)
         X = np.concatenate([X, np.transpose(R, (1, 0, 2)).astype(np.float32)], axis=1)
         S = np.concatenate([S, slope.T.astype(np.float32)], axis=1)
     if version == 3:
-        R, S3 = template_residual(level, idx, rel)
+        R, S3 = template_residual(level, idx, rel, before)
         X = np.concatenate([X, R], axis=1)
         S = np.concatenate([S, S3], axis=1)
     return Features(X, S)
@@ -238,7 +242,8 @@ def anchors(idx: np.ndarray, rel: np.ndarray) -> np.ndarray:
     return np.array(keep, dtype=np.int64)
 
 
-def template_residual(level: np.ndarray, idx: np.ndarray, rel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def template_residual(level: np.ndarray, idx: np.ndarray, rel: np.ndarray,
+                      before: int = BEFORE) -> tuple[np.ndarray, np.ndarray]:
     """Each band's level above what the drum's other strokes in the take rang like (version 3).
 
     A rebound under a ringing tail adds energy above the primary's tail; the tail's own
@@ -251,14 +256,14 @@ def template_residual(level: np.ndarray, idx: np.ndarray, rel: np.ndarray) -> tu
     tail holds the candidate, if that is a rebound), the residual the level above it (0 on
     frames before the stroke or past the tail).  ``level``: (bands, frames) dB.
 
-    Returns the residual (n, bands, BEFORE + AFTER + 1) and three scalars a candidate: the
+    Returns the residual (n, bands, before + AFTER + 1) and three scalars a candidate: the
     time since the stroke as a fraction of ``TAIL`` (1 with no stroke before it), how many
     strokes the median is of (0: none, the residual 0), and the candidate's strength against
     the stroke's (dB).  float32, numpy only (both feature paths run it).
     """
     bands, n = level.shape
     count = len(idx)
-    width = BEFORE + AFTER + 1
+    width = before + AFTER + 1
     R = np.zeros((count, bands, width), dtype=np.float32)
     S = np.zeros((count, 3), dtype=np.float32)
     S[:, 0] = 1.0
@@ -270,7 +275,7 @@ def template_residual(level: np.ndarray, idx: np.ndarray, rel: np.ndarray) -> tu
     pos = np.clip(peaks[:, None] + np.arange(TAIL)[None, :], 0, n - 1)
     tails = level[:, pos] - level[:, peaks][:, :, None]                 # (bands, strokes, TAIL)
     prev = np.searchsorted(peaks, idx - MIN_AFTER, side="right") - 1   # the last stroke that far before
-    win = np.arange(-BEFORE, AFTER + 1)
+    win = np.arange(-before, AFTER + 1)
     medians: dict[int, np.ndarray] = {}
     for i in range(count):
         j = int(prev[i])
@@ -345,8 +350,9 @@ def _einsum_is_one_matmul() -> bool:
     return hasattr(einsumfunc, "bmm_einsum")
 
 
-# what each member of a model has of its own: the network's parameters and the input normalisation
-MEMBER_KEYS = ("patch_scale", "scalar_mean", "scalar_std")
+# what each member of a model has of its own: the network's parameters, the input normalisation
+# and (in a model whose members look back unalike) its look-back
+MEMBER_KEYS = ("patch_scale", "scalar_mean", "scalar_std", "look_back")
 
 
 def _member_key(name: str) -> bool:
@@ -359,16 +365,20 @@ class OnsetModel:
     A model may be several networks trained alike with other seeds (``members``; a file holds
     member ``i``'s arrays as ``m{i}.NAME``, ``combine`` makes one): its probability and offset
     are then their means per candidate, on the same features (docs/onsets.md, "Two seeds as one
-    model")."""
+    model").  ``before`` is how far back the features reach (frames; ``BEFORE`` for every shipped
+    model); members that look back less (``look_back``) read the last frames of the same patch."""
 
     def __init__(self, weights: dict[str, np.ndarray]):
         layout = (int(weights["feature_version"]), int(weights["bands"]), int(weights["before"]),
                   int(weights["after"]), int(weights["n_scalars"]))
-        version = layout[0]
-        if version not in LAYOUTS or layout != (version, BANDS, BEFORE, AFTER, LAYOUTS[version][1]):
+        version, before = layout[0], layout[2]
+        if version not in LAYOUTS or layout != (version, BANDS, before, AFTER, LAYOUTS[version][1]) \
+                or not 1 <= before <= MAX_BEFORE:
             raise AudioError(f"onset model was trained for feature layout {layout}, this code makes "
-                             f"{(FEATURE_VERSION, BANDS, BEFORE, AFTER, N_SCALARS)} (or an older version's); "
-                             "retrain it with scripts/train_onset_model.py")
+                             f"{(FEATURE_VERSION, BANDS, BEFORE, AFTER, N_SCALARS)} (or an older version's, "
+                             f"or a look-back of 1-{MAX_BEFORE} frames); retrain it with scripts/train_onset_model.py")
+        #: the features' look-back (frames before the candidate; the patch has ``before + AFTER + 1``)
+        self.before = before
         self.version = version
         self.channels, self.n_scalars = LAYOUTS[version]
         count = int(weights.get("members", 1))
@@ -380,6 +390,14 @@ class OnsetModel:
                          if k.startswith(pre) and (pre or "." not in k) and np.issubdtype(np.asarray(v).dtype, np.number)}
                         for pre in prefixes]
         self.w = self.members[0]
+        #: each member's own look-back: the last ``look_back + AFTER + 1`` frames of the patch
+        self.look_backs = [int(w.pop("look_back", before)) for w in self.members]
+        if not all(1 <= b <= before for b in self.look_backs):
+            raise AudioError(f"onset model's members look back {self.look_backs} frames, its features {before}")
+        if version == 2 and len(set(self.look_backs)) > 1:
+            # version 2's tail is fitted over the whole patch before the candidate, so a shorter
+            # patch is not the last frames of a longer one (every other version's frames are)
+            raise AudioError("onset models of feature version 2 cannot share features with members of other look-backs")
         self.offset_scale = float(weights["offset_scale"])
         # the probability a candidate needs to be kept, chosen with the model (its folds'
         # held-out threshold); ``onsets.min_prob`` set in the config overrides it
@@ -422,16 +440,22 @@ class OnsetModel:
 
     @classmethod
     def combine(cls, models: list["OnsetModel"]) -> "OnsetModel":
-        """One model of several trained alike (the same features, other seeds): each keeps its
-        network and input normalisation (``MEMBER_KEYS``); the threshold is their mean (a
-        recipe's seeds share one), the other records are the first's, the seeds all of theirs."""
+        """One model of several trained alike (the same features, other seeds or look-backs): each
+        keeps its network, input normalisation and look-back (``MEMBER_KEYS``); the features reach
+        as far back as the longest; the threshold is their mean (a recipe's seeds share one), the
+        other records are the first's, the seeds all of theirs."""
         if not models:
             raise AudioError("combine needs at least one onset model")
         if len({(m.version, m.offset_scale) for m in models}) > 1:
             raise AudioError("onset models of other feature versions or offset scales cannot be combined")
         members = [{k: v for k, v in w.items() if _member_key(k)} for m in models for w in m.members]
+        looks = [b for m in models for b in m.look_backs]
         out = {k: v for k, v in models[0].weights.items() if "." not in k and not _member_key(k)}
-        out.update(members=np.int64(len(members)), min_prob=np.float64(np.mean([m.min_prob for m in models])))
+        out.update(members=np.int64(len(members)), min_prob=np.float64(np.mean([m.min_prob for m in models])),
+                   before=np.int64(max(looks)))
+        if len(set(looks)) > 1:  # only then recorded per member: a model of one look-back is as before
+            for w, b in zip(members, looks):
+                w["look_back"] = np.int64(b)
         if all("seed" in m.weights for m in models):
             out["member_seeds"] = np.concatenate([np.atleast_1d(m.weights.get("member_seeds", m.weights["seed"]))
                                                   for m in models]).astype(np.int64)
@@ -443,19 +467,25 @@ class OnsetModel:
         """Member ``i`` as a model of its own (its network; this model's layout and threshold)."""
         meta = {k: v for k, v in self.weights.items()
                 if "." not in k and not _member_key(k) and k not in ("members", "member_seeds")}
+        meta["before"] = np.int64(self.look_backs[i])
         if "member_seeds" in self.weights:
             meta["seed"] = self.weights["member_seeds"][i]
         return OnsetModel(dict(meta, **{k: v for k, v in self.members[i].items() if _member_key(k)}))
 
     def _predict(self, f: Features, plain: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        if f.patch.shape[2] != self.before + AFTER + 1:
+            raise AudioError(f"onset model reads patches of {self.before + AFTER + 1} frames, the features have "
+                             f"{f.patch.shape[2]} (candidates(..., before=model.before))")
         if len(self.members) == 1:
             return self._predict_member(self.w, f, plain)
-        outs = [self._predict_member(w, f, plain) for w in self.members]
+        outs = [self._predict_member(w, f, plain, self.before - b) for w, b in zip(self.members, self.look_backs)]
         return (np.mean([o[0] for o in outs], axis=0, dtype=np.float32),
                 np.mean([o[1] for o in outs], axis=0, dtype=np.float32))
 
-    def _predict_member(self, w: dict[str, np.ndarray], f: Features, plain: bool) -> tuple[np.ndarray, np.ndarray]:
-        x = f.patch[:, :self.channels] / w["patch_scale"]
+    def _predict_member(self, w: dict[str, np.ndarray], f: Features, plain: bool,
+                        skip: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """One network on the patch from frame ``skip`` on (a member that looks back less)."""
+        x = f.patch[:, :self.channels, skip:] / w["patch_scale"]
         z = (f.scalars[:, :self.n_scalars] - w["scalar_mean"]) / w["scalar_std"]
         conv = _conv if plain or not _einsum_is_one_matmul() else _conv_compiled
         x = np.maximum(conv(x, w["c1_weight"], w["c1_bias"]), 0.0)

@@ -114,11 +114,12 @@ def net_weights(net) -> dict[str, np.ndarray]:
 
 
 def model_weights(weights: dict[str, np.ndarray], patch_scale: float, s_mean: np.ndarray, s_std: np.ndarray,
-                  version: int, **meta) -> dict:
-    """Everything a model file holds: the weights, the input normalisation, the layout, ``meta``."""
+                  version: int, before: int = M.BEFORE, **meta) -> dict:
+    """Everything a model file holds: the weights, the input normalisation, the layout (``before``:
+    the patch's look-back), ``meta``."""
     return dict(weights, patch_scale=np.float32(patch_scale), scalar_mean=np.asarray(s_mean, np.float32),
                 scalar_std=np.asarray(s_std, np.float32), offset_scale=np.float32(OFFSET_SCALE),
-                feature_version=version, bands=M.BANDS, before=M.BEFORE, after=M.AFTER,
+                feature_version=version, bands=M.BANDS, before=np.int64(before), after=M.AFTER,
                 n_scalars=M.LAYOUTS[version][1], **meta)
 
 
@@ -137,7 +138,8 @@ def fine_tune(model: M.OnsetModel, X: np.ndarray, S: np.ndarray, Y: np.ndarray, 
         return M.OnsetModel.combine(tuned)
     torch.manual_seed(seed)
     w = model.w
-    X, S = X[:, :model.channels], S[:, :model.n_scalars]
+    # a member that looks back less than the combined model's features: their last frames
+    X, S = X[:, :model.channels, X.shape[2] - (model.before + M.AFTER + 1):], S[:, :model.n_scalars]
     net = make_net(model.channels, X.shape[2], model.n_scalars, hidden=len(w["c1_bias"]), units=len(w["f1_bias"]))
     net.load_state_dict({k: torch.tensor(w[k.replace(".", "_")]) for k in net.state_dict()})
     Xt = torch.tensor(X / w["patch_scale"])
@@ -148,7 +150,7 @@ def fine_tune(model: M.OnsetModel, X: np.ndarray, S: np.ndarray, Y: np.ndarray, 
     # threshold it was chosen at is the base's (``meta`` may set another)
     meta.setdefault("min_prob", np.float64(model.min_prob))
     return M.OnsetModel(model_weights(net_weights(net), float(w["patch_scale"]), w["scalar_mean"],
-                                      w["scalar_std"], model.version, **meta))
+                                      w["scalar_std"], model.version, model.before, **meta))
 
 
 def room_ir(sr: int, rng: np.random.Generator, rt60: float = 0.5) -> np.ndarray:

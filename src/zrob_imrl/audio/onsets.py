@@ -682,7 +682,8 @@ def _rules(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background: n
 
 def candidates(n: int, env: np.ndarray, P: np.ndarray, background: np.ndarray, n_fft: int, hop: int,
                p: OnsetConfig, version: int = 1, plain: bool = False, screen: bool = False,
-               y: np.ndarray | None = None, sr: int | None = None, deviation: "Spectra | np.ndarray | None" = None):
+               y: np.ndarray | None = None, sr: int | None = None, deviation: "Spectra | np.ndarray | None" = None,
+               before: int | None = None):
     """The onset model's candidates in a signal of ``n`` samples: every envelope peak over
     ``candidate_threshold`` whose window lies inside the signal, with its strength, SNR
     and the model's features (``onset_model.features`` of ``version``); the training script uses the same.
@@ -693,8 +694,11 @@ def candidates(n: int, env: np.ndarray, P: np.ndarray, background: np.ndarray, n
     quarter as many (``docs/performance.md``, "The screen").  Feature version 4 also reads
     the signal's phase deviation: ``deviation`` (:func:`phase_deviation`'s array, or the
     ``Spectra`` it is computed from, then on the candidates' patches' frames only), or computed
-    here from the signal ``y`` at ``sr``."""
-    from .onset_model import features
+    here from the signal ``y`` at ``sr``.  ``before``: the patch's look-back (``OnsetModel.before``;
+    None: ``onset_model.BEFORE``)."""
+    from .onset_model import BEFORE, features
+
+    before = BEFORE if before is None else before
 
     idx = _peaks(env, 1, p.candidate_threshold)
     # nor before the first sample: the reflected padding has the same kink there
@@ -713,8 +717,8 @@ def candidates(n: int, env: np.ndarray, P: np.ndarray, background: np.ndarray, n
         elif isinstance(deviation, Spectra):
             from .onset_model import patch_frames
 
-            deviation = deviation_db(deviation, patch_frames(idx, len(env)), plain)
-    f = (features(env, P, background, n_fft, idx, strengths, snr, p.lag, version, plain, strongest, deviation)
+            deviation = deviation_db(deviation, patch_frames(idx, len(env), before), plain)
+    f = (features(env, P, background, n_fft, idx, strengths, snr, p.lag, version, plain, strongest, deviation, before)
          if len(idx) else None)
     return idx, strengths, snr, f
 
@@ -732,7 +736,7 @@ def _learned(y: np.ndarray, sr: int, env: np.ndarray, P: np.ndarray, background:
     # as in the rules: a stroke stands out of the stationary background (noise, hum); with
     # p.screen the network judges only the candidates that do
     idx, strengths, snr, f = candidates(len(y), env, P, background, n_fft, hop, p, model.version, plain,
-                                        screen=p.screen, y=y, sr=sr, deviation=deviation)
+                                        screen=p.screen, y=y, sr=sr, deviation=deviation, before=model.before)
     if len(idx) == 0:
         return np.zeros(0, dtype=int), np.zeros(0)
     prob, offset = model.predict(f, plain)
