@@ -446,6 +446,8 @@ def test_a_member_that_looks_back_less_reads_the_last_frames_of_a_longer_patch(t
     assert tuned.look_backs == [24, 48] and np.array_equal(tuned.member(0).predict(f24)[0], alone.predict(f24)[0])
     with pytest.raises(AudioError, match="patches of 61 frames"):
         both.predict(f24)
+    with pytest.raises(AudioError, match="patches of 61 frames"):
+        onset_tuning.fine_tune(b, f24.patch, f24.scalars, labels[:len(f24.patch)], zeros[:len(f24.patch)], epochs=1, lr=1e-4)
     for bad in (0, 97):
         with pytest.raises(AudioError, match="feature layout"):
             OnsetModel(dict(a.weights, before=np.int64(bad)))

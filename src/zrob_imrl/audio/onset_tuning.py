@@ -15,6 +15,7 @@ from typing import Callable, NamedTuple, Sequence
 
 import numpy as np
 
+from ..errors import AudioError
 from . import onset_model as M
 
 # a candidate belongs to an onset from 12 ms before it to 30 ms after (where its
@@ -139,7 +140,10 @@ def fine_tune(model: M.OnsetModel, X: np.ndarray, S: np.ndarray, Y: np.ndarray, 
     torch.manual_seed(seed)
     w = model.w
     # a member that looks back less than the combined model's features: their last frames
-    X, S = X[:, :model.channels, X.shape[2] - (model.before + M.AFTER + 1):], S[:, :model.n_scalars]
+    frames = model.before + M.AFTER + 1
+    if X.shape[2] < frames:
+        raise AudioError(f"the onset model reads patches of {frames} frames, the candidates have {X.shape[2]}")
+    X, S = X[:, :model.channels, X.shape[2] - frames:], S[:, :model.n_scalars]
     net = make_net(model.channels, X.shape[2], model.n_scalars, hidden=len(w["c1_bias"]), units=len(w["f1_bias"]))
     net.load_state_dict({k: torch.tensor(w[k.replace(".", "_")]) for k in net.state_dict()})
     Xt = torch.tensor(X / w["patch_scale"])
