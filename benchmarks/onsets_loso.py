@@ -65,9 +65,7 @@ def fold_model(blocks: dict, left_out: str, epochs: int, version: int, seed: int
     with contextlib.redirect_stdout(io.StringIO()):
         weights, patch_scale, s_mean, s_std = T.train(X, Sc, Y, D, epochs, seed, hidden or T.tuning.HIDDEN,
                                                        units or T.tuning.UNITS)
-    return M.OnsetModel(dict(weights, patch_scale=np.float32(patch_scale), scalar_mean=s_mean, scalar_std=s_std,
-                             offset_scale=np.float32(T.OFFSET_SCALE), feature_version=version,
-                             bands=M.BANDS, before=np.int64(before), after=M.AFTER, n_scalars=M.LAYOUTS[version][1]))
+    return M.OnsetModel(T.tuning.model_weights(weights, patch_scale, s_mean, s_std, version, before))
 
 
 def stroke_group(name: str, instruments: dict[str, str] | None = None) -> str:

@@ -156,12 +156,10 @@ def main(argv: list[str] | None = None) -> int:
     for seed in range(args.seed, args.seed + args.members):
         weights, patch_scale, s_mean, s_std = train(X, S, Y, D, args.epochs, seed, args.hidden, args.units)
         n += sum(v.size for v in weights.values())
-        models.append(M.OnsetModel(dict(
-            weights, patch_scale=np.float32(patch_scale), scalar_mean=s_mean.astype(np.float32),
-            scalar_std=s_std.astype(np.float32), offset_scale=np.float32(OFFSET_SCALE),
-            feature_version=args.features, bands=M.BANDS, before=np.int64(args.before), after=M.AFTER,
-            n_scalars=M.LAYOUTS[args.features][1], recipe=args.recipe, scenes=args.scenes, epochs=args.epochs, seed=seed,
-            min_prob=np.float64(args.min_prob), training_hits=np.array(sorted(s.name for s in hits)))))
+        models.append(M.OnsetModel(tuning.model_weights(
+            weights, patch_scale, s_mean, s_std, args.features, args.before, recipe=args.recipe, scenes=args.scenes,
+            epochs=args.epochs, seed=seed, min_prob=np.float64(args.min_prob),
+            training_hits=np.array(sorted(s.name for s in hits)))))
     model = models[0] if len(models) == 1 else M.OnsetModel.combine(models)
     model.save(args.out)
     print(f"train_onset_model: wrote {args.out} ({n} weights) in {time.time() - t0:.0f} s")
